@@ -1,0 +1,52 @@
+"""Fixtures shared by every test of the repository.
+
+``ros_env``: an environment for node processes with the project's DDS rules and a domain id
+unique to the test. ``procs``: a ProcessGroup whose processes are stopped and reaped at the end
+of the test, also when it fails (their logs are printed on failure).
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from bike_common.procs import ProcessGroup
+from bike_common.rosenv import dds_env, install_dir, pick_domain_id
+
+_used_domains: set[int] = set()
+
+
+def _require_workspace() -> None:
+    if not (install_dir() / "bike_msgs").is_dir() or "AMENT_PREFIX_PATH" not in os.environ:
+        pytest.fail("the workspace is not built or not sourced: run `make setup` and "
+                    "`. scripts/env.sh` (make test does both)", pytrace=False)
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    _require_workspace()
+    domain = pick_domain_id()
+    while domain in _used_domains:
+        domain = pick_domain_id()
+    _used_domains.add(domain)
+    return dds_env(domain)
+
+
+@pytest.fixture
+def procs(tmp_path, request):
+    group = ProcessGroup(log_dir=tmp_path / "logs")
+    yield group
+    group.stop_all()
+    failed = getattr(request.node, "rep_call", None)
+    if failed is not None and failed.failed:
+        for p in group.procs:
+            print(f"----- {p.name} (pid {p.pid}, exit {p.returncode}) -----")
+            print(p.log_text()[-4000:])
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, "rep_" + rep.when, rep)

@@ -1,0 +1,1 @@
+"""Shared helpers of the bike stack (see docs/architecture.md)."""

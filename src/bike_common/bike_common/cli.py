@@ -1,0 +1,86 @@
+"""The project's single command, ``bike``.
+
+Each package adds its subcommands through ``<package>/cli.py``:
+
+- ``register(subparsers)`` adds top-level subcommands (``bike track ...``, ``bike sim ...``);
+- ``register_bench(bench_subparsers)`` adds benchmarks under ``bike bench``.
+
+Handlers are set with ``parser.set_defaults(func=handler)`` and return an exit code. Packages
+that are not installed are skipped, so ``bike --help`` lists exactly what exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Packages asked for subcommands, in help order.
+PACKAGES = (
+    "bike_model",
+    "bike_balance",
+    "bike_mpc",
+    "bike_estimation",
+    "bike_sim",
+    "bike_bag",
+    "bike_can_bridge",
+)
+
+
+def _cli_modules():
+    for pkg in PACKAGES:
+        try:
+            yield importlib.import_module(f"{pkg}.cli")
+        except ModuleNotFoundError as exc:
+            if exc.name not in (pkg, f"{pkg}.cli"):
+                raise
+
+
+def _cmd_env(args: argparse.Namespace) -> int:
+    import os
+
+    from bike_common.rosenv import repo_root
+
+    print(f"repo: {repo_root()}")
+    for key in ("ROS_DOMAIN_ID", "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                "ROS_AUTOMATIC_DISCOVERY_RANGE", "AMENT_PREFIX_PATH"):
+        print(f"{key}={os.environ.get(key, '')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bike", description="Riderless-bicycle control stack: models, controllers, "
+        "simulation, recording and the CAN bridge.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    env = sub.add_parser("env", help="show the ROS/DDS environment this shell runs with")
+    env.set_defaults(func=_cmd_env)
+    modules = list(_cli_modules())
+    for mod in modules:
+        if hasattr(mod, "register"):
+            mod.register(sub)
+    bench_modules = [m for m in modules if hasattr(m, "register_bench")]
+    if bench_modules:
+        bench = sub.add_parser("bench", help="benchmarks (medians and p99, side by side)")
+        bench_sub = bench.add_subparsers(dest="bench", metavar="BENCH")
+        for mod in bench_modules:
+            mod.register_bench(bench_sub)
+        bench.set_defaults(func=lambda a: (bench.print_help(), 2)[1])
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

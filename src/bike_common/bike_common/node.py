@@ -1,0 +1,184 @@
+"""rclpy helpers every node of the stack uses: QoS profiles, typed parameters with ranges,
+stamps, diagnostics, and ``run_node`` (the ``main()`` with clean shutdown)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+# ---------------------------------------------------------------------------- QoS (design table)
+#: /bike/imu, /bike/joint_states, /bike/gnss: best effort, keep last 5.
+SENSOR_QOS = qos_profile_sensor_data
+#: /bike/state, /bike/tracking_cmd, /bike/cmd/steer_rate: reliable, keep last 1.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+#: /bike/reference_path: reliable, transient local (late joiners get the last path).
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: status, prediction, diagnostics: the ROS default (reliable, keep last 10).
+DEFAULT_QOS = QoSProfile(depth=10)
+
+
+# ---------------------------------------------------------------------------- stamps
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def stamp_to_sec(stamp) -> float:
+    """builtin_interfaces/Time -> float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def all_finite(*values: float) -> bool:
+    """True when every value is a finite float (no NaN, no Inf)."""
+    return all(math.isfinite(v) for v in values)
+
+
+# ---------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class ParamSpec:
+    """A node parameter: name, default, description and (for numbers) an inclusive range."""
+
+    name: str
+    default: float | int | bool | str
+    description: str
+    min: float | int | None = None
+    max: float | int | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        if self.min is not None and self.max is not None:
+            if isinstance(self.default, bool):
+                raise TypeError(f"parameter {self.name}: a bool has no range")
+            if isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(self.min), to_value=int(self.max),
+                                                step=0)]
+            else:
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.min),
+                                                             to_value=float(self.max), step=0.0)]
+        return d
+
+
+class ParameterError(ValueError):
+    """A parameter value was refused (out of range or wrong type)."""
+
+
+def package_config(package: str, filename: str) -> Path | None:
+    """``share/<package>/config/<filename>`` of the installed package, or None."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # pragma: no cover - always present with rclpy
+        return None
+    try:
+        path = Path(get_package_share_directory(package)) / "config" / filename
+    except PackageNotFoundError:
+        return None
+    return path if path.is_file() else None
+
+
+def yaml_defaults(path: Path | None, node_name: str) -> dict:
+    """The ``ros__parameters`` of ``node_name`` (or ``/**``) in a ROS parameter YAML file."""
+    if path is None:
+        return {}
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    out: dict = {}
+    for key in ("/**", node_name, "/" + node_name):
+        section = data.get(key) or {}
+        out.update(section.get("ros__parameters") or {})
+    return out
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec],
+                       defaults: dict | None = None) -> dict:
+    """Declare every spec on ``node`` (YAML ``defaults`` override the spec defaults, command-line
+    overrides win over both) and return ``{name: value}``.
+
+    A value outside its range or of the wrong type raises :class:`ParameterError` naming the
+    parameter, the value and the allowed range; later ``set_parameters`` calls outside the range
+    are refused by rclpy with the descriptor's range.
+    """
+    defaults = defaults or {}
+    values = {}
+    for spec in specs:
+        default = defaults.get(spec.name, spec.default)
+        if isinstance(spec.default, float) and isinstance(default, int):
+            default = float(default)
+        try:
+            param = node.declare_parameter(spec.name, default, spec.descriptor())
+        except Exception as exc:  # rclpy raises several exception types here
+            rng = f" (allowed {spec.min} .. {spec.max})" if spec.min is not None else ""
+            raise ParameterError(f"parameter '{spec.name}' refused{rng}: {exc}") from exc
+        values[spec.name] = param.value
+    return values
+
+
+# ---------------------------------------------------------------------------- diagnostics
+def diagnostic_array(node: Node, level: int, message: str, values: dict,
+                     name: str | None = None) -> DiagnosticArray:
+    """One-status DiagnosticArray for ``node``; level is DiagnosticStatus.OK/WARN/ERROR/STALE."""
+    status = DiagnosticStatus(level=bytes([level]), name=name or node.get_fully_qualified_name(),
+                              message=message, hardware_id=node.get_name())
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.status = [status]
+    return arr
+
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0],
+                          DiagnosticStatus.ERROR[0], DiagnosticStatus.STALE[0])
+
+
+# ---------------------------------------------------------------------------- main()
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Create the node, spin it, and shut down cleanly on Ctrl-C / SIGTERM / external shutdown.
+
+    Returns the process exit code: 0 on a clean stop, 2 when a parameter was refused, 1 on
+    any other error during construction. Use as ``def main(args=None): sys.exit(run_node(...))``.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            on_shutdown = getattr(node, "on_shutdown", None)
+            if callable(on_shutdown):
+                try:
+                    on_shutdown()
+                except Exception as exc:  # noqa: BLE001 - report and continue shutting down
+                    print(f"warning: on_shutdown failed: {exc}", file=sys.stderr)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code

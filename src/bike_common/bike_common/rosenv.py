@@ -1,0 +1,77 @@
+"""The project's DDS and workspace environment, applied from Python (no rclpy import).
+
+``scripts/env.sh`` sets the same variables for shells. Tests and the ``bike run`` orchestrator
+use :func:`node_env` to start node processes with the loopback-only Fast DDS profile and a
+domain id of their own, so that parallel or leftover processes never cross-talk.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+
+#: Fast DDS computes ports as 7400 + 250 * domain + ...; domains above 232 overflow 65535.
+MAX_DOMAIN_ID = 232
+
+
+def repo_root() -> Path:
+    """The repository root: ``$BIKE_ROOT`` if set, else found from this file's location."""
+    env = os.environ.get("BIKE_ROOT")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "scripts" / "env.sh").is_file() and (parent / "ros2_ws").is_dir():
+            return parent
+    raise RuntimeError(f"cannot find the repository root above {here}; set BIKE_ROOT")
+
+
+def dds_profile() -> Path:
+    """Path of the loopback-only Fast DDS profile."""
+    return repo_root() / "config" / "fastdds_loopback.xml"
+
+
+def install_dir() -> Path:
+    """The colcon install space of the workspace."""
+    return repo_root() / "ros2_ws" / "install"
+
+
+def pick_domain_id(rng: random.Random | None = None) -> int:
+    """A domain id for one test or run, in [100, MAX_DOMAIN_ID], different for each call.
+
+    Uses the process id and fresh randomness so that two test sessions on the machine pick
+    different ids with high probability (the interactive default of env.sh is 42, outside).
+    """
+    rng = rng or random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little"))
+    return rng.randint(100, MAX_DOMAIN_ID)
+
+
+def dds_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment with the project's DDS rules for a process on ``domain_id``.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS_DOMAIN_ID, 0..MAX_DOMAIN_ID.
+    base : dict, optional
+        Environment to start from (default: ``os.environ``).
+    """
+    if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID {domain_id} outside 0..{MAX_DOMAIN_ID}")
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(dds_profile())
+    # With the profile in force, this variable makes rmw_fastrtps open sockets on other
+    # interfaces (measured): keep it unset.
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    return env
+
+
+def executable(package: str, name: str) -> Path:
+    """Where ``ros2 run package name`` finds a node: ``install/<pkg>/lib/<pkg>/<exe>``."""
+    return install_dir() / package / "lib" / package / name

@@ -1,0 +1,66 @@
+"""DDS contract: every bike_msgs type crosses process boundaries field-exact, and the nodes'
+sockets stay on loopback."""
+
+import json
+import time
+
+import pytest
+
+from bike_common.netcheck import bound_addresses, non_local
+from bike_common.rosenv import executable
+
+pytestmark = pytest.mark.ros
+
+
+def _probe():
+    exe = executable("bike_common", "dds_probe")
+    assert exe.is_file(), f"{exe} missing: colcon build did not install dds_probe"
+    return exe
+
+
+def test_every_bike_msgs_type_round_trips_field_exact(ros_env, procs):
+    echo = procs.start("echo", [_probe(), "echo"], env=ros_env)
+    send = procs.start("send", [_probe(), "send", "--seed", "7", "--rounds", "5"], env=ros_env)
+    send.popen.wait(timeout=60)
+    out = send.log_text().strip().splitlines()
+    result = json.loads(out[-1])
+    assert result["mismatches"] == []
+    assert result["ok"] is True
+    assert set(result["types"]) == {"BikeState", "TrackingCommand", "SteerRateCommand",
+                                    "MpcStatus", "BalanceStatus", "PlantStatus"}
+    assert all(n == 5 for n in result["types"].values())
+    assert send.popen.returncode == 0
+    assert echo.alive()
+    assert echo.stop() == 0
+
+
+def test_sockets_bound_only_to_loopback_or_wildcard(ros_env, procs):
+    echo = procs.start("echo", [_probe(), "echo"], env=ros_env)
+    send = procs.start("send", [_probe(), "send", "--rounds", "2", "--hold", "4"], env=ros_env)
+    # wait until the exchange has begun (the sender prints only at the end, so poll sockets)
+    seen = {}
+    t_end = time.monotonic() + 20
+    while time.monotonic() < t_end and send.alive():
+        for p in (echo, send):
+            try:
+                seen[p.name] = bound_addresses(p.pid)
+            except FileNotFoundError:
+                pass
+        if all(len(seen.get(n, [])) >= 2 for n in ("echo", "send")):
+            break
+        time.sleep(0.2)
+    time.sleep(1.0)
+    for p in (echo, send):
+        seen[p.name] = bound_addresses(p.pid)
+    send.popen.wait(timeout=30)
+    assert json.loads(send.log_text().strip().splitlines()[-1])["ok"] is True
+    for name, addrs in seen.items():
+        udp = [a for a in addrs if a[0].startswith("udp")]
+        assert udp, f"{name} holds no UDP socket: the test would prove nothing"
+        assert non_local(addrs) == [], f"{name} bound to a non-loopback address: {addrs}"
+    assert any(a[1] == "127.0.0.1" for addrs in seen.values() for a in addrs)
+
+
+def test_netcheck_flags_an_external_bind():
+    assert non_local([("udp", "10.1.2.3", 7400), ("udp", "127.0.0.1", 7410),
+                      ("udp", "0.0.0.0", 7411), ("udp6", "::1", 1)]) == [("udp", "10.1.2.3", 7400)]

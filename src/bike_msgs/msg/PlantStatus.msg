@@ -1,0 +1,9 @@
+# Status of the plant (sim plant node or CAN bridge). header.stamp: plant time.
+std_msgs/Header header
+
+bool fallen                   # |phi| passed the fall angle; the plant stopped
+float64 sim_time              # [s] plant time since start
+float64 distance              # [m] distance travelled
+float64 actuation_latency     # [s] last sensor stamp -> steer command answering it
+uint32 commands_received      # [-]
+uint32 commands_rejected      # [-] NaN/Inf or out-of-envelope commands
