@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>bike_model</name>
+  <version>0.1.0</version>
+  <description>
+    Pure-Python riderless-bicycle model library (Persson et al.): Table I parameters,
+    linear models Eq. 9-21, nonlinear plant Eq. 5-7 with steer motor Eq. 11, paper noise,
+    simulated sensors, tracks and metrics Eq. 24-25. Never imports rclpy.
+  </description>
+  <maintainer email="bike@example.com">bike team</maintainer>
+  <license>Apache-2.0</license>
+
+  <depend>python3-numpy</depend>
+  <depend>python3-scipy</depend>
+  <depend>python3-yaml</depend>
+  <!-- pymap3d (pip) is imported lazily by bike_model.geo only; not a rosdep key here. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
