@@ -1,0 +1,1 @@
+"""Path-tracking MPC of the riderless bicycle (Persson et al., Sec. IV-B). No rclpy import."""
