@@ -5,6 +5,9 @@
 # project's DDS rules (loopback + shared memory only, see config/fastdds_loopback.xml).
 # tests/ and scripts use bike_common.rosenv, which applies the same rules from Python.
 
+# The ROS setup files read unset variables: relax `set -u` while sourcing, restore after.
+case $- in *u*) _bike_had_u=1; set +u ;; *) _bike_had_u= ;; esac
+
 BIKE_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)"
 export BIKE_ROOT
 
@@ -48,3 +51,7 @@ export FASTRTPS_DEFAULT_PROFILES_FILE="$BIKE_ROOT/config/fastdds_loopback.xml"
 unset ROS_AUTOMATIC_DISCOVERY_RANGE ROS_LOCALHOST_ONLY
 # A fixed default so that two shells on this machine talk; tests pick their own.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+
+if [ -n "$_bike_had_u" ]; then set -u; fi
+unset _bike_had_u
+true
