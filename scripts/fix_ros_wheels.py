@@ -2,9 +2,9 @@
 
 The wheels are built under ``/opt/python/cp3XX-cp3XX`` and their exported CMake files point the
 Python include directory and NumPy's include directory there. This rewrites both to the running
-interpreter's own paths (``sysconfig`` and ``numpy.get_include()``), so ``rosidl_generate_interfaces``
-can build the project's interfaces in this virtual environment. Idempotent: a second run changes
-nothing. Prints how many files it changed.
+interpreter's own paths (``sysconfig`` and ``numpy.get_include()``), so
+``rosidl_generate_interfaces`` can build the project's interfaces in this virtual environment.
+Idempotent: a second run changes nothing. Prints how many files it changed.
 """
 
 from __future__ import annotations
