@@ -1,0 +1,36 @@
+"""Topic names, frames and sensor-message conventions of the graph (the contract; no rclpy).
+
+Every node takes its topic names from here so that the sim plant and the CAN bridge publish
+exactly the same messages. See docs/interfaces.md for the conventions in prose.
+"""
+
+IMU = "/bike/imu"                      # sensor_msgs/Imu, >= 100 Hz, SENSOR_QOS
+JOINT_STATES = "/bike/joint_states"    # sensor_msgs/JointState, 100 Hz, SENSOR_QOS
+GNSS = "/bike/gnss"                    # sensor_msgs/NavSatFix, 10 Hz, SENSOR_QOS
+STATE = "/bike/state"                  # bike_msgs/BikeState, 100 Hz, CONTROL_QOS
+REFERENCE_PATH = "/bike/reference_path"  # nav_msgs/Path, LATCHED_QOS
+TRACKING_CMD = "/bike/tracking_cmd"    # bike_msgs/TrackingCommand, 10 Hz, CONTROL_QOS
+STEER_RATE_CMD = "/bike/cmd/steer_rate"  # bike_msgs/SteerRateCommand, 100 Hz, CONTROL_QOS
+MPC_STATUS = "/bike/mpc/status"        # bike_msgs/MpcStatus, 10 Hz
+MPC_PREDICTION = "/bike/mpc/prediction"  # nav_msgs/Path, 10 Hz
+BALANCE_STATUS = "/bike/balance/status"  # bike_msgs/BalanceStatus, 100 Hz
+PLANT_STATUS = "/bike/plant/status"    # bike_msgs/PlantStatus, 10 Hz (sim plant, CAN bridge)
+GROUND_TRUTH = "/sim/ground_truth"     # bike_msgs/BikeState, 100 Hz (sim plant only)
+DIAGNOSTICS = "/diagnostics"           # diagnostic_msgs/DiagnosticArray, 1 Hz
+CLOCK = "/clock"                       # rosgraph_msgs/Clock (sim time)
+
+MAP_FRAME = "map"                      # ENU, origin at the track datum
+BASE_FRAME = "base_link"               # rear-wheel contact point, x forward, z up
+IMU_FRAME = "imu_link"                 # rigidly on the rear frame: base_link leaned by phi
+
+#: JointState names and units: steer position [rad] and velocity [rad/s] (delta, delta_dot);
+#: rear_wheel position [rad] (wrapped to [-pi, pi)) and velocity [rad/s] = v / WHEEL_RADIUS_M.
+JOINT_STEER = "steer"
+JOINT_REAR_WHEEL = "rear_wheel"
+#: Rear wheel rolling radius [m] used to convert the wheel's angular rate to speed (parameter
+#: ``wheel_radius`` of the plant, bridge and estimator; this is the default).
+WHEEL_RADIUS_M = 0.35
+
+#: Default GNSS datum (latitude, longitude [deg], altitude [m]) of the local ENU "map" frame:
+#: the go-kart track of the paper (OpenStreetMap link in its footnote 3).
+DEFAULT_DATUM = (59.47979, 17.82856, 0.0)
