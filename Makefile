@@ -44,7 +44,7 @@ setup: $(VENV)/.stamp-reqs
 	@$(MAKE) --no-print-directory build
 
 build:
-	$(ENV) && $(COLCON) build
+	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build"
 
 lint: setup
 	$(ENV) && ruff check .
