@@ -52,8 +52,9 @@ of ``u_unsat - u``, i.e. would push further into the limit), ``"back_calculation
 or ``"none"``.
 
 Input validation: a NaN or infinite ``phi_ref``, ``phi_meas``, ``delta_meas`` or ``dt``
-(or ``dt <= 0``) raises :class:`BalanceInputError` (a ``ValueError``) and leaves the
-controller state untouched; the output is never NaN.
+(or ``dt <= 0``), or finite inputs so large that a term overflows, raise
+:class:`BalanceInputError` (a ``ValueError``) and leave the controller state untouched; the
+output is never NaN. (The node should then command zero steer rate or hold, and report.)
 """
 
 from __future__ import annotations
@@ -487,6 +488,9 @@ class BalancePid:
             u = min(max(u_unsat, lo), hi)
             if mode == "back_calculation":
                 i_new = i_tent + dt / self.tracking_time * (u - u_unsat)
+        if not (math.isfinite(u_unsat) and math.isfinite(i_new) and math.isfinite(d)):
+            raise BalanceInputError(
+                f"inputs phi_ref={r!r}, phi_meas={y!r} overflow the controller; rejected")
         aw = i_new - i_tent
         rate_sat = abs(u_unsat) > rl
         angle_lim = u != min(max(u_unsat, -rl), rl)
