@@ -10,9 +10,9 @@ float64 y            # [m] rear contact point, map y (north)
 float64 psi          # [rad] heading about map z, 0 = along +x, counter-clockwise positive
 float64 v            # [m/s] forward speed of the rear contact point
 float64 v_dot        # [m/s^2] forward acceleration
-float64 phi          # [rad] lean (roll) angle about base_link x, right-hand rule (positive = lean right, as in the paper's Fig. 1)
+float64 phi          # [rad] lean angle, paper sign: positive = lean left, into a left turn (delta > 0); base_link is map-rolled by -phi (bike_model.plant)
 float64 phi_dot      # [rad/s] lean rate
-float64 delta        # [rad] steering angle about the steering axis, right-hand rule
+float64 delta        # [rad] steering angle about the (upward) steering axis, positive = steer left
 float64 delta_dot    # [rad/s] steering rate
 
 # Row-major 8x8 covariance of [x, y, psi, v, phi, phi_dot, delta, delta_dot] in the units above.
