@@ -2,6 +2,9 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
+from scipy.linalg import expm
+
 from bike_model.linear import (
     TABLE2_GAINS,
     c2d_zoh,
@@ -17,8 +20,6 @@ from bike_model.linear import (
 )
 from bike_model.params import BikeParams
 from bike_model.units import kmh_to_ms
-from scipy import signal
-from scipy.linalg import expm
 
 P = BikeParams()
 

@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+
 from bike_model.noise import PaperNoise
 
 

@@ -2,6 +2,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.signal import cont2discrete
+
 from bike_model.linear import TABLE2_GAINS, lateral_ss, pid_ss, roll_ss
 from bike_model.noise import PaperNoise
 from bike_model.params import BikeParams
@@ -19,7 +21,6 @@ from bike_model.plant import (
     upright_state,
 )
 from bike_model.units import kmh_to_ms
-from scipy.signal import cont2discrete
 
 P = BikeParams()
 

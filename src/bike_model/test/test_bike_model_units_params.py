@@ -1,6 +1,7 @@
 import math
 
 import pytest
+
 from bike_model.params import BikeParams, ParamsError, load_params, save_params
 from bike_model.units import deg, kmh_to_ms, ms_to_kmh, rad
 
