@@ -85,6 +85,10 @@ class MpcConfig:
     reference_mode : {"time", "nearest"}
         ``"time"`` (the paper): reference index ``k = round((t - t0) / Ts)``. ``"nearest"``:
         nearest reference point to the bike plus ``nearest_lookahead`` points.
+    reference_offset : int
+        Time mode: the sample's reference point is ``round((t - t0)/Ts) + reference_offset``
+        (1: at the first sample the target of ``y_1`` is the point one ``v Ts`` ahead of the
+        start, so a bike starting on the first point at the nominal speed is on schedule).
     nearest_lookahead : int
         Points ahead of the nearest one used in ``"nearest"`` mode (1).
     search_window : int
@@ -121,10 +125,11 @@ class MpcConfig:
     y_min: tuple = (-_PI, -50.0, -50.0, -_PI / 6, -_PI / 3)
     y_max: tuple = (_PI, 0.1, 50.0, _PI / 6, _PI / 3)
     soft_outputs: bool = True
-    output_bounds_on: str = "output"
+    output_bounds_on: str = "error"
     slack_l1: tuple = (1.0e3,) * 5
     slack_l2: float = 1.0
     reference_mode: str = "time"
+    reference_offset: int = 1
     nearest_lookahead: int = 1
     search_window: int = 40
     frame_rotation: str = "bike"
@@ -139,7 +144,7 @@ class MpcConfig:
     polish: bool = False
     warm_start: bool = True
     adaptive_rho: bool = True
-    check_termination: int = 10
+    check_termination: int = 25
     scaling: int = 10
     rho: float = 0.1
     sigma: float = 1e-6
@@ -193,8 +198,8 @@ class MpcConfig:
 # ---------------------------------------------------------------------------------------
 _VECTOR_LEN = {"Q": 5, "R": 2, "S": 2, "du_min": 2, "du_max": 2, "y_min": 5, "y_max": 5,
                "slack_l1": 5}
-_INTS = ("Hp", "Hu", "nearest_lookahead", "search_window", "max_failures", "max_iter",
-         "check_termination", "scaling")
+_INTS = ("Hp", "Hu", "reference_offset", "nearest_lookahead", "search_window", "max_failures",
+         "max_iter", "check_termination", "scaling")
 _BOOLS = ("soft_outputs", "polish", "warm_start", "adaptive_rho", "accept_inaccurate")
 _STRS = {"output_bounds_on": _BOUND_MODES, "reference_mode": _REFERENCE_MODES,
          "frame_rotation": _ROTATIONS}
@@ -280,7 +285,7 @@ def _validate(c: MpcConfig) -> None:
     need(0 < c.alpha < 2, "alpha", "must be in (0, 2)")
     need(c.Hp >= 1, "Hp", "must be >= 1")
     need(1 <= c.Hu <= c.Hp, "Hu", f"must be in [1, Hp={c.Hp}]")
-    for key in ("nearest_lookahead", "scaling"):
+    for key in ("reference_offset", "nearest_lookahead", "scaling"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
     for key in ("search_window", "max_failures", "max_iter", "check_termination"):
         need(getattr(c, key) >= 1, key, "must be >= 1")

@@ -152,12 +152,27 @@ class MpcQp:
     config : MpcConfig
         Horizons, weights, bounds and OSQP settings. ``config.nominal_speed`` sets the
         speed bounds and ``u_r``; it must be the speed the model was built for.
+    state_scale : array_like, shape (nx,), optional
+        Diagonal ``T`` of the change of variables ``x = T xs``: the QP's state variables are
+        ``xs`` (model ``T^-1 A T``, ``T^-1 B``, ``C T``). It only changes the conditioning
+        (OSQP's tolerances are absolute per row): the PID states of Eq. 17 are ~``e / N``
+        and get ``T = 1/N`` (see :class:`bike_mpc.tracker.MpcTracker`). ``update`` takes and
+        :class:`QpSolution` returns unscaled states.
     """
 
-    def __init__(self, A, B, C, config: MpcConfig):
+    def __init__(self, A, B, C, config: MpcConfig, state_scale=None):
         A = np.asarray(A, float)
         B = np.asarray(B, float)
         C = np.asarray(C, float)
+        T = np.ones(A.shape[0]) if state_scale is None else np.asarray(state_scale, float)
+        if T.shape != (A.shape[0],) or not (np.isfinite(T).all() and (T > 0).all()):
+            raise ValueError("state_scale must be positive and finite, one per state")
+        self.state_scale = T
+        self._Tinv = 1.0 / T
+        self.model = (A, B, C)
+        A = (A * T[None, :]) * self._Tinv[:, None]
+        B = B * self._Tinv[:, None]
+        C = C * T[None, :]
         nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
         if A.shape != (nx, nx) or B.shape[0] != nx or C.shape[1] != nx:
             raise ValueError(f"inconsistent model shapes A{A.shape} B{B.shape} C{C.shape}")
@@ -185,8 +200,10 @@ class MpcQp:
         Dm = sp.kron(sp.eye(M) - sp.eye(M, k=-1), sp.eye(nu))  # du = Dm u - [u_prev; 0]
         Pu = 2.0 * (sp.kron(sp.eye(M), sp.csc_matrix(R)) + Dm.T @ sp.kron(sp.eye(M), S) @ Dm)
         blocks = [Px, Pu]
+        w1 = np.asarray(config.slack_l1, float)
+        self._cs = np.ones(L.nS)  # slack variable scale s = cs * ss (kept at 1)
         if L.soft:
-            blocks.append(2.0 * config.slack_l2 * sp.eye(L.nS))
+            blocks.append(sp.diags(2.0 * config.slack_l2 * self._cs ** 2))
         P = sp.block_diag(blocks, format="csc")
         self.P = sp.triu(P, format="csc")
 
@@ -202,10 +219,10 @@ class MpcQp:
         rows.append(sp.hstack([Z(L.nU, L.nX), Dm, Z(L.nU, nS)]))
         Cx = sp.hstack([Z(N * ny, nx), sp.kron(sp.eye(N), sp.csc_matrix(C))])  # C x_k, k>=1
         if L.soft:
-            Is = sp.eye(nS)
-            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), Is]))
-            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), -Is]))
-            rows.append(sp.hstack([Z(nS, L.nX + L.nU), Is]))
+            Cs = sp.diags(self._cs)
+            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), Cs]))
+            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), -Cs]))
+            rows.append(sp.hstack([Z(nS, L.nX + L.nU), sp.eye(nS)]))
         else:
             rows.append(sp.hstack([Cx, Z(N * ny, L.nU)]))
         self.Acon = sp.vstack(rows, format="csc")
@@ -215,7 +232,7 @@ class MpcQp:
         q = np.zeros(L.n)
         q[L.nX:L.nX + L.nU] = np.tile(-2.0 * self._Ru_ref, M)
         if L.soft:
-            q[L.nX + L.nU:] = np.tile(np.asarray(config.slack_l1), N)
+            q[L.nX + L.nU:] = np.tile(w1, N) * self._cs
         self._q0 = q
         lo = np.zeros(L.m)
         hi = np.zeros(L.m)
@@ -262,7 +279,7 @@ class MpcQp:
         """``u_prev`` clipped to the input bounds, so the rate rows stay feasible."""
         return np.minimum(np.maximum(u_prev, self._u_min), self._u_max)
 
-    def update(self, x0, r, u_prev) -> None:
+    def update(self, x0, r, u_prev, held=None) -> None:
         """Write the step's data into ``q``, ``l``, ``u`` and pass them to OSQP.
 
         Parameters
@@ -273,6 +290,11 @@ class MpcQp:
             Output references ``r_1..r_Hp``.
         u_prev : ndarray, shape (nu,)
             Input applied in the previous sample (``u_{-1}``); clipped to the input bounds.
+        held : ndarray of bool, shape (Hp,), optional
+            Rows whose reference is the held final point of an open track. With
+            ``output_bounds_on="error"`` their forward-error upper bound (``y_max[1]``: do not
+            get ahead of the reference) is lifted: the schedule has ended, and a bike that
+            cannot stop (``v >= v_min``) would otherwise violate it for certain.
         """
         L = self.layout
         nx, nu = L.nx, L.nu
@@ -280,8 +302,9 @@ class MpcQp:
         q, lo, hi = self.q, self.l, self.u
         q[nx:L.nX] = (r @ self._m2QC).ravel()
         q[L.nX:L.nX + nu] = self._q0[L.nX:L.nX + nu] - 2.0 * (self._S @ u_prev)
-        lo[:nx] = -x0
-        hi[:nx] = -x0
+        xs0 = x0 * self._Tinv
+        lo[:nx] = -xs0
+        hi[:nx] = -xs0
         i = L.r_rate
         lo[i:i + nu] = self._du_min + u_prev
         hi[i:i + nu] = self._du_max + u_prev
@@ -290,6 +313,8 @@ class MpcQp:
             n = L.N * L.ny
             lo[L.r_ylo:L.r_ylo + n] = self._l0[L.r_ylo:L.r_ylo + n] + rf
             hi[L.r_yhi:L.r_yhi + n] = self._u0[L.r_yhi:L.r_yhi + n] + rf
+            if held is not None:
+                hi[L.r_yhi + 1:L.r_yhi + n:L.ny][held] = _INF
         # objective constant: sum |r_k|_Q^2 + |u_prev|_S^2 + M |u_r|_R^2
         self._const = float(np.dot(np.einsum("ij,ij->j", r, r), self._Qdiag)
                             + u_prev @ self._S @ u_prev) + self._const_R
@@ -314,9 +339,10 @@ class MpcQp:
         z = res.x
         if z is None or len(z) != L.n:
             z = np.full(L.n, np.nan)
-        X = z[:L.nX].reshape(L.N + 1, L.nx)
+        X = z[:L.nX].reshape(L.N + 1, L.nx) * self.state_scale
         U = z[L.nX:L.nX + L.nU].reshape(L.M, L.nu)
-        slack = (z[L.nX + L.nU:].reshape(L.N, L.ny) if L.soft else np.zeros((L.N, L.ny)))
+        slack = ((z[L.nX + L.nU:] * self._cs).reshape(L.N, L.ny) if L.soft
+                 else np.zeros((L.N, L.ny)))
         if ok and not (np.isfinite(U).all() and np.isfinite(X).all()):
             ok = False
         cost = float(info.obj_val) + self._const if ok else float("nan")
@@ -330,7 +356,7 @@ class MpcQp:
         """Eq. 23's objective evaluated directly (for tests): see the module docstring."""
         cfg = self.config
         u_prev = self.clip_u_prev(u_prev)
-        e = X[1:] @ self.C.T - r
+        e = X[1:] @ self.model[2].T - r
         J = float(np.sum(e * e * self._Qdiag))
         du = np.diff(np.vstack([u_prev, U]), axis=0)
         J += float(np.sum(du * du * np.asarray(cfg.S)))

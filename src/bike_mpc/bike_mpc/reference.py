@@ -1,0 +1,281 @@
+"""Reference extraction for the MPC: the sample's reference point, the ``Hp - 1`` following
+ones, and their transformation into the bike frame (Eq. 22).
+
+The reference points are ``Trajectory.reference_points(v, Ts)``: rows ``[psi_r, x_r, y_r]``,
+one every ``v Ts`` metres, i.e. where a bike riding at the nominal speed is at each sample.
+
+Index of "the reference point for this sample"
+    ``reference_mode="time"`` (the paper, default): ``k = round((t - t0) / Ts) + offset``,
+    ``t0`` the time of the first step on the path. The reference moves at the nominal speed
+    whatever the bike does. ``reference_mode="nearest"``: ``k`` = nearest point to the bike
+    (searched in a window around the previous index, so a self-crossing track cannot make it
+    jump) plus ``nearest_lookahead``; robust when the bike lags, but it no longer imposes a
+    schedule (and ``Eq. 24``'s time-aligned comparison loses its meaning).
+
+Row ``j`` (``j = 0..Hp-1``) of the extracted reference is point ``k + j``; it is the target of
+the predicted output ``y_{j+1}``. So the reference point of sample ``k`` is where the bike
+should be one sample later, consistent with Eq. 24 (bike sample ``k`` against reference
+``k - 1``).
+
+Ends and wrap-around
+    Open tracks: indices past the last point are held at the last point. Closed tracks:
+    indices wrap modulo the number of points; ``laps`` laps make the run (0 = forever) and the
+    final point of the run is the track start. Headings are made continuous along the
+    horizon (the wrap seam and ``+-pi`` jumps do not produce ``2 pi`` steps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import MpcConfig
+
+__all__ = ["ReferenceExtractor", "Reference", "wrap_angle", "eq22_bike_frame"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a):
+    """Wrap angles to ``(-pi, pi]``."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), _TWO_PI)
+
+
+def eq22_bike_frame(ref, x, y, psi, rotation="bike"):
+    """Reference points in the bike frame, Eq. 22.
+
+    ::
+
+        dpsi = psi_r - psi
+        dx   =  cos(th) (x_r - x) + sin(th) (y_r - y)
+        dy   = -sin(th) (x_r - x) + cos(th) (y_r - y)
+
+    with ``th = psi`` (``rotation="bike"``, the rotation into the bike frame) or
+    ``th = psi - dpsi`` as printed in the paper (``rotation="eq22_literal"``). The two agree
+    when ``dpsi = 0``; the printed form equals ``2 psi - psi_r``, which is the bike frame only
+    for a zero heading error, so the bike-frame rotation is the default.
+
+    Parameters
+    ----------
+    ref : ndarray, shape (n, 3)
+        Rows ``[psi_r, x_r, y_r]``; ``psi_r`` continuous along the rows.
+    x, y, psi : float
+        Bike pose in the map frame.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Rows ``[dpsi, dx, dy]``; ``dpsi`` of the first row wrapped to ``(-pi, pi]`` and the
+        others continuous with it.
+    """
+    ref = np.asarray(ref, dtype=float)
+    dpsi = ref[:, 0] - psi
+    dpsi = dpsi + (wrap_angle(dpsi[0]) - dpsi[0])  # shift all by the same multiple of 2 pi
+    ex = ref[:, 1] - x
+    ey = ref[:, 2] - y
+    if rotation == "bike":
+        c, s = math.cos(psi), math.sin(psi)
+    else:
+        th = psi - dpsi
+        c, s = np.cos(th), np.sin(th)
+    out = np.empty((ref.shape[0], 3))
+    out[:, 0] = dpsi
+    out[:, 1] = c * ex + s * ey
+    out[:, 2] = -s * ex + c * ey
+    return out
+
+
+@dataclass
+class Reference:
+    """One extraction.
+
+    Attributes
+    ----------
+    r : ndarray, shape (Hp, 5)
+        Output references ``[dpsi, dx, dy, 0, 0]`` for ``y_1..y_Hp`` (Eq. 22).
+    points : ndarray, shape (Hp, 3)
+        The same points in the map frame, ``[psi_r, x_r, y_r]``.
+    index : int
+        Unwrapped index of the sample's reference point (laps counted on closed tracks).
+    at_end : bool
+        The final point of the run is inside the horizon.
+    held : ndarray of bool, shape (Hp,)
+        Rows past the final point (held at it).
+    """
+
+    r: np.ndarray
+    points: np.ndarray
+    index: int
+    at_end: bool
+    held: np.ndarray
+
+
+class ReferenceExtractor:
+    """Reference points of a path at one nominal speed, and the per-step extraction.
+
+    Parameters
+    ----------
+    points : ndarray, shape (M, 3)
+        ``[psi, x, y]`` rows, one every ``v Ts`` metres (``Trajectory.reference_points``).
+    closed : bool
+        Closed track: indices wrap around.
+    config : MpcConfig
+    laps : int
+        Laps of a closed track that make the run (0: endless). Ignored for open tracks.
+    spacing : float, optional
+        Arc length between points (``v Ts``), used for ``progress``; measured if omitted.
+    """
+
+    def __init__(self, points, closed: bool, config: MpcConfig, laps: int = 1,
+                 spacing: float | None = None):
+        pts = np.array(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"reference points must have shape (M>=2, 3), got {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise ValueError("reference points contain NaN or Inf")
+        if closed and np.hypot(*(pts[-1, 1:] - pts[0, 1:])) < 1e-9:
+            pts = pts[:-1]  # a duplicated closing point would be visited twice per lap
+        # continuous heading along the array (and across the seam of a closed track: the
+        # lap offset is added per lap)
+        pts[:, 0] = np.unwrap(pts[:, 0])
+        self.points = pts
+        self.M = pts.shape[0]
+        self.closed = bool(closed)
+        self.laps = int(laps) if closed else 1
+        if self.closed:
+            d_seam = pts[0, 0] - pts[-1, 0]
+            self._lap_dpsi = pts[-1, 0] - pts[0, 0] + float(wrap_angle(d_seam))
+        else:
+            self._lap_dpsi = 0.0
+        seg = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
+        self.spacing = float(spacing) if spacing else float(np.median(seg))
+        self.config = config
+        self.Hp = config.Hp
+        self._j = np.arange(config.Hp)
+        self._win = np.arange(-config.search_window, config.search_window + 1)
+        # last index of the run (unwrapped); None: endless
+        if self.closed:
+            self.end_index = self.laps * self.M if self.laps > 0 else None
+        else:
+            self.end_index = self.M - 1
+        self.reset()
+
+    # -----------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the time origin and the last index (a new run)."""
+        self.t0: float | None = None
+        self.last_index: int | None = None
+
+    def _rows(self, idx: np.ndarray) -> np.ndarray:
+        """Map-frame rows for unwrapped indices (held at the end; lap heading offsets)."""
+        if self.end_index is not None:
+            idx = np.minimum(idx, self.end_index)
+        idx = np.maximum(idx, 0)
+        if not self.closed:
+            return self.points[idx]
+        lap, i = np.divmod(idx, self.M)
+        rows = self.points[i].copy()
+        rows[:, 0] += lap * self._lap_dpsi
+        return rows
+
+    def nearest(self, x: float, y: float, around: int | None = None) -> int:
+        """Unwrapped index of the nearest reference point.
+
+        Searched in ``around +- search_window`` when ``around`` is given (cheap, and no
+        jumps to another branch of a self-crossing track), else over all points (the first
+        lap of a closed track).
+        """
+        if around is None:
+            d2 = (self.points[:, 1] - x) ** 2 + (self.points[:, 2] - y) ** 2
+            return int(np.argmin(d2))
+        idx = around + self._win
+        if self.end_index is not None:
+            idx = idx[(idx >= 0) & (idx <= self.end_index)]
+        else:
+            idx = idx[idx >= 0]
+        if idx.size == 0:
+            return int(around)
+        pts = self.points[idx % self.M] if self.closed else self.points[idx]
+        d2 = (pts[:, 1] - x) ** 2 + (pts[:, 2] - y) ** 2
+        return int(idx[np.argmin(d2)])
+
+    def index(self, t: float, x: float, y: float) -> int:
+        """Unwrapped index of the sample's reference point (time or nearest mode)."""
+        cfg = self.config
+        if cfg.reference_mode == "time":
+            if self.t0 is None:
+                self.t0 = float(t)
+            k = int(math.floor((t - self.t0) / cfg.Ts + 0.5)) + cfg.reference_offset
+        else:
+            k = self.nearest(x, y, self.last_index) + cfg.nearest_lookahead
+        k = max(k, 0)
+        if self.end_index is not None:
+            k = min(k, self.end_index)
+        self.last_index = k if cfg.reference_mode == "time" else max(k - cfg.nearest_lookahead, 0)
+        return k
+
+    def extract(self, t: float, x: float, y: float, psi: float) -> Reference:
+        """Reference of this sample: points ``k .. k+Hp-1`` in the bike frame (Eq. 22).
+
+        Returns
+        -------
+        Reference
+        """
+        k = self.index(t, x, y)
+        idx = k + self._j
+        rows = self._rows(idx)
+        w = eq22_bike_frame(rows, x, y, psi, self.config.frame_rotation)
+        r = np.zeros((self.Hp, 5))
+        r[:, :3] = w
+        if self.end_index is None:
+            held = np.zeros(self.Hp, dtype=bool)
+        else:
+            held = idx > self.end_index
+        at_end = self.end_index is not None and idx[-1] >= self.end_index
+        return Reference(r=r, points=rows, index=k, at_end=at_end, held=held)
+
+    # -----------------------------------------------------------------------------------
+    def end_point(self) -> np.ndarray | None:
+        """``[psi, x, y]`` of the final point of the run (None for an endless run)."""
+        if self.end_index is None:
+            return None
+        return self._rows(np.array([self.end_index]))[0]
+
+    def goal_reached(self, x: float, y: float) -> bool:
+        """Within ``goal_radius`` of the final point, or past its finish line.
+
+        The finish line passes through the final point, normal to the final heading; it
+        counts when crossed within ``goal_lateral_tol`` of the point.
+        """
+        end = self.end_point()
+        if end is None:
+            return False
+        ex, ey = x - end[1], y - end[2]
+        if ex * ex + ey * ey <= self.config.goal_radius ** 2:
+            return True
+        c, s = math.cos(end[0]), math.sin(end[0])
+        along = c * ex + s * ey
+        lateral = -s * ex + c * ey
+        return along >= 0.0 and abs(lateral) <= self.config.goal_lateral_tol
+
+    def tracking_errors(self, x: float, y: float, psi: float, around: int):
+        """Cross-track and heading error to the nearest reference point near ``around``.
+
+        Returns
+        -------
+        cross_track : float
+            Signed lateral distance, positive when the path is to the bike's left:
+            ``(p_path - p_bike) . n_path`` with ``n_path = [-sin psi_p, cos psi_p]``.
+        heading_err : float
+            ``psi_path - psi`` wrapped to ``(-pi, pi]``.
+        progress : float
+            Arc length of the nearest point, m (laps included).
+        """
+        i = self.nearest(x, y, around)
+        p = self._rows(np.array([i]))[0]
+        c, s = math.cos(p[0]), math.sin(p[0])
+        cross = -s * (p[1] - x) + c * (p[2] - y)
+        head = float(wrap_angle(p[0] - psi))
+        return float(cross), head, i * self.spacing

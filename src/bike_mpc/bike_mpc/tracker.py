@@ -1,0 +1,387 @@
+"""The path-tracking MPC core: :class:`MpcTracker` (no rclpy; the 10 Hz node wraps it).
+
+One :meth:`MpcTracker.step`:
+
+1. validate the time and the state estimate (NaN/Inf: the step is *rejected*: status
+   ``"no_state"``, a safe finite command from the fallback path, counted as a failure);
+2. extract the reference (Eq. 22, :mod:`bike_mpc.reference`) and check the goal;
+3. build the model state ``x_hat = [0, 0, 0, e1, e2, delta_dot, phi_dot, phi, delta]``
+   (bike frame: ``psi = x = y = 0``);
+4. update the QP vectors and solve (:mod:`bike_mpc.qp`), check the status;
+5. on failure use the previous plan shifted one step; after ``max_failures`` failures in a
+   row command lean 0 at ``fallback_speed_factor`` times the nominal speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import MpcConfig
+from .qp import MpcQp
+from .reference import ReferenceExtractor
+from .state import MpcState, as_mpc_state
+
+__all__ = ["MpcTracker", "MpcResult", "ModelCache", "STATUSES"]
+
+#: Values of :attr:`MpcResult.status`, matching ``bike_msgs/MpcStatus`` STATUS_* constants.
+STATUSES = ("solved", "fallback", "safe_stop", "goal", "no_path", "no_state")
+
+
+@dataclass
+class MpcResult:
+    """Result of one MPC step.
+
+    Attributes
+    ----------
+    v_cmd : float
+        Speed command, m/s (0 once the goal is reached or without a path).
+    phi_ref : float
+        Lean setpoint ``phi*`` for the balance controller, rad.
+    status : str
+        One of :data:`STATUSES` (``bike_msgs/MpcStatus``: SOLVED, FALLBACK, SAFE_STOP, GOAL,
+        NO_PATH, NO_STATE).
+    solver_status : str
+        OSQP's status text ("" when the QP was not solved this step).
+    iterations : int
+    solve_time_s : float
+        Time of the OSQP solve call.
+    cycle_time_s : float
+        Whole step: reference extraction, QP update and solve, result.
+    cost : float
+        Eq. 23 objective (NaN when not solved).
+    cross_track_m : float
+        Signed distance to the path, positive when the path is to the bike's left.
+    heading_err_rad : float
+        Path heading minus bike heading, wrapped to ``(-pi, pi]``.
+    progress_m : float
+        Arc length of the nearest reference point.
+    predicted_xy : ndarray, shape (n, 2)
+        Predicted positions in the map frame (``Hp + 1`` rows after a solve; the previous
+        prediction shifted after a failure).
+    reference_xy : ndarray, shape (Hp, 2)
+        The reference points used, map frame.
+    goal_reached : bool
+    fallback_count : int
+        Consecutive failed steps (0 after a successful solve).
+    rejected_states : int
+        Total rejected (non-finite) inputs since the tracker was made.
+    ref_index : int
+        Unwrapped index of the sample's reference point.
+    slack_max : float
+        Largest output-bound slack of the solution (0 when none is violated).
+    u_plan : ndarray, shape (Hu, 2)
+        Planned inputs ``[v, phi*]`` from this step on.
+    """
+
+    v_cmd: float
+    phi_ref: float
+    status: str
+    solver_status: str = ""
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    cycle_time_s: float = 0.0
+    cost: float = math.nan
+    cross_track_m: float = math.nan
+    heading_err_rad: float = math.nan
+    progress_m: float = math.nan
+    predicted_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    reference_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    goal_reached: bool = False
+    fallback_count: int = 0
+    rejected_states: int = 0
+    ref_index: int = -1
+    slack_max: float = 0.0
+    u_plan: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def ok(self) -> bool:
+        """The QP was solved this step."""
+        return self.status == "solved"
+
+
+class ModelCache:
+    """Discrete prediction models Eq. 21 (ZOH, ``Ts``) per nominal speed.
+
+    Parameters
+    ----------
+    params : bike_model.params.BikeParams
+    gains : object with ``Kp, Ki, Kd, N``
+    Ts : float
+    """
+
+    def __init__(self, params, gains, Ts: float):
+        self.params, self.gains, self.Ts = params, gains, float(Ts)
+        self._cache: dict[float, tuple] = {}
+
+    @staticmethod
+    def key(v: float) -> float:
+        return round(float(v), 9)
+
+    def get(self, v: float):
+        """``(A, B, C)`` of ``c2d_zoh(mpc_model_ss(params, v, gains), Ts)`` (Eq. 21)."""
+        k = self.key(v)
+        if k not in self._cache:
+            from bike_model.linear import c2d_zoh, mpc_model_ss
+
+            sysd = c2d_zoh(mpc_model_ss(self.params, float(v), self.gains), self.Ts)
+            A, B, C = sysd.A, sysd.B, sysd.C
+            if A.shape != (9, 9) or B.shape != (9, 2) or C.shape != (5, 9):
+                raise ValueError(f"mpc_model_ss returned shapes A{A.shape} B{B.shape} "
+                                 f"C{C.shape}; expected (9,9), (9,2), (5,9)")
+            self._cache[k] = (A, B, C)
+        return self._cache[k]
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+
+class MpcTracker:
+    """Path-tracking MPC of Sec. IV-B (Eq. 21-23, Table III).
+
+    Parameters
+    ----------
+    params : bike_model.params.BikeParams, optional
+        Bicycle parameters (default Table I).
+    gains : object with ``Kp, Ki, Kd, N``, optional
+        Balance PID gains used in the model (default Table II).
+    config : MpcConfig, optional
+        Table III defaults.
+
+    Examples
+    --------
+    >>> trk = MpcTracker()                      # doctest: +SKIP
+    >>> trk.set_path(load_track("short"))       # doctest: +SKIP
+    >>> res = trk.step(state_from_plant(plant.state, pid.diagnostics, trk.gains), t)  # +SKIP
+    >>> res.v_cmd, res.phi_ref                  # doctest: +SKIP
+    """
+
+    def __init__(self, params=None, gains=None, config: MpcConfig | None = None):
+        if params is None:
+            from bike_model.params import BikeParams
+
+            params = BikeParams()
+        if gains is None:
+            from bike_model.linear import TABLE2_GAINS
+
+            gains = TABLE2_GAINS
+        self.params = params
+        self.gains = gains
+        self.config = config if config is not None else MpcConfig()
+        self.models = ModelCache(params, gains, self.config.Ts)
+        # QP variables for e1, e2 in units of N e (rad, rad s): see MpcQp(state_scale=...)
+        n_inv = 1.0 / float(gains.N)
+        self.state_scale = np.array([1.0, 1.0, 1.0, n_inv, n_inv, 1.0, 1.0, 1.0, 1.0])
+        self._qps: dict[float, MpcQp] = {}
+        self._traj = None
+        self._raw_path = None
+        self.reference: ReferenceExtractor | None = None
+        self.rejected_states = 0
+        self._x0 = np.zeros(9)
+        self._set_speed(self.config.nominal_speed)
+        self.reset()
+
+    # ---------------------------------------------------------------- configuration
+    @property
+    def nominal_speed(self) -> float:
+        return self.config.nominal_speed
+
+    @property
+    def qp(self) -> MpcQp:
+        """The QP of the current nominal speed."""
+        return self._qp
+
+    def _set_speed(self, v: float) -> None:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"nominal speed must be finite and > 0, got {v!r}")
+        self.config = self.config.with_speed(v)
+        key = ModelCache.key(v)
+        if key not in self._qps:
+            A, B, C = self.models.get(v)
+            self._qps[key] = MpcQp(A, B, C, self.config, self.state_scale)
+        self._qp = self._qps[key]
+        self._u_ref = self.config.u_ref
+        self._safe_u = np.array([self.config.fallback_speed_factor * v, 0.0])
+
+    def set_nominal_speed(self, v: float) -> None:
+        """Change the nominal speed (m/s): model Eq. 21 and QP from the per-speed cache
+        (built on first use), reference points re-spaced to ``v Ts``. Keeps the run's
+        progress (the reference index is re-scaled) but not the previous plan."""
+        if ModelCache.key(v) == ModelCache.key(self.nominal_speed):
+            return
+        old_ref = self.reference
+        old_v = self.nominal_speed
+        self._set_speed(float(v))
+        self._u_prev = self._qp.clip_u_prev(self._u_prev)
+        self._plan = None
+        if self._traj is not None:
+            self._build_reference()
+            if old_ref is not None and old_ref.last_index is not None:
+                k = int(round(old_ref.last_index * old_v / v))
+                self.reference.last_index = k
+                if old_ref.t0 is not None and self._t_last is not None:
+                    self.reference.t0 = self._t_last - k * self.config.Ts
+
+    def set_path(self, trajectory, closed: bool | None = None, laps: int = 1) -> None:
+        """Set the path and start a new run.
+
+        Parameters
+        ----------
+        trajectory : bike_model.track.Trajectory or array_like (M, 3)
+            A trajectory (its ``reference_points(v, Ts)`` are used, and re-spaced when the
+            nominal speed changes) or the reference points ``[psi, x, y]`` themselves.
+        closed : bool, optional
+            Overrides ``trajectory.closed`` (required for a raw array: default False).
+        laps : int
+            Laps of a closed track (0: endless).
+        """
+        if hasattr(trajectory, "reference_points"):
+            self._traj = trajectory
+            self._closed = bool(trajectory.closed if closed is None else closed)
+            self._raw_path = None
+        else:
+            self._traj = None
+            self._raw_path = np.asarray(trajectory, dtype=float)
+            self._closed = bool(closed)
+        self._laps = int(laps)
+        self._build_reference()
+        self.reset()
+
+    def _build_reference(self) -> None:
+        v, Ts = self.nominal_speed, self.config.Ts
+        if self._traj is not None:
+            pts = np.asarray(self._traj.reference_points(v, Ts), dtype=float)
+            spacing = v * Ts
+        else:
+            pts = self._raw_path
+            spacing = None
+        self.reference = ReferenceExtractor(pts, self._closed, self.config, self._laps, spacing)
+
+    def reset(self) -> None:
+        """New run on the same path: time origin, goal, plan and failure count cleared."""
+        self._u_prev = self._u_ref.copy()
+        self._plan: np.ndarray | None = None
+        self._pred_xy = np.zeros((0, 2))
+        self._fails = 0
+        self._goal = False
+        self._t_last: float | None = None
+        if self.reference is not None:
+            self.reference.reset()
+
+    # ---------------------------------------------------------------- the step
+    def step(self, state_estimate, t: float) -> MpcResult:
+        """One MPC sample.
+
+        Parameters
+        ----------
+        state_estimate : MpcState, mapping or object
+            Pose and inner-loop states (:class:`bike_mpc.state.MpcState` fields).
+        t : float
+            Time of the sample, s (drives the time-indexed reference).
+
+        Returns
+        -------
+        MpcResult
+            Always finite ``v_cmd`` and ``phi_ref``. Non-finite inputs give status
+            ``"no_state"`` with the fallback command (no exception).
+        """
+        t_start = time.perf_counter()
+        if self.reference is None:
+            return MpcResult(v_cmd=0.0, phi_ref=0.0, status="no_path",
+                             rejected_states=self.rejected_states)
+        try:
+            st = as_mpc_state(state_estimate)
+        except TypeError:
+            st = None
+        if st is None or not st.is_finite() or not math.isfinite(t):
+            self.rejected_states += 1
+            return self._fallback("no_state", "", t_start)
+        self._t_last = float(t)
+        if self._goal:
+            return self._goal_result(st, t_start)
+
+        ref = self.reference.extract(t, st.x, st.y, st.psi)
+        if ref.at_end and self.reference.goal_reached(st.x, st.y):
+            self._goal = True
+            return self._goal_result(st, t_start)
+
+        x0 = self._x0
+        if st.e1 is None or st.e2 is None:
+            N = float(self.gains.N)
+            e1 = (self._u_prev[1] - st.phi) / N
+            x0[3], x0[4] = e1, -e1 / N
+        else:
+            x0[3], x0[4] = st.e1, st.e2
+        x0[5], x0[6], x0[7], x0[8] = st.delta_dot, st.phi_dot, st.phi, st.delta
+
+        qp = self._qp
+        qp.update(x0, ref.r, self._u_prev, ref.held)
+        sol = qp.solve()
+        cross, head, prog = self.reference.tracking_errors(st.x, st.y, st.psi, ref.index)
+        if not sol.ok:
+            res = self._fallback("fallback", sol.status, t_start, sol)
+            res.cross_track_m, res.heading_err_rad, res.progress_m = cross, head, prog
+            res.reference_xy = ref.points[:, 1:]
+            res.ref_index = ref.index
+            return res
+
+        U = sol.U
+        u0 = U[0]
+        self._plan = U.copy()
+        self._fails = 0
+        self._u_prev = u0.copy()
+        # predicted positions, bike frame -> map frame
+        c, s = math.cos(st.psi), math.sin(st.psi)
+        X = sol.X
+        pxy = np.empty((X.shape[0], 2))
+        pxy[:, 0] = st.x + c * X[:, 1] - s * X[:, 2]
+        pxy[:, 1] = st.y + s * X[:, 1] + c * X[:, 2]
+        self._pred_xy = pxy
+        return MpcResult(
+            v_cmd=float(u0[0]), phi_ref=float(u0[1]), status="solved",
+            solver_status=sol.status, iterations=sol.iterations,
+            solve_time_s=sol.solve_time_s, cycle_time_s=time.perf_counter() - t_start,
+            cost=sol.cost, cross_track_m=cross, heading_err_rad=head, progress_m=prog,
+            predicted_xy=pxy, reference_xy=ref.points[:, 1:], goal_reached=False,
+            fallback_count=0, rejected_states=self.rejected_states, ref_index=ref.index,
+            slack_max=float(sol.slack.max()) if sol.slack.size else 0.0, u_plan=self._plan)
+
+    # ---------------------------------------------------------------- helpers
+    def _fallback(self, status: str, solver_status: str, t_start: float, sol=None) -> MpcResult:
+        """Failed or rejected step: shifted previous plan; safe command after
+        ``max_failures`` in a row. Never NaN."""
+        self._fails += 1
+        if self._fails >= self.config.max_failures or self._plan is None:
+            if self._fails >= self.config.max_failures:
+                status = "safe_stop" if status == "fallback" else status
+                u = self._safe_u.copy()
+            else:
+                u = self._qp.clip_u_prev(self._u_prev)  # no plan yet: hold the last command
+            self._plan = None
+        else:
+            self._plan = np.vstack([self._plan[1:], self._plan[-1:]])
+            u = self._plan[0].copy()
+        if not np.isfinite(u).all():  # cannot happen, but never output NaN
+            u = self._safe_u.copy()
+        self._u_prev = u
+        self._pred_xy = self._pred_xy[1:] if len(self._pred_xy) > 1 else self._pred_xy
+        return MpcResult(
+            v_cmd=float(u[0]), phi_ref=float(u[1]), status=status, solver_status=solver_status,
+            iterations=sol.iterations if sol is not None else 0,
+            solve_time_s=sol.solve_time_s if sol is not None else 0.0,
+            cycle_time_s=time.perf_counter() - t_start, predicted_xy=self._pred_xy,
+            fallback_count=self._fails, rejected_states=self.rejected_states,
+            u_plan=self._plan if self._plan is not None else u[None, :])
+
+    def _goal_result(self, st: MpcState, t_start: float) -> MpcResult:
+        self._u_prev = np.array([0.0, 0.0])
+        self._plan = None
+        k_end = self.reference.end_index if self.reference.end_index is not None else 0
+        cross, head, prog = self.reference.tracking_errors(st.x, st.y, st.psi, k_end)
+        return MpcResult(v_cmd=0.0, phi_ref=0.0, status="goal", goal_reached=True,
+                         cycle_time_s=time.perf_counter() - t_start, cross_track_m=cross,
+                         heading_err_rad=head, progress_m=prog,
+                         rejected_states=self.rejected_states, ref_index=k_end)
