@@ -587,7 +587,8 @@ class BikeEstimator:
 
         For ``t`` after the filter time the state is predicted forward with the held commands;
         for ``t`` before it the estimate is predicted from the newest saved state at or before
-        ``t`` (or the current state if none is saved).
+        ``t``; for ``t`` older than the saved history it is the oldest saved state (and
+        ``Estimate.t`` is that state's time).
         """
         if self._t is None:
             return Estimate(t=math.nan if t is None else float(t), state=self.ekf.x.copy(),
@@ -597,8 +598,11 @@ class BikeEstimator:
         if t < self._t and self._log_t:
             i = bisect.bisect_right(self._log_t, t)
             snap = self._snaps[i - 1] if i > 0 else self._base
-            if snap is not None:
-                t_from, x, P, u, vcmd = snap[0], snap[1], snap[2], snap[3], snap[4]
+            if snap is None:
+                snap = self._snaps[0]
+            t_from, x, P, u, vcmd = snap[0], snap[1], snap[2], snap[3], snap[4]
+            if t < t_from:   # older than the history: the oldest saved state, at its time
+                t = t_from
         dt = t - t_from
         if dt > 0.0:
             n = max(1, math.ceil(dt / self.config.max_step_s - 1e-9))

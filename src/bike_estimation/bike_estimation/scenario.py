@@ -1,4 +1,4 @@
-"""Recorded truth runs for testing and benchmarking the estimator (no rclpy).
+r"""Recorded truth runs for testing and benchmarking the estimator (no rclpy).
 
 :func:`simulate` drives ``bike_model.plant.Plant`` (with ``PaperNoise`` disturbance) along a
 track with a simple controller of its own that sees the *true* state: a lean PID

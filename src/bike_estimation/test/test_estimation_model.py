@@ -1,0 +1,135 @@
+"""Process and measurement models against bike_model and finite differences."""
+
+import math
+
+import numpy as np
+import pytest
+from bike_model.params import BikeParams
+from bike_model.plant import Plant
+from bike_model.sensors import SensorSuite
+from scipy.integrate import quad
+
+from bike_estimation.measurements import gnss_model, imu_model
+from bike_estimation.model import (
+    N_STATE,
+    ModelConstants,
+    continuous_derivatives,
+    motor_noise_block,
+    step,
+)
+
+P = BikeParams()
+K = ModelConstants.from_params(P)
+
+
+def _states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        x = np.zeros(N_STATE)
+        x[:8] = [1.0, 2.0, 0.3, 3.9, 0.1, 0.3, 0.05, 0.4]
+        x[:8] += rng.normal(0.0, [1, 1, 1, 0.5, 0.1, 0.3, 0.05, 0.5])
+        x[8:] = rng.normal(0.0, 0.01, 2)
+        yield x
+
+
+def _fd(fun, x, eps=1e-6):
+    cols = []
+    for j in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[j] = eps
+        cols.append((fun(x + dx) - fun(x - dx)) / (2 * eps))
+    return np.array(cols).T
+
+
+def test_continuous_model_is_the_plant_model():
+    plant = Plant(P)
+    for x in _states(20):
+        for u, vc in ((0.7, 4.5), (-3.0, 2.0), (30.0, 4.0)):   # 30 rad/s saturates
+            np.testing.assert_allclose(continuous_derivatives(K, x, u, vc)[:8],
+                                       plant.derivatives(x[:8], u, vc), atol=1e-12)
+
+
+@pytest.mark.parametrize("cmd", [(0.7, 4.5), (None, None), (0.7, None)])
+def test_step_jacobian_matches_finite_differences(cmd):
+    u, vc = cmd
+    for x in _states(10, seed=1):
+        h = 0.01
+        _, F = step(K, x, h, u, vc)
+        Fn = _fd(lambda xx: step(K, xx, h, u, vc)[0], x)
+        # analytic F drops some O(h^2) cross terms of the midpoint scheme
+        np.testing.assert_allclose(F, Fn, atol=5e-4 * h * 10)
+
+
+def test_step_matches_plant_rk4_over_one_sample():
+    plant = Plant(P)
+    for x in _states(10, seed=2):
+        plant.reset(x[:8])
+        plant.advance(0.7, 4.5, 0.01)
+        xn, _ = step(K, x, 0.01, 0.7, 4.5)
+        err = np.abs(plant.state - xn[:8])
+        assert err[4] < 5e-5 and err[5] < 5e-3 and err[2] < 1e-4 and err[:2].max() < 1e-5
+        assert err[6] < 1e-8 and err[7] < 1e-6
+
+
+@pytest.mark.parametrize("arm", [(0.0, 0.0, 0.0), (0.3, 0.0, 0.8)])
+def test_imu_model_matches_sensor_suite(arm):
+    """Signs and frames of the gyro/accel model equal bike_model.sensors (incl. lever arm)."""
+    plant = Plant(P)
+    suite = SensorSuite(P, np.random.default_rng(0), imu_lever_arm=arm)
+    for x in _states(20, seed=3):
+        vc = 4.5
+        d = plant.derivatives(x[:8], 0.7, vc)
+        true = suite.imu_true(x[:8], d[3], d[5])
+        z, _ = imu_model(K, x, vc, (arm[0], arm[2]), lean_sign=-1.0)
+        z[0] -= x[8]
+        z[2] -= x[9]
+        np.testing.assert_allclose(z, np.r_[true.gyro, true.accel], atol=1e-12)
+
+
+def test_imu_reads_gravity_and_lean_sign():
+    """Upright at rest: accel = [0, 0, g]; lean left (phi > 0): gyro x reads -phi_dot and the
+    body y axis tilts down, so accel y reads -g sin(phi)."""
+    x = np.zeros(N_STATE)
+    x[4] = 0.2
+    x[5] = 0.1
+    z, _ = imu_model(K, x, None, (0.0, 0.0), -1.0)
+    assert z[0] == pytest.approx(-0.1)
+    assert z[4] == pytest.approx(-P.g * math.sin(0.2))
+    assert z[5] == pytest.approx(P.g * math.cos(0.2))
+
+
+@pytest.mark.parametrize("vc", [4.5, None])
+@pytest.mark.parametrize("arm", [(0.0, 0.0), (0.3, 0.8)])
+def test_imu_jacobian_matches_finite_differences(vc, arm):
+    for x in _states(10, seed=4):
+        _, H = imu_model(K, x, vc, arm, -1.0)
+        Hn = _fd(lambda xx: imu_model(K, xx, vc, arm, -1.0)[0], x)
+        np.testing.assert_allclose(H, Hn, atol=1e-6)
+
+
+def test_gnss_model_matches_suite_antenna_and_jacobian():
+    suite = SensorSuite(P, np.random.default_rng(0), gnss_sigma_m=1e-12,
+                        gnss_antenna=(0.4, 0.0, 1.1))
+    from bike_model.geo import geodetic_to_enu
+
+    for x in _states(10, seed=5):
+        fix = suite.gnss(x[:8])
+        e, n, _ = geodetic_to_enu(fix.lat, fix.lon, fix.alt, suite.datum)
+        z, H = gnss_model(x, (0.4, 1.1), -1.0)
+        np.testing.assert_allclose(z, [e, n], atol=1e-6)
+        Hn = _fd(lambda xx: gnss_model(xx, (0.4, 1.1), -1.0)[0], x)
+        np.testing.assert_allclose(H, Hn, atol=1e-7)
+
+
+def test_motor_noise_block_is_the_exact_integral():
+    psd, h, k = 0.0049, 0.01, K.motor_pole
+
+    def integ(f):
+        return quad(f, 0.0, h, epsabs=1e-14)[0] * psd
+
+    Q = motor_noise_block(K, h, psd)
+    # impulse response of [delta, delta_dot] to w at lag s: [1 - e^{-ks}, k e^{-ks}]
+    qxx = integ(lambda s: (1 - math.exp(-k * s)) ** 2)
+    qxd = integ(lambda s: (1 - math.exp(-k * s)) * k * math.exp(-k * s))
+    qdd = integ(lambda s: (k * math.exp(-k * s)) ** 2)
+    np.testing.assert_allclose(Q, [[qxx, qxd], [qxd, qdd]], rtol=1e-8)
