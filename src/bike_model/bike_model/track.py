@@ -27,6 +27,7 @@ __all__ = [
     "TrackBuilder",
     "BUILTIN_TRACKS",
     "gokart_track",
+    "gokart_builder",
     "short_track",
     "load_track",
     "save_csv",
@@ -34,6 +35,25 @@ __all__ = [
 ]
 
 _DUP_TOL = 1e-6  # m: consecutive points closer than this are one point
+#: from_points averages the spline curvature over this length: an interpolating cubic spline
+#: rings (overshoots ~10-15 % over a few knots) where the input's curvature steps, e.g. at a
+#: straight-to-arc joint of densely sampled data; the average removes most of it and leaves
+#: smooth curvature (circles, sparse OSM ways) unchanged.
+_KAPPA_WINDOW_M = 1.0
+
+
+def _smooth(k, w, closed):
+    if w < 2 or len(k) < 3:
+        return k
+    w |= 1  # odd window, centred
+    if w > len(k):
+        w = len(k) if len(k) % 2 else len(k) - 1
+    half = w // 2
+    if closed:
+        ext = np.concatenate([k[-half:], k, k[:half]])
+    else:
+        ext = np.concatenate([np.full(half, k[0]), k, np.full(half, k[-1])])
+    return np.convolve(ext, np.ones(w) / w, mode="valid")
 
 
 class TrackError(ValueError):
@@ -184,6 +204,7 @@ class Trajectory:
         psi = np.unwrap(np.arctan2(dp[:, 1], dp[:, 0]))
         sp = np.hypot(dp[:, 0], dp[:, 1])
         kappa = (dp[:, 0] * ddp[:, 1] - dp[:, 1] * ddp[:, 0]) / sp**3
+        kappa = _smooth(kappa, int(round(_KAPPA_WINDOW_M / (s[1] - s[0]))), closed)
         return cls(p, s, psi, kappa, length, closed, name, datum)
 
     # ------------------------------------------------------------------ queries
@@ -395,8 +416,13 @@ class TrackBuilder:
 
 
 def gokart_track(ds=0.1) -> Trajectory:
-    """Built-in closed go-kart circuit (~754 m, counter-clockwise), starting at the origin
-    heading east on the 275 m main straight.
+    """Built-in go-kart circuit sampled every ~``ds`` m (see :func:`gokart_builder`)."""
+    return gokart_builder().build(ds, closed=True, name="gokart")
+
+
+def gokart_builder() -> TrackBuilder:
+    """Primitives of the built-in closed go-kart circuit (~754 m, counter-clockwise),
+    starting at the origin heading east on the 275 m main straight.
 
     Layout: main straight (L1) - wide left 90 deg R 20 - straight (Lv) - wide left 90 deg R 20 -
     50 m - left hairpin 180 deg R 7 - 30 m - right hairpin 180 deg R 7 - 200 m back straight -
@@ -415,8 +441,7 @@ def gokart_track(ds=0.1) -> Trajectory:
 
     # the end position is affine in (L1, Lv): L1 moves it along +x, Lv along +y
     x0, y0, _ = make(0.0, 0.0).end_pose()
-    L1, Lv = -x0, -y0
-    return make(L1, Lv).build(ds, closed=True, name="gokart")
+    return make(-x0, -y0)
 
 
 def short_track(ds=0.1) -> Trajectory:
@@ -701,4 +726,4 @@ def save_csv(traj: Trajectory, path) -> None:
             fh.write("# datum: {:.9f} {:.9f} {:.3f}\n".format(*traj.datum))
         fh.write("x,y\n")
         for x, y in xy:
-            fh.write(f"{x:.4f},{y:.4f}\n")
+            fh.write(f"{x:.6f},{y:.6f}\n")
