@@ -31,6 +31,15 @@
         <transport_id>bike_udp_loopback</transport_id>
       </userTransports>
       <builtin>
+        <discovery_config>
+          <!-- unicast-only discovery: announce often so late joiners are found fast -->
+          <leaseDuration><sec>10</sec></leaseDuration>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>10</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <metatrafficUnicastLocatorList>
           <locator>
             <udpv4>

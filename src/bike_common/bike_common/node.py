@@ -170,6 +170,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2
+    except Exception:
+        # A callback that was already running when the signal handler shut the context down
+        # fails to publish ("context is invalid"): that is part of a clean stop, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             on_shutdown = getattr(node, "on_shutdown", None)

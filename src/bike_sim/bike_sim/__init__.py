@@ -1,0 +1,1 @@
+"""Simulated bike for the graph and the in-process closed-loop simulation."""

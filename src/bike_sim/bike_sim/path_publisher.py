@@ -1,0 +1,72 @@
+"""``path_publisher``: publishes a track on /bike/reference_path (nav_msgs/Path, transient local).
+
+The poses are the MPC's time-indexed reference points: one every ``v * Ts`` metres at the
+nominal speed (``bike_model.track.Trajectory.reference_points``). Pose k's stamp is its
+reference time ``k * Ts`` counted from the start of the ride (not wall time). A closed track
+repeats its first pose at the end, which is how subscribers recognise it as closed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from nav_msgs.msg import Path
+from rclpy.node import Node
+
+from bike_common import topics
+from bike_common.node import LATCHED_QOS, ParamSpec, declare_parameters, run_node
+from bike_model.track import TrackError, load_track
+from bike_sim import msgconv
+
+PARAMS = (
+    ParamSpec("track", "short", "built-in track name or a track file (csv, geojson, gpx, osm)"),
+    ParamSpec("way", 0, "OSM way id for .osm files (0: the longest way)", 0, 2**62),
+    ParamSpec("speed_kmh", 14.0, "nominal speed the reference times are computed for [km/h]",
+              1.0, 40.0),
+    ParamSpec("ts", 0.1, "reference sample time [s] (the MPC's Ts)", 0.01, 1.0),
+)
+
+
+def reference_rows(track, v: float, ts: float) -> np.ndarray:
+    """Rows ``[t, psi, x, y]`` of the time-indexed reference (closed: first row repeated)."""
+    ref = track.reference_points(v, ts)
+    t = np.arange(len(ref)) * ts
+    rows = np.column_stack([t, ref])
+    if track.closed:
+        first = rows[0].copy()
+        first[0] = len(rows) * ts
+        first[1] = rows[-1, 1] + np.angle(np.exp(1j * (rows[0, 1] - rows[-1, 1])))
+        rows = np.vstack([rows, first])
+    return rows
+
+
+def _stamp(t: float) -> TimeMsg:
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class PathPublisher(Node):
+    def __init__(self):
+        super().__init__("path_publisher")
+        p = declare_parameters(self, PARAMS)
+        try:
+            track = load_track(p["track"], way=p["way"] or None)
+        except TrackError as exc:
+            raise SystemExit(f"error: {exc}") from exc
+        rows = reference_rows(track, p["speed_kmh"] / 3.6, p["ts"])
+        self.pub = self.create_publisher(Path, topics.REFERENCE_PATH, LATCHED_QOS)
+        msg = msgconv.path_msg(_stamp, rows, header_stamp=self.get_clock().now().to_msg())
+        self.pub.publish(msg)
+        self.get_logger().info(
+            f"published '{track.name}': {len(rows)} reference poses, {track.length:.1f} m, "
+            f"{'closed' if track.closed else 'open'}, {p['speed_kmh']:.1f} km/h, Ts {p['ts']} s")
+
+
+def main(args=None):
+    sys.exit(run_node(PathPublisher, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,234 @@
+"""``plant_node``: the simulated bike on the graph (thin wrapper of :class:`SimPlant`).
+
+Publishes /bike/imu and /bike/joint_states at ``imu_rate_hz``, /bike/gnss at ``gnss_rate_hz``,
+/sim/ground_truth at ``imu_rate_hz``, /bike/plant/status at 10 Hz and /diagnostics at 1 Hz;
+subscribes /bike/cmd/steer_rate and the speed of /bike/tracking_cmd. Wall-time mode by default
+(plant time follows the steady clock); with ``sim_time`` true it publishes /clock and advances
+``real_time_factor`` x faster than the wall. Each command is applied at its arrival (the plant is
+integrated up to that instant first), and the node measures the actuation latency: arrival time
+minus the ``state_stamp`` the command answers (which the estimator takes from the sensor stamp).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, NavSatFix
+
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    ERROR,
+    OK,
+    SENSOR_QOS,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_array,
+    package_config,
+    run_node,
+    stamp_to_ns,
+    yaml_defaults,
+)
+from bike_model.params import load_params
+from bike_model.plant import PHI, V
+from bike_model.track import load_track
+from bike_msgs.msg import BikeState, PlantStatus, SteerRateCommand, TrackingCommand
+from bike_sim import msgconv
+from bike_sim.sim_plant import SimPlant, SimPlantConfig
+from diagnostic_msgs.msg import DiagnosticArray
+
+PARAMS = (
+    ParamSpec("track", "short", "track whose start pose and heading the bike starts at "
+              "(built-in name or file)"),
+    ParamSpec("speed_kmh", 14.0, "initial (launch) speed [km/h]", 0.0, 40.0),
+    ParamSpec("params_file", "", "bike parameter YAML (empty: Table I)"),
+    ParamSpec("seed", 0, "seed of the disturbance and sensor noise", 0, 2**31 - 1),
+    ParamSpec("disturbance", True, "add the Sec. V-A steer-rate disturbance"),
+    ParamSpec("imu_rate_hz", 100.0, "IMU and joint-state rate [Hz]", 50.0, 1000.0),
+    ParamSpec("gnss_rate_hz", 10.0, "GNSS rate [Hz]", 1.0, 20.0),
+    ParamSpec("gnss_sigma_m", 0.02, "GNSS horizontal noise std [m]", 0.0, 10.0),
+    ParamSpec("min_hold_s", 1.0, "the launcher holds the bike at least this long [s]",
+              0.0, 60.0),
+    ParamSpec("initial_lean_deg", 0.0, "lean given at release [deg]", -20.0, 20.0),
+    ParamSpec("datum_lat", topics.DEFAULT_DATUM[0], "GNSS datum latitude [deg]", -90.0, 90.0),
+    ParamSpec("datum_lon", topics.DEFAULT_DATUM[1], "GNSS datum longitude [deg]",
+              -180.0, 180.0),
+    ParamSpec("datum_alt", topics.DEFAULT_DATUM[2], "GNSS datum altitude [m]", -1000.0, 9000.0),
+    ParamSpec("sim_time", False, "publish /clock and run on simulated time"),
+    ParamSpec("real_time_factor", 1.0, "sim-time speed-up (sim_time only)", 0.1, 20.0),
+    ParamSpec("steer_rate_envelope", 20.0, "commands beyond this |rate| are counted and clamped "
+              "[rad/s]", 0.1, 100.0),
+)
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant_node")
+        p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_sim",
+                                                                          "plant.yaml"),
+                                                           "plant_node"))
+        self.p = p
+        params = load_params(p["params_file"]) if p["params_file"] else None
+        track = load_track(p["track"])
+        x0 = (float(track.xy[0, 0]), float(track.xy[0, 1]), float(track.psi[0]))
+        cfg = SimPlantConfig(seed=p["seed"], disturbance=p["disturbance"],
+                             imu_rate_hz=p["imu_rate_hz"], gnss_rate_hz=p["gnss_rate_hz"],
+                             gnss_sigma_m=p["gnss_sigma_m"], min_hold_s=p["min_hold_s"],
+                             initial_lean_rad=math.radians(p["initial_lean_deg"]),
+                             sensor_kwargs={"datum": (p["datum_lat"], p["datum_lon"],
+                                                      p["datum_alt"])})
+        self.sim = SimPlant(params, cfg, x0=x0, v0=p["speed_kmh"] / 3.6)
+        self.gyro_var = self.sim.sensors.gyro_noise_std ** 2
+        self.accel_var = self.sim.sensors.accel_noise_std ** 2
+
+        self.pub_imu = self.create_publisher(Imu, topics.IMU, SENSOR_QOS)
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
+        self.pub_gnss = self.create_publisher(NavSatFix, topics.GNSS, SENSOR_QOS)
+        self.pub_truth = self.create_publisher(BikeState, topics.GROUND_TRUTH, DEFAULT_QOS)
+        self.pub_status = self.create_publisher(PlantStatus, topics.PLANT_STATUS, DEFAULT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.pub_clock = (self.create_publisher(Clock, topics.CLOCK, DEFAULT_QOS)
+                          if p["sim_time"] else None)
+        self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD, self.on_steer,
+                                 CONTROL_QOS)
+        self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
+                                 CONTROL_QOS)
+
+        self.commands = 0
+        self.rejected = 0
+        self.clamped = 0
+        self.latencies: list[float] = []
+        self.last_latency = 0.0
+        self.fall_reported = False
+        # time base: plant t = 0 at start; wall mode follows the steady clock
+        self.t0_ns = self.get_clock().now().nanoseconds
+        self.wall0 = time.monotonic()
+        self.sim_t = 0.0
+        period = 1.0 / p["imu_rate_hz"]
+        if p["sim_time"]:
+            period /= p["real_time_factor"]
+        self.tick_period = 1.0 / p["imu_rate_hz"]
+        self.create_timer(period, self.on_tick)
+        self.create_timer(0.1, self.on_status)
+        self.create_timer(1.0, self.on_diag)
+        self.get_logger().info(
+            f"plant on track '{track.name}' at {p['speed_kmh']:.1f} km/h, seed {p['seed']}, "
+            f"{'sim' if p['sim_time'] else 'wall'} time; held by the launcher until the first "
+            "steer command")
+
+    # ------------------------------------------------------------------ time
+    def plant_now(self) -> float:
+        if self.p["sim_time"]:
+            return self.sim_t
+        return time.monotonic() - self.wall0
+
+    def stamp(self, t: float):
+        return Time(nanoseconds=self.t0_ns + int(round(t * 1e9))).to_msg()
+
+    # ------------------------------------------------------------------ callbacks
+    def on_tick(self) -> None:
+        if self.p["sim_time"]:
+            self.sim_t += self.tick_period
+            clk = Clock()
+            clk.clock = self.stamp(self.sim_t)
+            self.pub_clock.publish(clk)
+        self.publish_events(self.sim.advance_to(self.plant_now()))
+        if self.sim.fallen and not self.fall_reported:
+            self.fall_reported = True
+            self.get_logger().error(
+                f"FALL at t = {self.sim.t:.2f} s: |phi| = "
+                f"{math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant stopped")
+
+    def publish_events(self, events) -> None:
+        for ev in events:
+            st = self.stamp(ev.t)
+            if ev.kind == "imu":
+                self.pub_imu.publish(msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
+                                                     self.gyro_var, self.accel_var))
+                self.pub_truth.publish(msgconv.state_msg(
+                    st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
+            elif ev.kind == "joints":
+                d = ev.data
+                self.pub_joints.publish(msgconv.joint_msg(st, d["steer"], d["steer_rate"],
+                                                          d["wheel_angle"], d["wheel_rate"]))
+            elif ev.kind == "gnss":
+                self.pub_gnss.publish(msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
+                                                       ev.data.alt, ev.data.cov_enu))
+
+    def on_steer(self, msg: SteerRateCommand) -> None:
+        self.commands += 1
+        rate = msg.steer_rate
+        if not math.isfinite(rate):
+            self.rejected += 1
+            self.get_logger().warn("steer command with NaN/Inf rejected", throttle_duration_sec=1)
+            return
+        env = self.p["steer_rate_envelope"]
+        if abs(rate) > env:
+            self.clamped += 1
+            rate = math.copysign(env, rate)
+        if not msg.enable:
+            rate = 0.0
+        # apply at arrival: integrate up to now with the previous command first
+        self.publish_events(self.sim.advance_to(self.plant_now()))
+        self.sim.command(steer_rate=rate)
+        if stamp_to_ns(msg.state_stamp) > 0:
+            now_ns = self.t0_ns + int(self.plant_now() * 1e9)
+            self.last_latency = (now_ns - stamp_to_ns(msg.state_stamp)) * 1e-9
+            self.latencies.append(self.last_latency)
+
+    def on_tracking(self, msg: TrackingCommand) -> None:
+        if not math.isfinite(msg.speed) or msg.speed < 0.0:
+            self.rejected += 1
+            self.get_logger().warn("tracking command with a bad speed rejected",
+                                   throttle_duration_sec=1)
+            return
+        self.sim.command(speed=msg.speed)
+
+    def on_status(self) -> None:
+        m = PlantStatus()
+        m.header.stamp = self.stamp(self.sim.t)
+        m.fallen = self.sim.fallen
+        m.sim_time = self.sim.t
+        m.distance = self.sim.plant.distance
+        m.actuation_latency = self.last_latency
+        m.commands_received = self.commands
+        m.commands_rejected = self.rejected + self.clamped
+        self.pub_status.publish(m)
+
+    def latency_summary(self) -> dict:
+        lat = np.array(self.latencies[10:]) * 1e3 if len(self.latencies) > 10 else np.array([])
+        if lat.size == 0:
+            return {"n": 0}
+        return {"n": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
+                "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max())}
+
+    def on_diag(self) -> None:
+        level = ERROR if self.sim.fallen else OK
+        msg = "fallen" if self.sim.fallen else ("held by launcher" if self.sim.held else "riding")
+        s = self.sim.plant.state
+        self.pub_diag.publish(diagnostic_array(self, level, msg, {
+            "t": f"{self.sim.t:.2f}", "v": f"{s[V]:.2f}", "commands": self.commands,
+            "rejected": self.rejected, "clamped": self.clamped,
+            "latency": json.dumps(self.latency_summary())}))
+
+    def on_shutdown(self) -> None:
+        summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
+                   "commands": self.commands, "rejected": self.rejected,
+                   "clamped": self.clamped, "actuation_latency": self.latency_summary()}
+        print("plant_node summary " + json.dumps(summary), flush=True)
+
+
+def main(args=None):
+    sys.exit(run_node(PlantNode, args))
+
+
+if __name__ == "__main__":
+    main()

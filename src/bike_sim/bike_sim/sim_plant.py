@@ -1,0 +1,148 @@
+"""The simulated bike as the graph sees it: plant + paper noise + sensors + launcher (no rclpy).
+
+:class:`SimPlant` integrates :class:`bike_model.plant.Plant` at its fixed step with the latest
+commands held (zero-order hold), adds the Sec. V-A steer-rate disturbance, and yields the sensor
+samples that fall due on the way (IMU, steering and wheel encoders at ``imu_rate_hz``, GNSS at
+``gnss_rate_hz``). The plant node wraps it with wall or sim time; the in-process batch runner
+uses it directly.
+
+Launcher: until it is released (the first steer command, and not before ``min_hold_s``), the
+bike is held upright and straight by a launch rig and rolls along its initial heading at the
+initial speed; the sensors report that motion, so the estimator can converge before the
+controllers take over. Release happens at a plant step boundary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bike_model.noise import PaperNoise
+from bike_model.params import BikeParams
+from bike_model.plant import PHI, PSI, V, X, Y, Plant, upright_state
+from bike_model.sensors import SensorSuite
+
+
+@dataclass
+class SensorEvent:
+    """One sample: ``kind`` is ``imu`` (data: ImuSample), ``joints`` (data: dict with
+    ``steer``, ``steer_rate``, ``wheel_angle``, ``wheel_rate``) or ``gnss`` (data: GnssFix)."""
+
+    t: float
+    kind: str
+    data: object
+
+
+@dataclass
+class SimPlantConfig:
+    """Configuration of :class:`SimPlant` (SI units)."""
+
+    dt: float = 1e-3
+    seed: int = 0
+    disturbance: bool = True
+    imu_rate_hz: float = 100.0
+    gnss_rate_hz: float = 10.0
+    gnss_sigma_m: float = 0.02
+    min_hold_s: float = 0.0
+    initial_lean_rad: float = 0.0
+    sensor_kwargs: dict = field(default_factory=dict)
+
+
+class SimPlant:
+    """Plant, noise and sensors stepped together (see the module docstring)."""
+
+    def __init__(self, params: BikeParams | None = None, config: SimPlantConfig | None = None,
+                 x0=(0.0, 0.0, 0.0), v0: float = 0.0):
+        self.params = params if params is not None else BikeParams()
+        self.cfg = config if config is not None else SimPlantConfig()
+        seq = np.random.SeedSequence(self.cfg.seed)
+        noise_seq, sensor_seq = seq.spawn(2)
+        self.noise = PaperNoise(noise_seq)
+        dist = self.noise.disturbance if self.cfg.disturbance else None
+        self.plant = Plant(self.params, dt=self.cfg.dt, disturbance=dist)
+        self.sensors = SensorSuite(self.params, np.random.default_rng(sensor_seq),
+                                   imu_rate_hz=self.cfg.imu_rate_hz,
+                                   gnss_rate_hz=self.cfg.gnss_rate_hz,
+                                   gnss_sigma_m=self.cfg.gnss_sigma_m, **self.cfg.sensor_kwargs)
+        x, y, psi = (float(c) for c in x0)
+        self.plant.reset(upright_state(v0, x=x, y=y, psi=psi, phi=0.0), t=0.0)
+        self.held = True
+        self.release_requested = False
+        self.steer_rate_cmd = 0.0
+        self.speed_cmd = float(v0)
+        self._imu_period = 1.0 / self.cfg.imu_rate_hz
+        self._gnss_period = 1.0 / self.cfg.gnss_rate_hz
+        self._next_imu = 0.0
+        self._next_gnss = 0.0
+
+    # ---------------------------------------------------------------- inputs
+    @property
+    def t(self) -> float:
+        return self.plant.t
+
+    @property
+    def fallen(self) -> bool:
+        return self.plant.fallen
+
+    def command(self, steer_rate: float | None = None, speed: float | None = None) -> None:
+        """Latest commands (held until the next call). A steer command requests release."""
+        if steer_rate is not None:
+            self.steer_rate_cmd = float(steer_rate)
+            self.release_requested = True
+        if speed is not None:
+            self.speed_cmd = float(speed)
+
+    def _maybe_release(self) -> None:
+        if self.held and self.release_requested and self.plant.t >= self.cfg.min_hold_s - 1e-12:
+            self.held = False
+            if self.cfg.initial_lean_rad:
+                s = self.plant.state
+                s[PHI] = self.cfg.initial_lean_rad
+                self.plant.reset(s, t=self.plant.t)
+
+    # ---------------------------------------------------------------- stepping
+    def _hold_step(self) -> None:
+        """The launch rig: upright and straight at the current speed."""
+        s = self.plant.state
+        h = self.cfg.dt
+        s[X] += s[V] * math.cos(s[PSI]) * h
+        s[Y] += s[V] * math.sin(s[PSI]) * h
+        dist = self.plant.distance + s[V] * h
+        self.plant.reset(s, t=self.plant.t + h)
+        self.plant.distance = dist
+
+    def advance_to(self, t_end: float) -> list[SensorEvent]:
+        """Integrate up to ``t_end`` (whole steps) and return the sensor samples on the way."""
+        events: list[SensorEvent] = []
+        dt = self.cfg.dt
+        while self.plant.t + 0.5 * dt <= t_end:
+            self._sample(events)
+            self._maybe_release()
+            if self.held:
+                self._hold_step()
+            else:  # once fallen, Plant freezes the state and only advances time
+                self.plant.step(self.steer_rate_cmd, self.speed_cmd)
+        return events
+
+    def _sample(self, events: list[SensorEvent]) -> None:
+        t = self.plant.t
+        if t + 1e-9 >= self._next_imu:
+            self._next_imu += self._imu_period
+            state = self.plant.state
+            vdot = 0.0 if self.held else self.plant.v_dot
+            events.append(SensorEvent(t, "imu", self.sensors.imu(state, vdot)))
+            events.append(SensorEvent(t, "joints", {
+                "steer": self.sensors.steer_encoder(state),
+                "steer_rate": float(state[7]),
+                "wheel_angle": _wrap(self.sensors.wheel_angle(self.plant.distance)),
+                "wheel_rate": self.sensors.wheel_speed(state) / self.sensors.wheel_radius_m,
+            }))
+        if t + 1e-9 >= self._next_gnss:
+            self._next_gnss += self._gnss_period
+            events.append(SensorEvent(t, "gnss", self.sensors.gnss(self.plant.state)))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
