@@ -17,6 +17,7 @@ import sys
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -43,7 +44,6 @@ from bike_model.track import load_track
 from bike_msgs.msg import BikeState, PlantStatus, SteerRateCommand, TrackingCommand
 from bike_sim import msgconv
 from bike_sim.sim_plant import SimPlant, SimPlantConfig
-from diagnostic_msgs.msg import DiagnosticArray
 
 PARAMS = (
     ParamSpec("track", "short", "track whose start pose and heading the bike starts at "

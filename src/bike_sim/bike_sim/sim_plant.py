@@ -21,7 +21,7 @@ import numpy as np
 
 from bike_model.noise import PaperNoise
 from bike_model.params import BikeParams
-from bike_model.plant import PHI, PSI, V, X, Y, Plant, upright_state
+from bike_model.plant import PHI, PSI, Plant, V, X, Y, upright_state
 from bike_model.sensors import SensorSuite
 
 
