@@ -11,7 +11,7 @@ from bike_estimation.model import N_STATE, STATE_NAMES
 from bike_estimation.scenario import Run, run_filter, simulate, wrap
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _run(seed=3, duration=30.0, gnss_enu=True):
     return simulate(None, 14.0, seed=seed, duration=duration, sensors="suite",
                     gnss_enu=gnss_enu)

@@ -4,9 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from bike_model.params import BikeParams
-from bike_model.plant import Plant
-from bike_model.sensors import SensorSuite
 from scipy.integrate import quad
 
 from bike_estimation.measurements import gnss_model, imu_model
@@ -17,6 +14,9 @@ from bike_estimation.model import (
     motor_noise_block,
     step,
 )
+from bike_model.params import BikeParams
+from bike_model.plant import Plant
+from bike_model.sensors import SensorSuite
 
 P = BikeParams()
 K = ModelConstants.from_params(P)
@@ -52,8 +52,8 @@ def test_continuous_model_is_the_plant_model():
 @pytest.mark.parametrize("cmd", [(0.7, 4.5), (None, None), (0.7, None)])
 def test_step_jacobian_matches_finite_differences(cmd):
     u, vc = cmd
+    h = 0.01
     for x in _states(10, seed=1):
-        h = 0.01
         _, F = step(K, x, h, u, vc)
         Fn = _fd(lambda xx: step(K, xx, h, u, vc)[0], x)
         # analytic F drops some O(h^2) cross terms of the midpoint scheme
