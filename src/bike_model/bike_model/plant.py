@@ -327,14 +327,61 @@ class Plant:
         return np.array(self._s)
 
     def advance(self, steer_rate_cmd: float, speed_cmd: float, duration: float) -> np.ndarray:
-        """Integrate ``round(duration / dt)`` steps with zero-order-held inputs; return state."""
+        """Integrate ``round(duration / dt)`` steps with zero-order-held inputs; return state.
+
+        Equivalent to calling :meth:`step` that many times (same arithmetic), but with the loop
+        inlined for speed.
+        """
         n = int(round(float(duration) / self.dt))
-        u = float(steer_rate_cmd)
         vc = float(speed_cmd)
+        if self.fallen or n <= 0:
+            for _ in range(max(n, 0)):
+                self._one(float(steer_rate_cmd), vc, self.dt)
+            self._update_vdot(vc)
+            return np.array(self._s)
+        ucmd = float(steer_rate_cmd)
         h = self.dt
-        one = self._one
+        rk4 = self._rk4
+        dist = self.disturbance
+        ul = self._ulim
+        lim = self._dlim
+        fall = self._fall
+        x, y, psi, v, phi, phid, dl, dld = self._s
+        t0 = self._t0
+        cnt = self._step_count
+        t = self.t
+        total = 0.0
+        u = ucmd
+        done = 0
         for _ in range(n):
-            one(u, vc, h)
+            u = ucmd if dist is None else ucmd + dist(t)
+            if u > ul:
+                u = ul
+            elif u < -ul:
+                u = -ul
+            x, y, psi, v, phi, phid, dl, dld, ds = rk4(x, y, psi, v, phi, phid, dl, dld, u, vc, h)
+            if dl > lim:
+                dl = lim
+                if dld > 0.0:
+                    dld = 0.0
+            elif dl < -lim:
+                dl = -lim
+                if dld < 0.0:
+                    dld = 0.0
+            total += ds
+            cnt += 1
+            t = t0 + cnt * h
+            done += 1
+            if phi > fall or phi < -fall:
+                self.fallen = True
+                break
+        self._s = [x, y, psi, v, phi, phid, dl, dld]
+        self.distance += total
+        self._step_count = cnt
+        self.t = t
+        self.last_input = u
+        for _ in range(n - done):  # fallen: the state is frozen, time advances
+            self._one(ucmd, vc, h)
         self._update_vdot(vc)
         return np.array(self._s)
 

@@ -254,3 +254,19 @@ def test_reset_validates():
         Plant().reset(np.zeros(3))
     with pytest.raises(ValueError):
         Plant().reset([0, 0, 0, 0, math.nan, 0, 0, 0])
+
+
+def test_advance_equals_repeated_step():
+    a = Plant(P, disturbance=PaperNoise(8).disturbance)
+    b = Plant(P, disturbance=PaperNoise(8).disturbance)
+    s0 = upright_state(4.0, phi=0.01)
+    a.reset(s0)
+    b.reset(s0)
+    for k in range(20):
+        u = 0.3 * math.sin(k)
+        a.advance(u, 4.2, 0.01)
+        for _ in range(10):
+            b.step(u, 4.2)
+    np.testing.assert_array_equal(a.state, b.state)
+    assert a.t == b.t and a.distance == pytest.approx(b.distance, rel=1e-12)
+    assert a.last_input == b.last_input and a.v_dot == b.v_dot
