@@ -1,0 +1,57 @@
+"""plant_node in its own process: sensor topics at their rates, release, fall, bad commands."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from bike_common import topics
+from bike_common.rosenv import executable
+
+pytestmark = pytest.mark.ros
+PROBE = Path(__file__).with_name("plant_probe.py")
+
+
+def _run(procs, ros_env, mode, duration, *params):
+    args = [executable("bike_sim", "plant_node"), "--ros-args", "-p", "min_hold_s:=0.5"]
+    for p in params:
+        args += ["-p", p]
+    plant = procs.start("plant", args, env=ros_env)
+    probe = procs.start("probe", [sys.executable, PROBE, str(duration), mode], env=ros_env)
+    probe.popen.wait(timeout=duration + 30)
+    out = json.loads(probe.log_text().strip().splitlines()[-1])
+    assert plant.alive(), plant.log_text()
+    assert plant.stop() == 0, plant.log_text()
+    return out, plant.log_text()
+
+
+def test_sensor_topics_at_their_rates(procs, ros_env):
+    out, _ = _run(procs, ros_env, "listen", 4.0)
+    rates = out["rates"]
+    for name, hz in ((topics.IMU, 100), (topics.JOINT_STATES, 100), (topics.GNSS, 10),
+                     (topics.GROUND_TRUTH, 100), (topics.PLANT_STATUS, 10)):
+        assert abs(rates[name] - hz) / hz < 0.1, (name, rates)
+    assert out["status"]["fallen"] is False
+
+
+def test_uncontrolled_bike_falls_and_the_plant_reports_it(procs, ros_env):
+    out, log = _run(procs, ros_env, "zero", 20.0, "seed:=3")
+    assert out["status"]["fallen"] is True
+    assert "FALL at t =" in log
+    assert '"fallen": true' in log  # shutdown summary
+
+
+def test_nan_commands_are_counted_and_the_plant_keeps_running(procs, ros_env):
+    out, log = _run(procs, ros_env, "nan", 3.0)
+    assert out["status"]["rejected"] > 0
+    assert out["status"]["received"] >= out["status"]["rejected"]
+    assert out["counts"][topics.IMU] > 100
+    assert "rejected" in log
+
+
+def test_refuses_out_of_range_parameter(procs, ros_env):
+    p = procs.start("plant", [executable("bike_sim", "plant_node"), "--ros-args",
+                              "-p", "imu_rate_hz:=5000.0"], env=ros_env)
+    assert p.popen.wait(timeout=20) == 2
+    assert "imu_rate_hz" in p.log_text()
