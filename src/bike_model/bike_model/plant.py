@@ -254,6 +254,7 @@ class Plant:
 
     @state.setter
     def state(self, value) -> None:
+        """Assigning the state is ``reset(value, t)`` (keeps ``t``, clears fallen/odometer)."""
         self.reset(value, self.t)
 
     def _check_fall(self) -> None:
