@@ -129,6 +129,10 @@ class QpSolution:
         Optimal inputs ``u_0..u_{Hu-1}``.
     slack : ndarray, shape (Hp, 5)
         Output-bound slacks (zeros for hard bounds).
+    dual_max : float
+        Largest ``|multiplier|`` of the output-bound rows. With soft bounds it stays below
+        ``slack_l1`` while no bound is violated (the penalty is then exact) and equals it on
+        a violated bound.
     """
 
     ok: bool
@@ -140,6 +144,7 @@ class QpSolution:
     X: np.ndarray
     U: np.ndarray
     slack: np.ndarray
+    dual_max: float = float("nan")
 
 
 class MpcQp:
@@ -272,7 +277,6 @@ class MpcQp:
         self.solver = osqp.OSQP()
         self.solver.setup(self.P, self.q, self.Acon, np.maximum(self.l, -1e30),
                           np.minimum(self.u, 1e30), **config.osqp_settings())
-        self._has_solution = False
 
     # -----------------------------------------------------------------------------------
     def clip_u_prev(self, u_prev) -> np.ndarray:
@@ -346,11 +350,12 @@ class MpcQp:
         if ok and not (np.isfinite(U).all() and np.isfinite(X).all()):
             ok = False
         cost = float(info.obj_val) + self._const if ok else float("nan")
-        if ok:
-            self._has_solution = True
+        y = res.y
+        dual_max = (float(np.abs(y[L.r_ylo:L.r_yhi + L.N * L.ny]).max())
+                    if ok and y is not None and len(y) == L.m else float("nan"))
         return QpSolution(ok=ok, status=str(info.status), status_val=sv,
                           iterations=int(info.iter), solve_time_s=dt, cost=cost,
-                          X=X, U=U, slack=slack)
+                          X=X, U=U, slack=slack, dual_max=dual_max)
 
     def objective(self, X, U, slack, r, u_prev) -> float:
         """Eq. 23's objective evaluated directly (for tests): see the module docstring."""

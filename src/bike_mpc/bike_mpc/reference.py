@@ -167,6 +167,7 @@ class ReferenceExtractor:
         """Forget the time origin and the last index (a new run)."""
         self.t0: float | None = None
         self.last_index: int | None = None
+        self.at_end = False
 
     def _rows(self, idx: np.ndarray) -> np.ndarray:
         """Map-frame rows for unwrapped indices (held at the end; lap heading offsets)."""
@@ -233,7 +234,8 @@ class ReferenceExtractor:
             held = np.zeros(self.Hp, dtype=bool)
         else:
             held = idx > self.end_index
-        at_end = self.end_index is not None and idx[-1] >= self.end_index
+        at_end = bool(self.end_index is not None and idx[-1] >= self.end_index)
+        self.at_end = at_end
         return Reference(r=r, points=rows, index=k, at_end=at_end, held=held)
 
     # -----------------------------------------------------------------------------------
@@ -244,13 +246,15 @@ class ReferenceExtractor:
         return self._rows(np.array([self.end_index]))[0]
 
     def goal_reached(self, x: float, y: float) -> bool:
-        """Within ``goal_radius`` of the final point, or past its finish line.
+        """Within ``goal_radius`` of the final point, or past its finish line, while the
+        final point is inside the horizon of the last extraction (so the start of a closed
+        track, which is also its finish, does not count at the start).
 
         The finish line passes through the final point, normal to the final heading; it
         counts when crossed within ``goal_lateral_tol`` of the point.
         """
         end = self.end_point()
-        if end is None:
+        if end is None or not self.at_end:
             return False
         ex, ey = x - end[1], y - end[2]
         if ex * ex + ey * ey <= self.config.goal_radius ** 2:
