@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from bike_model.linear import TABLE2_GAINS, c2d_zoh, mpc_model_ss
-from bike_model.params import BikeParams
 from scipy.linalg import expm
 
+from bike_model.linear import TABLE2_GAINS, c2d_zoh, mpc_model_ss
+from bike_model.params import BikeParams
 from bike_mpc.config import MpcConfig
 from bike_mpc.qp import MpcQp
 from bike_mpc.tracker import ModelCache
@@ -53,11 +53,9 @@ def _condensed_ls(A, B, C, cfg, x0, r, u_prev):
     Phi = np.zeros((N * ny, 9))
     G = np.zeros((N * ny, M * nu))
     Ak = np.eye(9)
-    terms = []  # A^(k-1-i) B blocks
     for k in range(1, N + 1):
         Ak = A @ Ak
         Phi[(k - 1) * ny:k * ny] = C @ Ak
-        terms.insert(0, None)
         for i in range(k):
             j = min(i, M - 1)
             G[(k - 1) * ny:k * ny, j * nu:(j + 1) * nu] += C @ np.linalg.matrix_power(
