@@ -1,0 +1,1 @@
+"""MCAP recording, replay and salvage for the riderless-bicycle graph (see docs/bag.md)."""

@@ -1,0 +1,320 @@
+"""Recover what a killed writer left, and summarise recordings (no rclpy import).
+
+:func:`salvage` reads a possibly unfinished MCAP file with the non-seeking stream reader, record
+by record, and stops at the first record that is incomplete or does not parse (a chunk cut by
+the kill, a bad chunk CRC). Every schema, channel, metadata and message of the complete records
+before it is rewritten into a new, finished file (summary, indexes, footer). :func:`info`
+summarises a file: from its summary if it has one, else by streaming it the same way.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
+
+from bike_bag.bagfile import MAGIC, PROFILE, BagError
+
+
+@dataclass
+class ScanResult:
+    """What a streaming pass over a file found before the first bad record."""
+
+    header: Header | None = None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    chunks: int = 0
+    messages: int = 0
+    counts: Counter = field(default_factory=Counter)
+    first_ns: dict[int, int] = field(default_factory=dict)
+    last_ns: dict[int, int] = field(default_factory=dict)
+    complete: bool = False
+    stopped_at: str = ""
+
+    @property
+    def start_ns(self) -> int:
+        return min(self.first_ns.values(), default=0)
+
+    @property
+    def end_ns(self) -> int:
+        return max(self.last_ns.values(), default=0)
+
+    @property
+    def span_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9 if self.messages else 0.0
+
+
+def _check_magic(path: Path) -> None:
+    if not path.is_file():
+        raise BagError(f"{path}: no such file")
+    with open(path, "rb") as f:
+        if f.read(8) != MAGIC:
+            raise BagError(f"{path}: not an MCAP file (bad magic)")
+
+
+def scan(path: str | os.PathLike, on_message=None) -> ScanResult:
+    """Stream ``path`` and collect its records up to the first incomplete one.
+
+    ``on_message(result, message)`` is called for every message of a complete record (in
+    file order), after its channel and schema are known.
+    """
+    path = Path(path)
+    _check_magic(path)
+    res = ScanResult()
+    with open(path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, emit_chunks=True, validate_crcs=False)
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                res.complete = True
+                break
+            except Exception as exc:  # noqa: BLE001 - the first incomplete record ends it
+                res.stopped_at = f"{type(exc).__name__} at byte {f.tell()}"
+                break
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=record.uncompressed_crc != 0)
+                except Exception as exc:  # noqa: BLE001 - a chunk that does not decompress
+                    res.stopped_at = f"bad chunk ({type(exc).__name__}: {exc})"
+                    break
+                res.chunks += 1
+            else:
+                inner = [record]
+            for rec in inner:
+                _take(res, rec, on_message)
+    return res
+
+
+def _take(res: ScanResult, rec, on_message) -> None:
+    if isinstance(rec, Header):
+        res.header = rec
+    elif isinstance(rec, Schema):
+        res.schemas.setdefault(rec.id, rec)
+    elif isinstance(rec, Channel):
+        res.channels.setdefault(rec.id, rec)
+    elif isinstance(rec, Metadata):
+        res.metadata.append(rec)
+    elif isinstance(rec, Message):
+        if rec.channel_id not in res.channels:
+            return  # a message of a channel whose record was lost: cannot be decoded
+        res.messages += 1
+        res.counts[rec.channel_id] += 1
+        res.first_ns.setdefault(rec.channel_id, rec.log_time)
+        res.first_ns[rec.channel_id] = min(res.first_ns[rec.channel_id], rec.log_time)
+        res.last_ns[rec.channel_id] = max(res.last_ns.get(rec.channel_id, 0), rec.log_time)
+        if on_message is not None:
+            on_message(res, rec)
+
+
+@dataclass
+class SalvageReport:
+    source: Path
+    output: Path
+    messages: int
+    chunks: int
+    topics: dict[str, int]
+    start_ns: int
+    end_ns: int
+    source_complete: bool
+    stopped_at: str
+
+    @property
+    def span_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9 if self.messages else 0.0
+
+    def summary(self) -> str:
+        state = ("the source was complete" if self.source_complete
+                 else f"stopped at the first incomplete record ({self.stopped_at})")
+        return (f"recovered {self.messages} messages on {len(self.topics)} topics from "
+                f"{self.chunks} complete chunks, {self.span_s:.3f} s "
+                f"({self.start_ns / 1e9:.3f} .. {self.end_ns / 1e9:.3f}) -> {self.output}; "
+                f"{state}")
+
+
+def salvage(source: str | os.PathLike, output: str | os.PathLike,
+            overwrite: bool = False) -> SalvageReport:
+    """Rewrite the complete records of ``source`` into a finished MCAP file ``output``.
+
+    Raises
+    ------
+    BagError
+        ``source`` is missing or not MCAP, or ``output`` exists (unless ``overwrite``) or is
+        the source.
+    """
+    source, output = Path(source), Path(output)
+    _check_magic(source)
+    if output.exists() and (output.resolve() == source.resolve()):
+        raise BagError(f"{output}: the output must not be the input file")
+    if output.exists() and not overwrite:
+        raise BagError(f"{output} exists; choose another output")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_name(output.name + ".partial")
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    with open(tmp, "wb") as f:
+        writer = Writer(f, compression=CompressionType.ZSTD)
+        started = False
+
+        def ensure_started(res: ScanResult) -> None:
+            nonlocal started
+            if not started:
+                h = res.header
+                writer.start(profile=h.profile if h else PROFILE,
+                             library=(h.library if h else "") + "+bike_bag-salvage")
+                for md in res.metadata:
+                    writer.add_metadata(md.name, dict(md.metadata))
+                started = True
+
+        def on_message(res: ScanResult, msg: Message) -> None:
+            ensure_started(res)
+            ch = res.channels[msg.channel_id]
+            cid = channel_ids.get(ch.id)
+            if cid is None:
+                sid = 0
+                if ch.schema_id != 0 and ch.schema_id in res.schemas:
+                    sid = schema_ids.get(ch.schema_id)
+                    if sid is None:
+                        s = res.schemas[ch.schema_id]
+                        sid = writer.register_schema(name=s.name, encoding=s.encoding,
+                                                     data=s.data)
+                        schema_ids[ch.schema_id] = sid
+                cid = writer.register_channel(topic=ch.topic,
+                                              message_encoding=ch.message_encoding,
+                                              schema_id=sid, metadata=dict(ch.metadata))
+                channel_ids[ch.id] = cid
+            writer.add_message(channel_id=cid, log_time=msg.log_time, data=msg.data,
+                               publish_time=msg.publish_time, sequence=msg.sequence)
+
+        try:
+            res = scan(source, on_message)
+            ensure_started(res)
+            writer.finish()
+        except BaseException:
+            f.close()
+            tmp.unlink(missing_ok=True)
+            raise
+    os.replace(tmp, output)
+    topics = {res.channels[c].topic: n for c, n in res.counts.items()}
+    return SalvageReport(source, output, res.messages, res.chunks, topics, res.start_ns,
+                         res.end_ns, res.complete, res.stopped_at)
+
+
+# ------------------------------------------------------------------------------------- info
+@dataclass
+class TopicInfo:
+    topic: str
+    type: str
+    count: int
+    first_ns: int
+    last_ns: int
+    qos: str
+
+    @property
+    def rate_hz(self) -> float:
+        span = (self.last_ns - self.first_ns) / 1e9
+        return (self.count - 1) / span if self.count > 1 and span > 0 else 0.0
+
+
+@dataclass
+class BagInfo:
+    path: Path
+    size: int
+    complete: bool
+    profile: str
+    library: str
+    chunks: int
+    messages: int
+    start_ns: int
+    end_ns: int
+    topics: list[TopicInfo]
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9 if self.messages else 0.0
+
+    def text(self) -> str:
+        lines = [
+            f"file:      {self.path} ({self.size / 1e6:.2f} MB)"
+            + ("" if self.complete else "  UNFINISHED (no summary): `bike bag salvage` it"),
+            f"profile:   {self.profile} ({self.library})",
+            f"duration:  {self.duration_s:.3f} s  ({self.start_ns / 1e9:.3f} .. "
+            f"{self.end_ns / 1e9:.3f})",
+            f"messages:  {self.messages} in {self.chunks} chunks, {len(self.topics)} topics",
+        ]
+        w = max((len(t.topic) for t in self.topics), default=5)
+        tw = max((len(t.type) for t in self.topics), default=4)
+        lines.append(f"  {'topic':<{w}}  {'type':<{tw}}  {'count':>7}  {'rate Hz':>8}  qos")
+        for t in sorted(self.topics, key=lambda t: t.topic):
+            lines.append(f"  {t.topic:<{w}}  {t.type:<{tw}}  {t.count:>7}  "
+                         f"{t.rate_hz:>8.2f}  {t.qos}")
+        return "\n".join(lines)
+
+
+def _qos_brief(channel: Channel) -> str:
+    from bike_bag.qos import METADATA_KEY, profiles_from_yaml
+
+    try:
+        profiles = profiles_from_yaml(channel.metadata.get(METADATA_KEY, ""))
+    except Exception:  # noqa: BLE001 - info shows what it can
+        return "?"
+    return ",".join(sorted({f"{p['reliability']}/{p['durability']}" for p in profiles})) or "-"
+
+
+def info(path: str | os.PathLike) -> BagInfo:
+    """Topics, types, counts, rates and duration of a recording (finished or not).
+
+    A finished file is read through its summary (counts, chunks) plus one pass over the
+    messages for the per-topic first and last times; an unfinished one is streamed up to its
+    first incomplete record, as :func:`salvage` would recover it.
+    """
+    path = Path(path)
+    _check_magic(path)
+    size = path.stat().st_size
+    summary = None
+    with open(path, "rb") as f:
+        f.seek(max(0, size - 8))
+        if f.read(8) == MAGIC:
+            from mcap.reader import make_reader
+
+            f.seek(0)
+            try:
+                reader = make_reader(f)
+                header = reader.get_header()
+                summary = reader.get_summary()
+                if summary is not None and summary.statistics is not None:
+                    first: dict[int, int] = {}
+                    last: dict[int, int] = {}
+                    for _s, channel, message in reader.iter_messages(log_time_order=False):
+                        cid = channel.id
+                        first[cid] = min(first.get(cid, message.log_time), message.log_time)
+                        last[cid] = max(last.get(cid, 0), message.log_time)
+                else:
+                    summary = None
+            except Exception:  # noqa: BLE001 - a broken summary: stream the file instead
+                summary = None
+    if summary is not None:
+        complete = True
+        schemas, channels = summary.schemas, summary.channels
+        counts = Counter(summary.statistics.channel_message_counts)
+        chunks = summary.statistics.chunk_count
+    else:
+        res = scan(path)
+        header, schemas, channels = res.header, res.schemas, res.channels
+        counts, first, last, chunks = res.counts, res.first_ns, res.last_ns, res.chunks
+        complete = False
+    topics = []
+    for cid, ch in channels.items():
+        schema = schemas.get(ch.schema_id)
+        topics.append(TopicInfo(ch.topic, schema.name if schema else "?", counts.get(cid, 0),
+                                first.get(cid, 0), last.get(cid, 0), _qos_brief(ch)))
+    return BagInfo(path, size, complete, header.profile if header else "?",
+                   header.library if header else "?", chunks, sum(counts.values()),
+                   min(first.values(), default=0), max(last.values(), default=0), topics)
