@@ -75,10 +75,12 @@ class SensorStats:
         Out-of-order messages fused by re-running from the saved history.
     forced : int
         Measurements fused despite the gate after ``gate_max_consecutive`` rejections.
-    nis_last, nis_mean : float
-        Last and mean normalised innovation squared :math:`y^T S^{-1} y` of the tested
-        measurements (accepted and gated); its expectation is ``dof`` when the filter is
-        consistent.
+    nis_last : float
+        Normalised innovation squared :math:`y^T S^{-1} y` of the last tested measurement
+        (fused or gated).
+    nis_mean : float
+        Mean NIS of the fused measurements (alias ``NIS``); its expectation is ``dof`` when
+        the filter is consistent.
     nis_count : int
         Number of NIS values in the mean.
     dof : int
@@ -473,8 +475,9 @@ class BikeEstimator:
             ev[4] = outcome
         if prev == 0:
             st.nis_last = nis
-            st.nis_sum += nis
-            st.nis_count += 1
+            if outcome == _ACC:
+                st.nis_sum += nis
+                st.nis_count += 1
         return outcome == _ACC
 
     def _update(self, z, hx, H, R, st):
