@@ -1,0 +1,298 @@
+"""The node graph as separate processes: start, wait until matched, ride, stop, evaluate.
+
+This is the launch-free orchestration behind ``bike run`` / ``make run`` and the integration
+test: every node is started from its installed executable (``install/<pkg>/lib/<pkg>/<exe>``,
+where ``ros2 run`` looks), with the project's DDS environment and one domain id for the run.
+The orchestrator watches the graph through a small rclpy monitor node of its own, stops every
+process with SIGINT (SIGKILL after a timeout) and reaps it also when something fails, then
+reads the MCAP back for the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from bike_common import topics
+from bike_common.procs import ProcessGroup
+from bike_common.rosenv import dds_env, executable, pick_domain_id, repo_root
+
+
+@dataclass
+class NodeSpec:
+    name: str          # process name (logs/<name>.log)
+    package: str
+    executable: str
+    params: dict = field(default_factory=dict)
+
+    def argv(self) -> list[str]:
+        args = [str(executable(self.package, self.executable)), "--ros-args"]
+        for k, v in self.params.items():
+            if isinstance(v, bool):
+                v = "true" if v else "false"
+            args += ["-p", f"{k}:={v}"]
+        return args
+
+
+#: What must be matched before the ride counts as started: topic -> (publisher node names,
+#: subscriber node names). The recorder subscribes to everything as well.
+MATCHES = {
+    topics.IMU: (["plant"], ["estimator_node"]),
+    topics.JOINT_STATES: (["plant"], ["estimator_node"]),
+    topics.GNSS: (["plant"], ["estimator_node"]),
+    topics.STATE: (["estimator_node"], ["balance_node", "mpc_node"]),
+    topics.REFERENCE_PATH: (["path_publisher"], ["mpc_node"]),
+    topics.TRACKING_CMD: (["mpc_node"], ["balance_node", "plant"]),
+    topics.STEER_RATE_CMD: (["balance_node"], ["plant"]),
+}
+
+
+@dataclass
+class RunConfig:
+    track: str = "short"
+    speed_kmh: float = 14.0
+    seed: int = 0
+    out_dir: Path | None = None
+    plant: str = "sim"            # sim | can
+    params_file: str = ""
+    timeout_s: float | None = None
+    match_timeout_s: float = 30.0
+    progress: Callable[[str], None] | None = print
+    node_params: dict = field(default_factory=dict)   # name -> extra params
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    mcap: Path
+    exit_codes: dict
+    reason: str                   # goal | fall | timeout | process-exit | interrupted
+    matched_after_s: float
+    metrics: dict = field(default_factory=dict)
+    timing: dict = field(default_factory=dict)
+    rates: dict = field(default_factory=dict)
+
+
+def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
+    """The graph, in start order (recorder first so it sees the latched path, plant last)."""
+    common = {"params_file": cfg.params_file} if cfg.params_file else {}
+    specs = [
+        NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
+        NodeSpec("path_publisher", "bike_sim", "path_publisher",
+                 {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
+        NodeSpec("mpc_node", "bike_mpc", "mpc_node", {"speed_kmh": cfg.speed_kmh, **common}),
+        NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
+        NodeSpec("balance_node", "bike_balance", "balance_node", {}),
+    ]
+    if cfg.plant == "sim":
+        specs.append(NodeSpec("plant", "bike_sim", "plant_node",
+                              {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
+                               "seed": cfg.seed, **common}))
+    for s in specs:
+        s.params.update(cfg.node_params.get(s.name, {}))
+    return specs
+
+
+class _Monitor:
+    """rclpy node of the orchestrator: graph matching and progress (imported lazily)."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.node import Node
+
+        from bike_common.node import DEFAULT_QOS
+        from bike_msgs.msg import BikeState, MpcStatus, PlantStatus
+
+        self.rclpy = rclpy
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context)
+        self.node = Node("bike_run_monitor", context=self.context)
+        self.mpc: MpcStatus | None = None
+        self.plant: PlantStatus | None = None
+        self.truth: BikeState | None = None
+        self.goal = False
+        self.fallen = False
+        self.node.create_subscription(MpcStatus, topics.MPC_STATUS, self._on_mpc, DEFAULT_QOS)
+        self.node.create_subscription(PlantStatus, topics.PLANT_STATUS, self._on_plant,
+                                      DEFAULT_QOS)
+        self.node.create_subscription(BikeState, topics.GROUND_TRUTH, self._on_truth,
+                                      DEFAULT_QOS)
+
+    def _on_mpc(self, m):
+        self.mpc = m
+        if m.status == 3:  # STATUS_GOAL
+            self.goal = True
+
+    def _on_plant(self, m):
+        self.plant = m
+        self.fallen = self.fallen or m.fallen
+
+    def _on_truth(self, m):
+        self.truth = m
+        self.fallen = self.fallen or m.fallen
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.rclpy.spin_once(self.node, timeout_sec=min(left, 0.05), executor=None)
+
+    def missing_matches(self, expect: dict) -> list[str]:
+        missing = []
+        for topic, (pubs, subs) in expect.items():
+            have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+            have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+            missing += [f"{topic}: publisher {n}" for n in pubs if n not in have_p]
+            missing += [f"{topic}: subscriber {n}" for n in subs if n not in have_s]
+        return missing
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def _say(cfg: RunConfig, text: str) -> None:
+    if cfg.progress is not None:
+        cfg.progress(text)
+
+
+def run_graph(cfg: RunConfig) -> RunResult:
+    """Run the whole graph once; always stops and reaps every process it started."""
+    from bike_model.track import load_track
+
+    traj = load_track(cfg.track)
+    out = Path(cfg.out_dir) if cfg.out_dir else (
+        repo_root() / "runs" / datetime.now().strftime("%Y%m%d-%H%M%S"))
+    out.mkdir(parents=True, exist_ok=True)
+    mcap_path = out / "run.mcap"
+    env = dds_env(pick_domain_id())
+    timeout = cfg.timeout_s or (traj.length / (cfg.speed_kmh / 3.6) * 2.0 + 30.0)
+    expect = dict(MATCHES)
+    if cfg.plant == "can":
+        expect = {k: ([("can_bridge_node" if n == "plant" else n) for n in p],
+                      [("can_bridge_node" if n == "plant" else n) for n in s])
+                  for k, (p, s) in MATCHES.items()}
+    wall0 = time.monotonic()
+    group = ProcessGroup(log_dir=out / "logs", env=env)
+    monitor = None
+    reason = "interrupted"
+    matched_after = math.nan
+    try:
+        monitor = _Monitor_in(env)
+        for spec in node_specs(cfg, mcap_path):
+            group.start(spec.name, spec.argv())
+            if spec.name == "recorder":
+                monitor.spin(1.0)  # let the recorder come up before the latched path
+        if cfg.plant == "can":
+            from bike_can_bridge.plant import start_can_plant
+
+            start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
+                            seed=cfg.seed, params_file=cfg.params_file)
+        _say(cfg, f"started {len(group.procs)} processes (ROS_DOMAIN_ID "
+                  f"{env['ROS_DOMAIN_ID']}); waiting for every subscription to match")
+        t_match = time.monotonic() + cfg.match_timeout_s
+        missing = monitor.missing_matches(expect)
+        while missing and time.monotonic() < t_match:
+            dead = [p.name for p in group.procs if not p.alive()]
+            if dead:
+                raise RuntimeError(f"process(es) exited during start-up: {dead}; see "
+                                   f"{out / 'logs'}")
+            monitor.spin(0.2)
+            missing = monitor.missing_matches(expect)
+        if missing:
+            raise RuntimeError("graph not matched after "
+                               f"{cfg.match_timeout_s:.0f} s: " + "; ".join(missing))
+        matched_after = time.monotonic() - wall0
+        _say(cfg, f"graph matched after {matched_after:.1f} s; riding '{traj.name}' "
+                  f"({traj.length:.0f} m) at {cfg.speed_kmh:g} km/h")
+        t_end = time.monotonic() + timeout
+        next_print = 0.0
+        reason = "timeout"
+        while time.monotonic() < t_end:
+            monitor.spin(0.1)
+            dead = [p.name for p in group.procs if not p.alive()]
+            if dead:
+                reason = "process-exit"
+                _say(cfg, f"process(es) exited early: {dead}")
+                break
+            if monitor.fallen:
+                reason = "fall"
+                _say(cfg, "the bike fell")
+                break
+            if monitor.goal:
+                reason = "goal"
+                monitor.spin(0.5)
+                break
+            if time.monotonic() >= next_print:
+                next_print = time.monotonic() + 1.0
+                _say(cfg, _progress_line(monitor, traj))
+    except KeyboardInterrupt:
+        reason = "interrupted"
+        _say(cfg, "interrupted: stopping every process")
+    finally:
+        if monitor is not None:
+            monitor.close()
+        codes = group.stop_all(timeout=10.0)
+    result = RunResult(out, mcap_path, codes, reason, matched_after)
+    _say(cfg, f"stopped ({reason}); exit codes {codes}")
+    return result
+
+
+def _Monitor_in(env: dict) -> _Monitor:
+    """The monitor joins the run's domain with the run's DDS settings."""
+    import os
+
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return _Monitor()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _progress_line(monitor: _Monitor, traj) -> str:
+    parts = []
+    if monitor.plant is not None:
+        parts.append(f"t {monitor.plant.sim_time:6.1f} s")
+    if monitor.mpc is not None:
+        m = monitor.mpc
+        parts.append(f"progress {m.progress:6.1f}/{traj.length:.0f} m "
+                     f"({100 * m.progress / traj.length:3.0f} %)")
+        parts.append(f"cross-track {m.cross_track_error:+.2f} m")
+        parts.append(f"mpc {m.solve_time * 1e3:.1f} ms")
+    if monitor.truth is not None:
+        parts.append(f"v {monitor.truth.v * 3.6:4.1f} km/h lean "
+                     f"{math.degrees(monitor.truth.phi):+5.1f} deg")
+    return "  ".join(parts) or "waiting for the first status"
+
+
+def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
+             plot: bool = True) -> dict:
+    """Metrics, timing and rates from the run's MCAP; writes metrics.json (+ trajectory.png)."""
+    from bike_model.track import load_track
+    from bike_sim import run_analysis
+
+    traj = load_track(track)
+    run = run_analysis.read_run(result.mcap)
+    m = run_analysis.metrics(run, traj, wall_time_s)
+    result.timing = run_analysis.timing(run)
+    result.rates = run_analysis.rates(run)
+    result.metrics = run_analysis.write_metrics(
+        result.out_dir / "metrics.json", m,
+        {"reason": result.reason, "exit_codes": result.exit_codes,
+         "cross_track_max_m": m.cross_track_max_m, "timing": result.timing})
+    if plot:
+        run_analysis.plot(run, traj, result.out_dir / "trajectory.png",
+                          f"{traj.name} at {json.dumps(round(m.sim_time_s, 1))} s")
+    return result.metrics

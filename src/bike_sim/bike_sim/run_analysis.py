@@ -1,0 +1,210 @@
+"""Read a run's MCAP back and compute the paper's metrics and figures (no rclpy).
+
+Uses only the ``mcap`` reader and ``mcap_ros2``'s decoder, as an outside tool would.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bike_common import topics
+from bike_model.metrics import RunMetrics, evaluate_run
+from bike_model.track import Trajectory
+
+MPC_TS = 0.1
+#: MpcStatus.status value of "goal reached".
+STATUS_GOAL = 3
+
+
+@dataclass
+class RunData:
+    """Time series of a run (t in seconds of the ROS clock)."""
+
+    truth_t: np.ndarray
+    truth: np.ndarray          # rows [x, y, psi, v, phi, phi_dot, delta, delta_dot]
+    truth_fallen: bool
+    state_t: np.ndarray
+    state: np.ndarray          # estimated, same columns
+    mpc_t: np.ndarray
+    mpc_status: np.ndarray
+    mpc_progress: np.ndarray
+    steer_t: np.ndarray
+    steer_rate: np.ndarray
+    steer_latency: np.ndarray  # log time - state_stamp [s]
+    tracking_t: np.ndarray
+    lean_setpoint: np.ndarray
+    speed_cmd: np.ndarray
+    path_rows: np.ndarray      # [t, psi, x, y] of /bike/reference_path
+    counts: dict = field(default_factory=dict)
+    log_times: dict = field(default_factory=dict)
+
+
+def _t(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def read_run(mcap_path: str | Path) -> RunData:
+    """Decode the topics the metrics need (every message is decoded, so a bad one raises)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    cols = {k: [] for k in ("truth", "state", "mpc", "steer", "track")}
+    fallen = False
+    path_rows = []
+    counts: dict[str, int] = {}
+    log_times: dict[str, list] = {}
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, m in reader.iter_decoded_messages():
+            topic = channel.topic
+            counts[topic] = counts.get(topic, 0) + 1
+            log_times.setdefault(topic, []).append(message.log_time * 1e-9)
+            if topic in (topics.GROUND_TRUTH, topics.STATE):
+                row = [_t(m.header.stamp), m.x, m.y, m.psi, m.v, m.phi, m.phi_dot, m.delta,
+                       m.delta_dot]
+                if topic == topics.GROUND_TRUTH:
+                    cols["truth"].append(row)
+                    fallen = fallen or m.fallen
+                elif m.valid:
+                    cols["state"].append(row)
+            elif topic == topics.MPC_STATUS:
+                cols["mpc"].append([_t(m.header.stamp), m.status, m.progress])
+            elif topic == topics.STEER_RATE_CMD:
+                st = _t(m.state_stamp)
+                lat = message.log_time * 1e-9 - st if st > 0 else math.nan
+                cols["steer"].append([message.log_time * 1e-9, m.steer_rate, lat])
+            elif topic == topics.TRACKING_CMD:
+                cols["track"].append([message.log_time * 1e-9, m.lean_setpoint, m.speed])
+            elif topic == topics.REFERENCE_PATH and not path_rows:
+                for ps in m.poses:
+                    q = ps.pose.orientation
+                    psi = 2.0 * math.atan2(q.z, q.w)
+                    path_rows.append([_t(ps.header.stamp), psi, ps.pose.position.x,
+                                      ps.pose.position.y])
+
+    def arr(name, width):
+        a = np.asarray(cols[name], dtype=float)
+        return a if a.size else np.zeros((0, width))
+
+    truth, state, mpc = arr("truth", 9), arr("state", 9), arr("mpc", 3)
+    steer, track = arr("steer", 3), arr("track", 3)
+    return RunData(truth[:, 0], truth[:, 1:], fallen, state[:, 0], state[:, 1:],
+                   mpc[:, 0], mpc[:, 1].astype(int), mpc[:, 2], steer[:, 0], steer[:, 1],
+                   steer[:, 2], track[:, 0], track[:, 1], track[:, 2],
+                   np.asarray(path_rows, dtype=float).reshape(-1, 4), counts,
+                   {k: np.asarray(v) for k, v in log_times.items()})
+
+
+def metrics(run: RunData, traj: Trajectory, wall_time_s: float = math.nan) -> RunMetrics:
+    """Eq. 24/25 etc. for a graph run: the bike position at each MPC cycle (ground truth,
+    or the estimate when there is no ground truth, e.g. on the CAN path) against the reference
+    point the MPC used (from MpcStatus.progress), over the MPC's active interval."""
+    pos_t, pos = (run.truth_t, run.truth) if len(run.truth_t) else (run.state_t, run.state)
+    if len(run.mpc_t) < 2 or len(pos_t) < 2:
+        raise ValueError("the run has no MPC cycles or no bike positions: nothing to evaluate")
+    active = run.mpc_status != 4  # STATUS_NO_PATH
+    goal = np.nonzero(run.mpc_status == STATUS_GOAL)[0]
+    end = goal[0] + 1 if len(goal) else len(run.mpc_t)
+    sel = np.nonzero(active[:end])[0]
+    t = run.mpc_t[sel]
+    bike_xy = np.column_stack([np.interp(t, pos_t, pos[:, 0]), np.interp(t, pos_t, pos[:, 1])])
+    rx, ry, _, _ = traj.interpolate(run.mpc_progress[sel])
+    ref_xy = np.column_stack([rx, ry])
+    ridden = pos[(pos_t >= t[0]) & (pos_t <= t[-1]), :2]
+    fell = bool(run.truth_fallen or (len(pos) and np.abs(pos[:, 4]).max() > math.pi / 4))
+    return _evaluate(bike_xy, ref_xy, ridden, traj, fell, float(t[-1] - t[0]), wall_time_s)
+
+
+def _evaluate(bike_xy, ref_xy, ridden, traj, fell, sim_time_s, wall_time_s) -> RunMetrics:
+    m = evaluate_run(bike_xy, ref_xy, traj, MPC_TS, fell, sim_time_s, wall_time_s)
+    if len(ridden) > 1:  # Hausdorff and cross-track over the full-rate path, not 10 Hz samples
+        full = evaluate_run(ridden, ref_xy, traj, MPC_TS, fell, sim_time_s, wall_time_s)
+        m.hausdorff_m = full.hausdorff_m
+        m.cross_track_rms_m = full.cross_track_rms_m
+        m.cross_track_max_m = full.cross_track_max_m
+        m.completed = full.completed or m.completed
+    return m
+
+
+def rates(run: RunData) -> dict[str, float]:
+    """Mean rate [Hz] of every recorded topic (from the log times)."""
+    out = {}
+    for topic, lt in run.log_times.items():
+        if len(lt) > 1 and lt[-1] > lt[0]:
+            out[topic] = (len(lt) - 1) / (lt[-1] - lt[0])
+    return out
+
+
+def timing(run: RunData) -> dict:
+    """Balance command period jitter and actuation latency (p50/p99, ms) from the log times."""
+    out = {}
+    lt = run.log_times.get(topics.STEER_RATE_CMD)
+    if lt is not None and len(lt) > 10:
+        period = np.diff(lt)
+        jitter = np.abs(period - 0.01) * 1e3
+        out["steer_period_p50_ms"] = float(np.percentile(period, 50) * 1e3)
+        out["steer_jitter_p50_ms"] = float(np.percentile(jitter, 50))
+        out["steer_jitter_p99_ms"] = float(np.percentile(jitter, 99))
+    lat = run.steer_latency[np.isfinite(run.steer_latency)] * 1e3
+    if lat.size:
+        out["latency_p50_ms"] = float(np.percentile(lat, 50))
+        out["latency_p99_ms"] = float(np.percentile(lat, 99))
+    mt = run.log_times.get(topics.TRACKING_CMD)
+    if mt is not None and len(mt) > 2:
+        gaps = np.diff(mt)
+        out["mpc_period_max_ms"] = float(gaps.max() * 1e3)
+        out["mpc_missed_cycles"] = int(np.sum(gaps > 0.15))
+    return out
+
+
+def plot(run: RunData, traj: Trajectory, out_png: str | Path, title: str = "") -> None:
+    """Reference and ridden path over the track; lean, steer and speed over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pos_t, pos = (run.truth_t, run.truth) if len(run.truth_t) else (run.state_t, run.state)
+    fig = plt.figure(figsize=(12, 7))
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot(traj.xy[:, 0], traj.xy[:, 1], "r-", lw=1, label="reference")
+    ax.plot(pos[:, 0], pos[:, 1], "b-", lw=1, label="bike")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend()
+    ax.set_title(title or traj.name)
+    t0 = pos_t[0] if len(pos_t) else 0.0
+    for i, (col, label) in enumerate(((4, "lean phi [deg]"), (6, "steer delta [deg]"))):
+        a = fig.add_subplot(3, 2, 2 * (i + 1))
+        a.plot(pos_t - t0, np.degrees(pos[:, col]), lw=0.8)
+        if col == 4 and len(run.tracking_t):
+            a.plot(run.tracking_t - t0, np.degrees(run.lean_setpoint), "k--", lw=0.8,
+                   label="setpoint")
+            a.legend(fontsize=7)
+        a.set_ylabel(label)
+    a = fig.add_subplot(3, 2, 6)
+    a.plot(pos_t - t0, pos[:, 3] * 3.6, lw=0.8, label="speed")
+    if len(run.tracking_t):
+        a.plot(run.tracking_t - t0, run.speed_cmd * 3.6, "k--", lw=0.8, label="command")
+    a.set_ylabel("speed [km/h]")
+    a.set_xlabel("t [s]")
+    a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
+def write_metrics(path: str | Path, m: RunMetrics, extra: dict | None = None) -> dict:
+    """metrics.json: the keys of ``bike sim --json`` first, then ``extra``."""
+    d = {k: m.to_dict()[k] for k in ("completed", "fell", "mse", "hausdorff_m",
+                                      "cross_track_rms_m", "sim_time_s", "wall_time_s")}
+    if extra:
+        d.update(extra)
+    Path(path).write_text(json.dumps(d, indent=2) + "\n")
+    return d
