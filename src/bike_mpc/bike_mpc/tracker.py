@@ -329,8 +329,11 @@ class MpcTracker:
             return res
 
         U = sol.U
-        u0 = U[0]
+        # ADMM meets the (hard) input and move bounds to within eps: project the applied
+        # input onto them exactly
+        u0 = self._limit(U[0])
         self._plan = U.copy()
+        self._plan[0] = u0
         self._fails = 0
         self._u_prev = u0.copy()
         # predicted positions, bike frame -> map frame
@@ -350,6 +353,15 @@ class MpcTracker:
             slack_max=float(sol.slack.max()) if sol.slack.size else 0.0, u_plan=self._plan)
 
     # ---------------------------------------------------------------- helpers
+    def _limit(self, u) -> np.ndarray:
+        """``u`` projected onto the input bounds and the move bounds around the last
+        command (both boxes contain the clipped last command, so the result satisfies
+        both)."""
+        cfg = self.config
+        up = self._qp.clip_u_prev(self._u_prev)
+        u = np.minimum(np.maximum(u, up + cfg.du_min), up + cfg.du_max)
+        return self._qp.clip_u_prev(u)
+
     def _fallback(self, status: str, solver_status: str, t_start: float, sol=None) -> MpcResult:
         """Failed or rejected step: shifted previous plan; safe command after
         ``max_failures`` in a row. Never NaN."""
@@ -357,7 +369,7 @@ class MpcTracker:
         if self._fails >= self.config.max_failures or self._plan is None:
             if self._fails >= self.config.max_failures:
                 status = "safe_stop" if status == "fallback" else status
-                u = self._safe_u.copy()
+                u = self._limit(self._safe_u)  # lean 0; speed ramps down at du_min
             else:
                 u = self._qp.clip_u_prev(self._u_prev)  # no plan yet: hold the last command
             self._plan = None
