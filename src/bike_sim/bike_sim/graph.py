@@ -76,6 +76,7 @@ class RunResult:
     metrics: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)
     rates: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
@@ -288,6 +289,7 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     m = run_analysis.metrics(run, traj, wall_time_s)
     result.timing = run_analysis.timing(run)
     result.rates = run_analysis.rates(run)
+    result.counts = dict(run.counts)
     result.metrics = run_analysis.write_metrics(
         result.out_dir / "metrics.json", m,
         {"reason": result.reason, "exit_codes": result.exit_codes,
