@@ -1,0 +1,257 @@
+"""Benchmark of one MPC step against the bare OSQP solve and a cvxpy (DPP) formulation.
+
+Workload: the sequence of states of a closed-loop run (bike_model plant, bike_balance PID,
+this MPC) on the ``short`` track at 14 km/h with the paper's noise, recorded once per
+horizon. Then, on that same sequence:
+
+* ``step``: :meth:`MpcTracker.step` (reference extraction, QP vector update, solve, result),
+  wall time around the call;
+* ``solve``: the bare ``OSQP.solve()`` of the same QP inside those steps
+  (:attr:`MpcResult.solve_time_s`);
+* ``cvxpy``: the same QP written in cvxpy with Parameters (DPP, compiled once), solved by
+  OSQP warm-started with the same tolerances, wall time of ``Problem.solve``.
+
+Garbage collection is disabled during the timed loops (all three alike).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["record_states", "time_steps", "cvxpy_replay", "run_benchmark", "main"]
+
+
+def record_states(hp: int, track: str = "short", kmh: float = 14.0, seed: int = 1):
+    """Closed-loop run; returns the list of ``(MpcState, t)`` handed to the MPC."""
+    from bike_balance.pid import BalancePid
+    from bike_model.linear import TABLE2_GAINS
+    from bike_model.noise import PaperNoise
+    from bike_model.params import BikeParams
+    from bike_model.plant import Plant, upright_state
+    from bike_model.track import load_track
+
+    from .config import MpcConfig
+    from .state import state_from_plant
+    from .tracker import MpcTracker
+
+    v = kmh / 3.6
+    traj = load_track(track)
+    trk = MpcTracker(BikeParams(), TABLE2_GAINS, MpcConfig(Hp=hp, nominal_speed=v))
+    trk.set_path(traj)
+    noise = PaperNoise(seed)
+    plant = Plant(BikeParams(), disturbance=noise.disturbance)
+    plant.reset(upright_state(v, x=traj.xy[0, 0], y=traj.xy[0, 1], psi=traj.psi[0]))
+    pid = BalancePid(TABLE2_GAINS)
+    out = []
+    phi_ref, v_cmd = 0.0, v
+    for i in range(60000):
+        s = plant.state
+        if i % 10 == 0:
+            st = state_from_plant(s, pid.diagnostics if i else None, TABLE2_GAINS)
+            res = trk.step(st, plant.t)
+            if res.goal_reached:
+                break
+            out.append((st, plant.t))
+            phi_ref, v_cmd = res.phi_ref, res.v_cmd
+        plant.advance(pid.update(phi_ref, s[4] + noise.lean_noise(), s[6], 0.01), v_cmd, 0.01)
+        if plant.fallen:
+            break
+    return out
+
+
+def _tracker(hp: int, kmh: float, track: str):
+    from bike_model.track import load_track
+
+    from .config import MpcConfig
+    from .tracker import MpcTracker
+
+    trk = MpcTracker(config=MpcConfig(Hp=hp, nominal_speed=kmh / 3.6))
+    trk.set_path(load_track(track))
+    return trk
+
+
+def time_steps(hp: int, states, repeats: int = 3, kmh: float = 14.0, track: str = "short"):
+    """Step and bare-solve times (s) over ``repeats`` passes of ``states``."""
+    step_t, solve_t = [], []
+    for _ in range(repeats):
+        trk = _tracker(hp, kmh, track)
+        trk.step(*states[0])  # warm-up outside the timing (first call allocations)
+        trk.reset()
+        gc.collect()
+        gc.disable()
+        try:
+            pc = time.perf_counter
+            for st, t in states:
+                t0 = pc()
+                res = trk.step(st, t)
+                step_t.append(pc() - t0)
+                solve_t.append(res.solve_time_s)
+        finally:
+            gc.enable()
+    return np.array(step_t), np.array(solve_t)
+
+
+def _record_qp_data(hp: int, states, kmh: float, track: str):
+    """The QP data ``(x0, r, u_prev, held)`` of every step, and the step solutions."""
+    trk = _tracker(hp, kmh, track)
+    qp = trk.qp
+    data, sols = [], []
+    orig = qp.update
+
+    def spy(x0, r, u_prev, held=None):
+        data.append((x0.copy(), r.copy(), qp.clip_u_prev(u_prev),
+                     None if held is None else held.copy()))
+        return orig(x0, r, u_prev, held)
+
+    qp.update = spy
+    for st, t in states:
+        res = trk.step(st, t)
+        sols.append(res.u_plan.copy())
+    return trk, data, sols
+
+
+def cvxpy_problem(qp):
+    """The QP of :class:`bike_mpc.qp.MpcQp` in cvxpy with Parameters (DPP).
+
+    Returns ``(problem, params, U)`` with ``params`` = dict of ``x0, r, up, ylo, yhi``.
+    """
+    import cvxpy as cp
+
+    cfg = qp.config
+    A, B, C = qp.A, qp.B, qp.C  # the (scaled) model of the QP
+    N, M, nx, nu, ny = cfg.Hp, cfg.Hu, A.shape[0], B.shape[1], C.shape[0]
+    X = cp.Variable((N + 1, nx))
+    U = cp.Variable((M, nu))
+    x0 = cp.Parameter(nx)
+    r = cp.Parameter((N, ny))
+    up = cp.Parameter(nu)
+    ylo = cp.Parameter((N, ny))
+    yhi = cp.Parameter((N, ny))
+    Uexp = cp.vstack([U[min(k, M - 1)] for k in range(N)])
+    Y = X[1:] @ C.T
+    dU = cp.vstack([cp.reshape(U[0] - up, (1, nu), order="C"), U[1:] - U[:-1]])
+    wq = np.tile(np.sqrt(cfg.Q), (N, 1))
+    ws = np.tile(np.sqrt(cfg.S), (M, 1))
+    wr = np.tile(np.sqrt(cfg.R), (M, 1))
+    cost = (cp.sum_squares(cp.multiply(wq, Y - r)) + cp.sum_squares(cp.multiply(ws, dU))
+            + cp.sum_squares(cp.multiply(wr, U - np.tile(cfg.u_ref, (M, 1)))))
+    cons = [X[0] == x0, X[1:] == X[:-1] @ A.T + Uexp @ B.T,
+            U >= np.tile(cfg.u_min, (M, 1)), U <= np.tile(cfg.u_max, (M, 1)),
+            dU >= np.tile(cfg.du_min, (M, 1)), dU <= np.tile(cfg.du_max, (M, 1))]
+    if cfg.soft_outputs:
+        Sl = cp.Variable((N, ny), nonneg=True)
+        w1 = np.tile(cfg.slack_l1, (N, 1))
+        cost = cost + cp.sum(cp.multiply(w1, Sl)) + cfg.slack_l2 * cp.sum_squares(Sl)
+        cons += [Y + Sl >= ylo, Y - Sl <= yhi]
+    else:
+        cons += [Y >= ylo, Y <= yhi]
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    assert prob.is_dpp()
+    return prob, dict(x0=x0, r=r, up=up, ylo=ylo, yhi=yhi), U
+
+
+def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short"):
+    """cvxpy solve times (s) over the QPs of ``states``, and the largest difference of the
+    first input to the MPC's own solution."""
+    import cvxpy as cp
+
+    trk, data, sols = _record_qp_data(hp, states, kmh, track)
+    qp = trk.qp
+    cfg = qp.config
+    prob, p, U = cvxpy_problem(qp)
+    big = 1e6  # cvxpy parameters must be finite
+    ymin = np.tile(cfg.y_min, (cfg.Hp, 1))
+    ymax = np.tile(cfg.y_max, (cfg.Hp, 1))
+    err_bound = cfg.output_bounds_on == "error"
+    opts = dict(solver=cp.OSQP, warm_start=True, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
+                max_iter=cfg.max_iter, polish=False, adaptive_rho=cfg.adaptive_rho,
+                check_termination=cfg.check_termination, verbose=False)
+
+    def load(x0, r, up, held):
+        p["x0"].value = x0 * qp._Tinv
+        p["r"].value = r
+        p["up"].value = up
+        lo = ymin + r if err_bound else ymin
+        hi = (ymax + r if err_bound else ymax).copy()
+        if held is not None and err_bound:
+            hi[held, 1] = big
+        p["ylo"].value = np.maximum(lo, -big)
+        p["yhi"].value = np.minimum(hi, big)
+
+    load(*data[0])
+    prob.solve(**opts)  # compile (DPP) outside the timing
+    times, diffs = [], []
+    gc.collect()
+    gc.disable()
+    try:
+        for (x0, r, up, held), sol in zip(data, sols, strict=True):
+            load(x0, r, up, held)
+            t0 = time.perf_counter()
+            prob.solve(**opts)
+            times.append(time.perf_counter() - t0)
+            if U.value is not None:
+                diffs.append(float(np.abs(U.value[0] - sol[0]).max()))
+    finally:
+        gc.enable()
+    return np.array(times), (max(diffs) if diffs else float("nan"))
+
+
+def run_benchmark(hps=(10, 50), repeats: int = 3, kmh: float = 14.0, track: str = "short",
+                  extra: bool = False) -> dict:
+    """``{"hp10": {step_p50_ms, step_p99_ms, solve_p50_ms, solve_p99_ms, cvxpy_p50_ms},
+    "hp50": {...}}`` (with ``extra``: also p99 of cvxpy, ratios, sample count, the largest
+    first-input difference to cvxpy and the iteration-free overhead)."""
+    out = {}
+    for hp in hps:
+        states = record_states(hp, track, kmh)
+        step_t, solve_t = time_steps(hp, states, repeats, kmh, track)
+        cv_t, diff = cvxpy_replay(hp, states, kmh, track)
+        ms = lambda a, q: float(np.percentile(a, q) * 1e3)  # noqa: E731
+        row = {"step_p50_ms": ms(step_t, 50), "step_p99_ms": ms(step_t, 99),
+               "solve_p50_ms": ms(solve_t, 50), "solve_p99_ms": ms(solve_t, 99),
+               "cvxpy_p50_ms": ms(cv_t, 50)}
+        if extra:
+            row.update(cvxpy_p99_ms=ms(cv_t, 99), samples=int(step_t.size),
+                       step_over_solve_p50=row["step_p50_ms"] / row["solve_p50_ms"],
+                       cvxpy_over_step_p50=row["cvxpy_p50_ms"] / row["step_p50_ms"],
+                       overhead_p50_ms=ms(step_t - solve_t, 50),
+                       max_abs_u0_diff_vs_cvxpy=diff)
+        out[f"hp{hp}"] = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--hp", type=int, nargs="+", default=[10, 50],
+                        help="prediction horizons (default 10 50)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed passes (default 3)")
+    parser.add_argument("--extra", action="store_true",
+                        help="also ratios, cvxpy p99, sample count, cvxpy agreement")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    res = run_benchmark(tuple(args.hp), args.repeats, extra=args.extra or not args.json)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for key, row in res.items():
+            print(key)
+            for k, v in row.items():
+                print(f"  {k:28s} {v}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_mpc", description=__doc__.split("\n")[0])
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
