@@ -1,0 +1,260 @@
+"""``can_bridge_node``: the bike's CAN bus on the ROS graph (lifecycle node, thin wrapper of
+:class:`bike_can_bridge.bridge_core.BridgeCore`).
+
+Lifecycle: configure opens the python-can bus (``interface``, ``channel``, ``bitrate``);
+activate starts the Notifier and the 5 ms safety thread (streaming); deactivate sends the
+disable frames (steer 0 DISABLED, drive STOP) and stops streaming; cleanup / shutdown close the
+bus. With ``autostart`` the node configures and activates itself once spinning (``bike run
+--plant can``).
+
+Publishes /bike/imu, /bike/joint_states, /bike/gnss exactly as the sim plant does (the same
+``bike_sim.msgconv`` builders; stamps are the frames' receive times), /bike/plant/status at
+10 Hz and /diagnostics at 1 Hz and on every safety event; subscribes /bike/cmd/steer_rate and
+the speed of /bike/tracking_cmd. Service ``~/reset_estop`` (std_srvs/Trigger) clears a latched
+e-stop.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.time import Time
+from sensor_msgs.msg import Imu, JointState, NavSatFix
+from std_srvs.srv import Trigger
+
+from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
+from bike_can_bridge.canlog import open_writer
+from bike_can_bridge.protocol import Codec, load_dbc
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    SENSOR_QOS,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_array,
+    run_node,
+    stamp_to_ns,
+)
+from bike_msgs.msg import PlantStatus, SteerRateCommand, TrackingCommand
+from bike_sim import msgconv
+
+PARAMS = (
+    ParamSpec("autostart", False, "configure and activate at start (bike run --plant can)"),
+    ParamSpec("interface", "socketcan", "python-can interface: socketcan (bike), remote "
+              "(python-can-remote, ws://127.0.0.1:PORT/), virtual (tests)"),
+    ParamSpec("channel", "can0", "python-can channel: can0, ws://127.0.0.1:PORT/, a name"),
+    ParamSpec("bitrate", 500000, "CAN bitrate [bit/s] (socketcan: set with ip link)",
+              10000, 1000000),
+    ParamSpec("dbc_file", "", "DBC file (empty: share/bike_can_bridge/bike.dbc)"),
+    ParamSpec("steer_timeout_s", 0.05, "no steer command this long -> safe stop [s]",
+              0.01, 1.0),
+    ParamSpec("driver_timeout_s", 0.1, "no motor-driver heartbeat this long -> safe stop [s]",
+              0.02, 2.0),
+    ParamSpec("require_driver", True, "forward commands only while the driver heartbeat "
+              "is alive"),
+    ParamSpec("steer_rate_max", 10.0, "steer-rate envelope: commands beyond are clamped and "
+              "counted [rad/s]", 0.1, 20.0),
+    ParamSpec("speed_min", 0.0, "speed envelope, lower [m/s]", 0.0, 15.0),
+    ParamSpec("speed_max", 8.0, "speed envelope, upper [m/s]", 0.0, 15.0),
+    ParamSpec("wheel_radius", topics.WHEEL_RADIUS_M, "rear wheel radius [m] (odometer)",
+              0.1, 1.0),
+    ParamSpec("gyro_noise_std", 0.002, "gyro noise std for the Imu covariance [rad/s]",
+              0.0, 1.0),
+    ParamSpec("accel_noise_std", 0.02, "accelerometer noise std for the Imu covariance "
+              "[m/s^2]", 0.0, 10.0),
+    ParamSpec("log_file", "", "record every received frame (.log candump, .asc, .blf)"),
+)
+
+
+class CanBridgeNode(LifecycleNode):
+    def __init__(self):
+        super().__init__("can_bridge_node")
+        self.p = declare_parameters(self, PARAMS)
+        p = self.p
+        self.cfg = BridgeConfig(steer_timeout_s=p["steer_timeout_s"],
+                                driver_timeout_s=p["driver_timeout_s"],
+                                require_driver=p["require_driver"],
+                                steer_rate_max=p["steer_rate_max"], speed_min=p["speed_min"],
+                                speed_max=p["speed_max"], wheel_radius_m=p["wheel_radius"])
+        self.codec = Codec(load_dbc(p["dbc_file"] or None))
+        # validates the envelope against the DBC now (a refused parameter exits with 2)
+        BridgeCore(self.codec, self.cfg)
+        self.gyro_var = p["gyro_noise_std"] ** 2
+        self.accel_var = p["accel_noise_std"] ** 2
+        self.bus: can.BusABC | None = None
+        self.core: BridgeCore | None = None
+        self.log_writer = None
+        self.last_latency = 0.0
+        self.pub_imu = self.create_lifecycle_publisher(Imu, topics.IMU, SENSOR_QOS)
+        self.pub_joints = self.create_lifecycle_publisher(JointState, topics.JOINT_STATES,
+                                                          SENSOR_QOS)
+        self.pub_gnss = self.create_lifecycle_publisher(NavSatFix, topics.GNSS, SENSOR_QOS)
+        self.pub_status = self.create_lifecycle_publisher(PlantStatus, topics.PLANT_STATUS,
+                                                          DEFAULT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD, self.on_steer,
+                                 CONTROL_QOS)
+        self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
+                                 CONTROL_QOS)
+        self.create_service(Trigger, "~/reset_estop", self.on_reset_estop)
+        self.create_timer(0.1, self.on_status)
+        self.create_timer(1.0, self.on_diag)
+        self._autostart_timer = None
+        if p["autostart"]:
+            self._autostart_timer = self.create_timer(0.0, self._autostart)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _autostart(self) -> None:
+        self._autostart_timer.cancel()
+        self.destroy_timer(self._autostart_timer)
+        if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self.trigger_activate()
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        p = self.p
+        try:
+            self.bus = can.Bus(interface=p["interface"], channel=p["channel"],
+                               bitrate=p["bitrate"])
+        except Exception as exc:  # noqa: BLE001 - any backend error fails the transition
+            self.get_logger().error(f"cannot open CAN bus {p['interface']} {p['channel']}: "
+                                    f"{exc}")
+            self._diag(ERROR, f"cannot open CAN bus: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.core = BridgeCore(self.codec, self.cfg, Sinks(
+            imu=self.publish_imu, joints=self.publish_joints, gnss=self.publish_gnss,
+            event=self.on_event))
+        self.get_logger().info(f"configured: {p['interface']} {p['channel']} "
+                               f"{p['bitrate']} bit/s")
+        return super().on_configure(state)
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        ret = super().on_activate(state)  # enables the lifecycle publishers
+        listeners = ()
+        if self.p["log_file"]:
+            self.log_writer = open_writer(self.p["log_file"])
+            listeners = (self.log_writer,)
+        self.core.start_streaming(self.bus, listeners=listeners)
+        self.get_logger().info("active: streaming")
+        return ret
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._stop_streaming()
+        self.get_logger().info("inactive: disable frames sent")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._close()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state=None):
+        """Lifecycle shutdown transition, and run_node's hook at process exit (no state)."""
+        self._stop_streaming()
+        self._close()
+        if state is not None:
+            return super().on_shutdown(state)
+        return None
+
+    def _stop_streaming(self) -> None:
+        if self.core is not None and self.core.active:
+            self.core.stop_streaming(send_disable=True)
+            print("can_bridge_node summary " + json.dumps(self.core.status()), flush=True)
+        if self.log_writer is not None:
+            self.log_writer.stop()
+            self.log_writer = None
+
+    def _close(self) -> None:
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except Exception as exc:  # noqa: BLE001
+                self.get_logger().warn(f"bus shutdown: {exc}")
+            self.bus = None
+        self.core = None
+
+    # ------------------------------------------------------------------ sinks (rx thread)
+    @staticmethod
+    def _stamp(t: float):
+        return Time(nanoseconds=int(round(t * 1e9))).to_msg()
+
+    def publish_imu(self, s) -> None:
+        self.pub_imu.publish(msgconv.imu_msg(self._stamp(s.stamp), s.gyro, s.accel,
+                                             self.gyro_var, self.accel_var))
+
+    def publish_joints(self, s) -> None:
+        self.pub_joints.publish(msgconv.joint_msg(self._stamp(s.stamp), s.steer, s.steer_rate,
+                                                  s.wheel_angle, s.wheel_rate))
+
+    def publish_gnss(self, s) -> None:
+        import numpy as np
+
+        m = msgconv.gnss_msg(self._stamp(s.stamp), s.lat, s.lon, s.alt,
+                             np.array(s.cov_enu()))
+        if s.fix == "NO_FIX":
+            m.status.status = m.status.STATUS_NO_FIX
+        elif s.fix == "SBAS_FIX":
+            m.status.status = m.status.STATUS_SBAS_FIX
+        elif s.fix == "GBAS_FIX":
+            m.status.status = m.status.STATUS_GBAS_FIX
+        self.pub_gnss.publish(m)
+
+    def on_event(self, level: int, text: str) -> None:
+        log = self.get_logger()
+        (log.error if level == ERROR else log.info)(text)
+        self._diag(level, text)
+
+    # ------------------------------------------------------------------ ROS callbacks
+    def on_steer(self, msg: SteerRateCommand) -> None:
+        if self.core is None:
+            return
+        self.core.command_steer(msg.steer_rate, msg.enable)
+        if stamp_to_ns(msg.state_stamp) > 0:
+            now = self.get_clock().now().nanoseconds
+            self.last_latency = (now - stamp_to_ns(msg.state_stamp)) * 1e-9
+
+    def on_tracking(self, msg: TrackingCommand) -> None:
+        if self.core is not None:
+            self.core.command_speed(msg.speed)
+
+    def on_reset_estop(self, request, response):
+        if self.core is None:
+            response.success, response.message = False, "not configured"
+            return response
+        response.success, response.message = self.core.reset_estop()
+        return response
+
+    def on_status(self) -> None:
+        if self.core is None or not self.core.active:
+            return
+        c = self.core.counters
+        m = PlantStatus()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.fallen = bool(self.core.tilt)
+        m.distance = float(self.core.distance)
+        m.actuation_latency = float(self.last_latency)
+        m.commands_received = int(c["commands_steer"])
+        m.commands_rejected = int(c["commands_rejected"] + c["clamped_steer"]
+                                  + c["clamped_speed"])
+        self.pub_status.publish(m)
+
+    def _diag(self, level: int, message: str, values: dict | None = None) -> None:
+        self.pub_diag.publish(diagnostic_array(self, level, message, values or {}))
+
+    def on_diag(self) -> None:
+        if self.core is None:
+            self._diag(1, "unconfigured" if self.bus is None else "inactive")
+            return
+        st = self.core.status()
+        self._diag(st.pop("level"), st.pop("message"), st)
+
+
+def main(args=None):
+    sys.exit(run_node(CanBridgeNode, args))
+
+
+if __name__ == "__main__":
+    main()

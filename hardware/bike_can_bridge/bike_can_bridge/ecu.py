@@ -1,0 +1,373 @@
+"""Virtual bike ECU: the motor driver, IMU and GNSS firmware on a CAN bus, with the simulated
+bike inside (no rclpy).
+
+It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified to:
+
+* receives ``STEER_CMD`` (applied when ENABLED), ``DRIVE_CMD`` (RUN: speed; STOP: speed 0),
+  ``BRIDGE_HEARTBEAT`` and ``ESTOP`` (latched until a RELEASED frame), validated with the same
+  length/checksum/counter checks as the bridge;
+* integrates :class:`bike_sim.sim_plant.SimPlant` (the sim plant node's own plant: bike_model
+  plant at 1 kHz, Sec. V-A disturbance, sensors, launch rig) in real time;
+* sends ``STEER_ENC``, ``WHEEL_SPEED``, ``IMU_GYRO``, ``IMU_ACCEL`` per sensor sample
+  (100 Hz), ``GNSS_LAT``/``GNSS_LON``/``GNSS_ACC`` per fix (10 Hz) and ``DRIVER_STATUS`` (the
+  heartbeat, 50 Hz);
+* its own protections: no ``STEER_CMD`` for ``steer_cmd_timeout_s`` (100 ms) -> steer rate 0;
+  no bridge heartbeat for ``bridge_timeout_s`` (200 ms) -> steer 0 and drive stop; fall ->
+  ``FaultTilt``.
+
+Use it in-process (``VirtualEcu(bus, ...)``, :meth:`VirtualEcu.start_thread`) or as the console
+script ``virtual_ecu`` / ``bike can ecu``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+
+from .protocol import TX_NAMES, Codec, RxValidator, safe_send
+
+__all__ = ["EcuConfig", "VirtualEcu", "main"]
+
+
+@dataclass
+class EcuConfig:
+    """Protections and rates of the virtual driver (SI units)."""
+
+    steer_cmd_timeout_s: float = 0.1
+    bridge_timeout_s: float = 0.2
+    status_period_s: float = 0.02
+    loop_period_s: float = 0.001
+
+
+def _clip(codec: Codec, name: str, signal_name: str, value: float) -> float:
+    lo, hi = codec.signal_range(name, signal_name)
+    return min(max(float(value), lo), hi)
+
+
+class VirtualEcu:
+    """See the module docstring.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+    sim : bike_sim.sim_plant.SimPlant, optional
+        Default: :meth:`make_sim` with its defaults.
+    codec : Codec, optional
+    config : EcuConfig, optional
+    clock : callable
+        Monotonic seconds; plant time is ``clock() - t0``.
+    """
+
+    def __init__(self, bus: can.BusABC, sim=None, codec: Codec | None = None,
+                 config: EcuConfig | None = None, clock=time.monotonic, verbose: bool = False):
+        self.bus = bus
+        self.sim = sim if sim is not None else self.make_sim()
+        self.codec = codec if codec is not None else Codec()
+        self.cfg = config if config is not None else EcuConfig()
+        self.clock = clock
+        self.verbose = verbose
+        self.rx = RxValidator(self.codec, accept=(*TX_NAMES, "ESTOP"))
+        self.t0 = clock()
+        self.lock = threading.RLock()
+        self.counters = dict.fromkeys((
+            "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
+            "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
+            "saturated", "cmd_timeouts", "bridge_timeouts"), 0)
+        self.rejects: dict[str, int] = {}
+        self.estop = False
+        self.last_steer_t: float | None = None
+        self.last_steer: tuple[float, bool] = (0.0, False)
+        self.first_steer: tuple[float, float] | None = None
+        self.last_drive_stop_t: float | None = None
+        self.last_hb_t: float | None = None
+        self.cmd_timeout = False
+        self.bridge_timeout = False
+        self.faults = dict.fromkeys(("FaultOvercurrent", "FaultOvertemp", "FaultUndervoltage",
+                                     "FaultEncoder"), 0)
+        self.heartbeat_enabled = True
+        self._next_status = 0.0
+        self._group_counter = {"imu": 0, "joints": 0, "gnss": 0}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def make_sim(track: str | None = "short", speed: float = 14 / 3.6, seed: int = 0,
+                 disturbance: bool = True, min_hold_s: float = 1.0, params=None,
+                 gnss_sigma_m: float = 0.02, initial_lean_rad: float = 0.0):
+        """A SimPlant at the start pose of ``track`` (None: origin, heading +x) rolling at
+        ``speed`` [m/s], held by the launch rig until the first ENABLED steer command and at
+        least ``min_hold_s``."""
+        from bike_sim.sim_plant import SimPlant, SimPlantConfig
+
+        x0 = (0.0, 0.0, 0.0)
+        if track:
+            from bike_model.track import load_track
+
+            tr = load_track(track)
+            x0 = (float(tr.xy[0, 0]), float(tr.xy[0, 1]), float(tr.psi[0]))
+        cfg = SimPlantConfig(seed=seed, disturbance=disturbance, min_hold_s=min_hold_s,
+                             gnss_sigma_m=gnss_sigma_m, initial_lean_rad=initial_lean_rad)
+        return SimPlant(params, cfg, x0=x0, v0=speed)
+
+    # ------------------------------------------------------------------ receive
+    def handle(self, msg: can.Message, now: float | None = None) -> None:
+        """Apply one received frame."""
+        with self.lock:
+            now = self.clock() if now is None else now
+            self.counters["rx_total"] += 1
+            res = self.rx.check(msg)
+            if res.status != "ok":
+                if res.status != "not_for_us" and res.status != "unknown_id":
+                    self.counters["rx_rejected"] += 1
+                    self.rejects[res.status] = self.rejects.get(res.status, 0) + 1
+                return
+            self.counters["rx_ok"] += 1
+            v = res.values
+            if res.name == "STEER_CMD":
+                self.counters["steer_cmds"] += 1
+                enabled = v["SteerEnable"] == "ENABLED"
+                rate = float(v["SteerRateCmd"])
+                self.last_steer_t = now
+                self.last_steer = (rate, enabled)
+                self.cmd_timeout = False
+                if enabled and not self.estop and not self.bridge_timeout:
+                    self.counters["steer_enabled"] += 1
+                    if self.first_steer is None:
+                        self.first_steer = (now - self.t0, rate)
+                        self._say(f"first enabled steer command: {rate:+.3f} rad/s "
+                                  f"at t={now - self.t0:.3f} s")
+                    self.sim.command(steer_rate=rate)
+                else:
+                    self.sim.steer_rate_cmd = 0.0
+            elif res.name == "DRIVE_CMD":
+                if v["DriveMode"] == "RUN" and not self.estop and not self.bridge_timeout:
+                    self.counters["drive_run"] += 1
+                    self.sim.command(speed=float(v["SpeedCmd"]))
+                else:
+                    if v["DriveMode"] != "RUN":
+                        if self.last_drive_stop_t is None:
+                            self._say(f"drive stop frame at t={now - self.t0:.3f} s")
+                        self.counters["drive_stop"] += 1
+                        self.last_drive_stop_t = now
+                    self.sim.command(speed=0.0)
+            elif res.name == "BRIDGE_HEARTBEAT":
+                self.counters["bridge_heartbeats"] += 1
+                self.last_hb_t = now
+                if self.bridge_timeout:
+                    self._say("bridge heartbeat back")
+                self.bridge_timeout = False
+            elif res.name == "ESTOP":
+                self.counters["estop_frames"] += 1
+                active = v["EStopActive"] == "ACTIVE"
+                if active and not self.estop:
+                    self._say(f"E-STOP from {v['EStopSource']}")
+                elif not active and self.estop:
+                    self._say("e-stop released")
+                self.estop = active
+                if active:
+                    self._safe_outputs()
+
+    def _safe_outputs(self) -> None:
+        self.sim.steer_rate_cmd = 0.0
+        self.sim.command(speed=0.0)
+
+    # ------------------------------------------------------------------ transmit
+    def _send(self, name: str, signals: dict, counter: int | None = None) -> None:
+        msg = self.codec.encode(name, signals, counter=counter)
+        if safe_send(self.bus, msg) is None:
+            self.counters["tx_frames"] += 1
+        else:
+            self.counters["tx_failed"] += 1
+
+    def _sat(self, name: str, sig: str, value: float) -> float:
+        c = _clip(self.codec, name, sig, value)
+        if c != value:
+            self.counters["saturated"] += 1
+        return c
+
+    def _send_event(self, ev) -> None:
+        if ev.kind == "imu":
+            c = self._group_counter["imu"] = (self._group_counter["imu"] + 1) & 0x0F
+            g, a = ev.data.gyro, ev.data.accel
+            self._send("IMU_GYRO", {f"Gyro{ax}": self._sat("IMU_GYRO", f"Gyro{ax}", g[i])
+                                    for i, ax in enumerate("XYZ")}, counter=c)
+            self._send("IMU_ACCEL", {f"Accel{ax}": self._sat("IMU_ACCEL", f"Accel{ax}", a[i])
+                                     for i, ax in enumerate("XYZ")}, counter=c)
+        elif ev.kind == "joints":
+            c = self._group_counter["joints"] = (self._group_counter["joints"] + 1) & 0x0F
+            d = ev.data
+            self._send("STEER_ENC", {
+                "SteerAngle": self._sat("STEER_ENC", "SteerAngle", d["steer"]),
+                "SteerRate": self._sat("STEER_ENC", "SteerRate", d["steer_rate"])}, counter=c)
+            self._send("WHEEL_SPEED", {
+                "WheelRate": self._sat("WHEEL_SPEED", "WheelRate", d["wheel_rate"]),
+                "WheelAngle": self._sat("WHEEL_SPEED", "WheelAngle", d["wheel_angle"])},
+                counter=c)
+        elif ev.kind == "gnss":
+            c = self._group_counter["gnss"] = (self._group_counter["gnss"] + 1) & 0x0F
+            f = ev.data
+            self._send("GNSS_LAT", {"Latitude": f.lat, "FixStatus": "FIX"}, counter=c)
+            self._send("GNSS_LON", {"Longitude": f.lon}, counter=c)
+            self._send("GNSS_ACC", {
+                "HorizontalAccuracy": self._sat("GNSS_ACC", "HorizontalAccuracy",
+                                                math.sqrt(f.cov_enu[0, 0])),
+                "VerticalAccuracy": self._sat("GNSS_ACC", "VerticalAccuracy",
+                                              math.sqrt(f.cov_enu[2, 2])),
+                "Altitude": self._sat("GNSS_ACC", "Altitude", f.alt)}, counter=c)
+
+    def driver_state(self) -> str:
+        if self.estop:
+            return "ESTOP"
+        if any(self.faults.values()):
+            return "FAULT"
+        if self.sim.held:
+            return "HELD"
+        rate, enabled = self.last_steer
+        return "ENABLED" if enabled and not self.cmd_timeout and not self.bridge_timeout \
+            else "DISABLED"
+
+    def send_status(self) -> None:
+        sig = dict(self.faults)
+        sig.update(FaultCmdTimeout=int(self.cmd_timeout),
+                   FaultBridgeTimeout=int(self.bridge_timeout),
+                   FaultTilt=int(self.sim.fallen), FaultEStop=int(self.estop),
+                   DriverState=self.driver_state())
+        self._send("DRIVER_STATUS", sig)
+
+    def press_estop(self, active: bool = True, source: str = "DRIVER") -> None:
+        """Send an e-stop frame (as the bike's e-stop button wired to the driver would) and
+        apply it locally."""
+        with self.lock:
+            self._send("ESTOP", {"EStopActive": "ACTIVE" if active else "RELEASED",
+                                 "EStopSource": source})
+            self.estop = active
+            if active:
+                self._safe_outputs()
+
+    # ------------------------------------------------------------------ time
+    def step(self, now: float | None = None) -> None:
+        """Advance the plant to ``now`` (plant time ``now - t0``), apply the protections and
+        send every frame that fell due."""
+        with self.lock:
+            now = self.clock() if now is None else now
+            if self.last_steer_t is not None and not self.cmd_timeout \
+                    and now - self.last_steer_t > self.cfg.steer_cmd_timeout_s:
+                self.cmd_timeout = True
+                self.counters["cmd_timeouts"] += 1
+                self.sim.steer_rate_cmd = 0.0
+            if self.last_hb_t is not None and not self.bridge_timeout \
+                    and now - self.last_hb_t > self.cfg.bridge_timeout_s:
+                self.bridge_timeout = True
+                self.counters["bridge_timeouts"] += 1
+                self._say("bridge heartbeat lost: steer 0, drive stop")
+                self._safe_outputs()
+            for ev in self.sim.advance_to(now - self.t0):
+                self._send_event(ev)
+            if self.heartbeat_enabled and now - self.t0 >= self._next_status:
+                self._next_status = now - self.t0 + self.cfg.status_period_s
+                self.send_status()
+
+    def run(self, duration: float | None = None) -> None:
+        """Real-time loop at ``loop_period_s`` until :meth:`stop` (or ``duration`` s)."""
+        end = None if duration is None else self.clock() + duration
+        period = self.cfg.loop_period_s
+        nxt = self.clock()
+        while not self._stop.is_set() and (end is None or self.clock() < end):
+            nxt += period
+            while True:  # receive until the next step is due (commands act at once)
+                timeout = nxt - self.clock()
+                try:
+                    msg = self.bus.recv(timeout=max(0.0, timeout))
+                except can.CanError as exc:
+                    self._say(f"recv failed: {exc}")
+                    time.sleep(period)
+                    msg = None
+                if msg is not None:
+                    self.handle(msg)
+                if msg is None or self.clock() >= nxt:
+                    break
+            self.step()
+            if self.clock() - nxt > 0.1:  # far behind (machine load): resynchronise
+                nxt = self.clock()
+
+    def start_thread(self) -> threading.Thread:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self.run, name="virtual-ecu", daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def summary(self) -> dict:
+        s = self.sim.plant.state
+        return {"plant_time_s": round(self.sim.t, 3), "fallen": bool(self.sim.fallen),
+                "held": bool(self.sim.held), "x": round(float(s[0]), 3),
+                "y": round(float(s[1]), 3), "v": round(float(s[3]), 3),
+                "delta": round(float(s[6]), 4), "estop": self.estop,
+                "first_steer": self.first_steer, "rejects": self.rejects, **self.counters}
+
+    def _say(self, text: str) -> None:
+        if self.verbose:
+            print(f"virtual_ecu: {text}", flush=True)
+
+
+# ---------------------------------------------------------------------- console script
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--interface", default="virtual", help="python-can interface "
+                   "(socketcan, remote, virtual)")
+    p.add_argument("--channel", default="bike", help="channel (can0, ws://127.0.0.1:PORT/)")
+    p.add_argument("--bitrate", type=int, default=500000)
+    p.add_argument("--track", default="short", help="start pose from this track ('' = origin)")
+    p.add_argument("--speed-kmh", type=float, default=14.0, help="launch speed [km/h]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-disturbance", action="store_true", help="no Sec. V-A disturbance")
+    p.add_argument("--min-hold", type=float, default=1.0, help="launch rig hold [s]")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many s")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    from bike_model.units import kmh_to_ms
+
+    bus = can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
+    sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
+                              seed=args.seed, disturbance=not args.no_disturbance,
+                              min_hold_s=args.min_hold)
+    ecu = VirtualEcu(bus, sim, verbose=True)
+    stop = ecu._stop
+
+    def _on_signal(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    print(f"virtual_ecu: on {args.interface} {args.channel}, track '{args.track}', "
+          f"{args.speed_kmh:.1f} km/h, seed {args.seed}", flush=True)
+    try:
+        ecu.run(duration=args.duration)
+    finally:
+        print("virtual_ecu summary " + json.dumps(ecu.summary()), flush=True)
+        bus.shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="virtual_ecu", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    sys.exit(run_from_args(p.parse_args(argv)))
+
+
+if __name__ == "__main__":
+    main()
