@@ -20,5 +20,5 @@ setup(
     description="Path-tracking MPC (OSQP) of the riderless bicycle",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["mpc_node = bike_mpc.mpc_node:main"]},
 )

@@ -1,0 +1,452 @@
+"""``mpc_node``: the 10 Hz path-tracking MPC on the graph (thin wrapper of :class:`MpcTracker`).
+
+Subscribes /bike/state (BikeState, CONTROL_QOS), /bike/reference_path (nav_msgs/Path,
+LATCHED_QOS) and, optionally, /bike/balance/status (PID states for the model, Eq. 17);
+publishes /bike/tracking_cmd every cycle once it has a valid path and a fresh valid state,
+/bike/mpc/status every cycle (also NO_PATH / NO_STATE cycles), /bike/mpc/prediction after a
+solve and /diagnostics at 1 Hz. The loop is a timer on the node clock (ROS time: works with
+``use_sim_time``). See docs/mpc.md, section "Node".
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.time import Duration, Time
+
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    WARN,
+    ParameterError,
+    ParamSpec,
+    all_finite,
+    declare_parameters,
+    diagnostic_array,
+    package_config,
+    run_node,
+    stamp_to_sec,
+    yaml_defaults,
+)
+from bike_mpc.config import MpcConfigError, config_from_dict, load_config
+from bike_mpc.state import MpcState, pid_model_states
+from bike_mpc.tracker import STATUSES, MpcTracker
+from bike_msgs.msg import BalanceStatus, BikeState, MpcStatus, TrackingCommand
+
+NODE_NAME = "mpc_node"
+
+PARAMS = (
+    ParamSpec("speed_kmh", 14.0, "nominal speed [km/h]: linearisation speed of Eq. 21 (model "
+              "rebuilt on change), u_r and centre of the speed bounds", 1.0, 40.0),
+    ParamSpec("Hp", 10, "prediction horizon [samples]", 1, 50),
+    ParamSpec("Hu", 4, "control horizon [samples] (<= Hp)", 1, 50),
+    ParamSpec("q_weights", [5.0, 10.0, 5.0, 10.0, 0.0],
+              "Q diagonal on y - r, y = [psi, x, y, phi, delta] (5 floats >= 0)"),
+    ParamSpec("r_weights", [0.0, 0.0], "R diagonal on u - u_r, u = [v, phi*] (2 floats >= 0)"),
+    ParamSpec("s_weights", [0.1, 0.1], "S diagonal on du (2 floats >= 0)"),
+    ParamSpec("v_min_factor", 0.5, "speed command >= v_min_factor * nominal speed", 0.05, 1.0),
+    ParamSpec("v_max_factor", 1.5, "speed command <= v_max_factor * nominal speed", 1.0, 3.0),
+    ParamSpec("phi_ref_max", math.pi / 6, "|lean setpoint| bound [rad]", 0.01, 1.0),
+    ParamSpec("dv_max", 0.2, "|speed move| per sample [m/s]", 0.001, 5.0),
+    ParamSpec("dphi_ref_max", math.pi / 3, "|lean-setpoint move| per sample [rad]", 0.001, 2.0),
+    ParamSpec("reference_mode", "time", "'time' (paper: one reference point per cycle) or "
+              "'nearest' (nearest point + lookahead)"),
+    ParamSpec("goal_radius", 1.0, "goal reached within this distance of the final point [m]",
+              0.05, 20.0),
+    ParamSpec("laps", 1, "laps of a closed path that make the run (0: endless)", 0, 1000),
+    ParamSpec("max_failures", 3, "consecutive solver failures before the safe command", 1, 100),
+    ParamSpec("state_timeout_s", 0.5, "a state older than this is stale: NO_STATE, nothing "
+              "commanded [s]", 0.02, 10.0),
+    ParamSpec("use_balance_status", True, "PID states e1, e2 of the model from "
+              "/bike/balance/status when fresh (else the quasi-static values)"),
+    ParamSpec("balance_timeout_s", 0.1, "/bike/balance/status older than this is ignored [s]",
+              0.005, 5.0),
+    ParamSpec("params_file", "", "bike parameter YAML (empty: Table I)"),
+    ParamSpec("mpc_config", "", "MPC core YAML for the settings not exposed as parameters "
+              "(empty: share/bike_mpc/config/mpc.yaml)"),
+)
+
+#: parameters whose change rebuilds the tracker (speed_kmh is applied in place)
+_REBUILD = {"Hp", "Hu", "q_weights", "r_weights", "s_weights", "v_min_factor",
+            "v_max_factor", "phi_ref_max", "dv_max", "dphi_ref_max", "reference_mode",
+            "goal_radius", "max_failures", "laps"}
+_READ_ONLY = {"params_file", "mpc_config"}
+
+_MODES = {"solved": TrackingCommand.MODE_TRACKING, "fallback": TrackingCommand.MODE_FALLBACK,
+          "safe_stop": TrackingCommand.MODE_FALLBACK, "goal": TrackingCommand.MODE_STOP,
+          "no_state": TrackingCommand.MODE_FALLBACK}
+_THROTTLE_S = 2.0
+
+
+class PathError(ValueError):
+    """A reference path was rejected (message: the reason, one line)."""
+
+
+def parse_path(msg: Path) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(points [psi, x, y] (M, 3), stamps (M,), closed)`` of a /bike/reference_path.
+
+    Raises
+    ------
+    PathError
+        Fewer than two poses, NaN/Inf, repeated consecutive poses, wrong frame.
+    """
+    n = len(msg.poses)
+    if n < 2:
+        raise PathError(f"{n} pose(s), at least 2 are needed")
+    frame = msg.header.frame_id
+    if frame not in ("", topics.MAP_FRAME):
+        raise PathError(f"frame '{frame}', expected '{topics.MAP_FRAME}'")
+    pts = np.empty((n, 3))
+    stamps = np.empty(n)
+    for i, ps in enumerate(msg.poses):
+        q, p = ps.pose.orientation, ps.pose.position
+        if not all_finite(q.x, q.y, q.z, q.w, p.x, p.y):
+            raise PathError(f"pose {i} has NaN/Inf")
+        if q.x == q.y == q.z == q.w == 0.0:
+            raise PathError(f"pose {i} has a zero quaternion")
+        pts[i, 0] = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        pts[i, 1], pts[i, 2] = p.x, p.y
+        stamps[i] = stamp_to_sec(ps.header.stamp)
+    seg = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
+    rep = np.flatnonzero(seg < 1e-6)
+    if rep.size:
+        raise PathError(f"{rep.size} repeated consecutive pose(s) (first at pose {rep[0]}); "
+                        "poses must be one every v*Ts")
+    closed = n >= 3 and math.hypot(*(pts[-1, 1:] - pts[0, 1:])) < 1e-6
+    if closed and n < 4:
+        raise PathError("closed path with fewer than 3 distinct poses")
+    return pts, stamps, closed
+
+
+class MpcNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        specs = tuple(ParamSpec(s.name, s.default, s.description, s.min, s.max,
+                                read_only=s.name in _READ_ONLY) for s in PARAMS)
+        self.p = declare_parameters(self, specs, yaml_defaults(
+            package_config("bike_mpc", "mpc_node.yaml"), NODE_NAME))
+        try:
+            self.base_cfg = (load_config(self.p["mpc_config"]) if self.p["mpc_config"] else
+                             _default_core_config())
+            self.cfg = self._config(self.p)
+        except MpcConfigError as exc:
+            raise ParameterError(f"MPC configuration refused: {exc}") from exc
+        self.bike_params = None
+        if self.p["params_file"]:
+            from bike_model.params import ParamsError, load_params
+
+            try:
+                self.bike_params = load_params(self.p["params_file"])
+            except ParamsError as exc:
+                raise ParameterError(f"params_file: {exc}") from exc
+        self.trk = MpcTracker(self.bike_params, config=self.cfg)
+
+        # path and state
+        self.path_pts: np.ndarray | None = None
+        self.path_closed = False
+        self.path_count = 0
+        self.cum_s = np.zeros(1)
+        self.lap_len = 0.0
+        self.anchor_pending = False
+        self.state: BikeState | None = None
+        self.state_rx: Time | None = None
+        self.balance: BalanceStatus | None = None
+        self.balance_rx: Time | None = None
+        # counters
+        self.rejected_states = 0
+        self.rejected_paths = 0
+        self.invalid_states = 0
+        self.last_path_error = ""
+        self.cycles = 0
+        self.commands = 0
+        self.status_counts = dict.fromkeys(STATUSES, 0)
+        self.last_progress = 0.0
+        self.last_status = "no_path"
+        self.goal_logged = False
+
+        self.pub_cmd = self.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_QOS)
+        self.pub_status = self.create_publisher(MpcStatus, topics.MPC_STATUS, DEFAULT_QOS)
+        self.pub_pred = self.create_publisher(Path, topics.MPC_PREDICTION, DEFAULT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
+        self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
+        self.create_subscription(BalanceStatus, topics.BALANCE_STATUS, self.on_balance,
+                                 DEFAULT_QOS)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.create_timer(self.cfg.Ts, self.on_cycle)
+        self.create_timer(1.0, self.on_diag)
+        self.get_logger().info(
+            f"MPC at {self.p['speed_kmh']:.1f} km/h, Ts {self.cfg.Ts} s, Hp {self.cfg.Hp}, "
+            f"Hu {self.cfg.Hu}, reference '{self.cfg.reference_mode}'; waiting for "
+            f"{topics.REFERENCE_PATH} and {topics.STATE}")
+
+    # ------------------------------------------------------------------ configuration
+    def _config(self, p: dict):
+        return config_from_dict({
+            "nominal_speed": p["speed_kmh"] / 3.6, "Hp": p["Hp"], "Hu": p["Hu"],
+            "Q": list(p["q_weights"]), "R": list(p["r_weights"]), "S": list(p["s_weights"]),
+            "v_min_factor": p["v_min_factor"], "v_max_factor": p["v_max_factor"],
+            "phi_ref_max": p["phi_ref_max"],
+            "du_min": [-p["dv_max"], -p["dphi_ref_max"]],
+            "du_max": [p["dv_max"], p["dphi_ref_max"]],
+            "reference_mode": p["reference_mode"], "goal_radius": p["goal_radius"],
+            "max_failures": p["max_failures"],
+        }, self.base_cfg)
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        new = dict(self.p)
+        for prm in params:
+            if prm.name in _READ_ONLY:
+                return SetParametersResult(successful=False, reason=f"{prm.name} is read-only")
+            new[prm.name] = prm.value
+        changed = {k for k in new if new[k] != self.p.get(k)}
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            cfg = self._config(new)
+        except MpcConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            if changed & _REBUILD:
+                trk = MpcTracker(self.bike_params, config=cfg)
+                self.trk, self.p = trk, new
+                if self.path_pts is not None:
+                    self._install_path()
+                self.get_logger().info(f"parameters {sorted(changed)} changed: tracker rebuilt, "
+                                       "time index re-anchored at the nearest point")
+            elif "speed_kmh" in changed:
+                ref = self.trk.reference
+                keep = (ref.t0, ref.last_index) if ref is not None else None
+                self.trk.set_nominal_speed(new["speed_kmh"] / 3.6)
+                if keep is not None and self.trk.reference is not None:
+                    # the path's points are used as given (spacing fixed by the publisher):
+                    # keep the time index where it was
+                    self.trk.reference.t0, self.trk.reference.last_index = keep
+                self.p = new
+                self.get_logger().info(f"nominal speed {new['speed_kmh']:.1f} km/h: model "
+                                       "Eq. 21 rebuilt")
+            else:
+                self.p = new
+        except (ValueError, MpcConfigError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.cfg = self.trk.config
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def on_state(self, msg: BikeState) -> None:
+        if not msg.valid:
+            self.invalid_states += 1
+            return
+        if not all_finite(msg.x, msg.y, msg.psi, msg.v, msg.phi, msg.phi_dot, msg.delta,
+                          msg.delta_dot):
+            self.rejected_states += 1
+            self.get_logger().warn(
+                f"rejected /bike/state with NaN/Inf (total {self.rejected_states}); "
+                "using the last valid state", throttle_duration_sec=_THROTTLE_S)
+            return
+        self.state = msg
+        self.state_rx = self.get_clock().now()
+
+    def on_balance(self, msg: BalanceStatus) -> None:
+        if msg.state == BalanceStatus.STATE_OK and all_finite(msg.error, msg.i_term,
+                                                              msg.d_term):
+            self.balance = msg
+            self.balance_rx = self.get_clock().now()
+
+    def on_path(self, msg: Path) -> None:
+        try:
+            pts, stamps, closed = parse_path(msg)
+        except PathError as exc:
+            self.rejected_paths += 1
+            self.last_path_error = str(exc)
+            kept = "keeping the previous path" if self.path_pts is not None else "no path"
+            self.get_logger().error(
+                f"rejected {topics.REFERENCE_PATH}: {exc} (total {self.rejected_paths}); {kept}",
+                throttle_duration_sec=_THROTTLE_S)
+            return
+        self.path_pts, self.path_closed = pts, closed
+        self.path_count += 1
+        self._install_path()
+        spacing = float(np.median(np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))))
+        expect = self.trk.nominal_speed * self.cfg.Ts
+        self.get_logger().info(
+            f"path {self.path_count}: {len(pts)} poses, {self.lap_len:.1f} m, "
+            f"{'closed' if closed else 'open'}, spacing {spacing:.3f} m")
+        if abs(spacing - expect) > 0.1 * expect:
+            self.get_logger().warn(
+                f"path spacing {spacing:.3f} m differs from v*Ts = {expect:.3f} m: the "
+                "reference moves at the path's speed, not at speed_kmh")
+        dt = np.diff(stamps)
+        if np.any(dt != 0.0) and abs(float(np.median(dt)) - self.cfg.Ts) > 0.01 * self.cfg.Ts:
+            self.get_logger().warn(
+                f"path pose stamps are {float(np.median(dt)):.3f} s apart, the MPC's Ts is "
+                f"{self.cfg.Ts} s: one pose is used per MPC sample")
+
+    def _install_path(self) -> None:
+        self.trk.set_path(self.path_pts, closed=self.path_closed, laps=self.p["laps"])
+        pts = self.trk.reference.points  # closing duplicate dropped by the core
+        seg = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
+        self.cum_s = np.concatenate([[0.0], np.cumsum(seg)])
+        self.lap_len = float(self.cum_s[-1])
+        if self.path_closed:
+            self.lap_len += float(np.hypot(*(pts[0, 1:] - pts[-1, 1:])))
+        self.anchor_pending = True
+        self.goal_logged = False
+
+    def _arc_length(self, k: int) -> float:
+        M = len(self.cum_s)
+        if self.path_closed:
+            lap, i = divmod(max(k, 0), M)
+            return lap * self.lap_len + float(self.cum_s[i])
+        return float(self.cum_s[min(max(k, 0), M - 1)])
+
+    def _anchor(self, t: float, x: float, y: float) -> None:
+        """Time origin: the reference index of this cycle is the nearest point to the bike
+        (+ the core's reference_offset), then it advances one point per Ts."""
+        ref = self.trk.reference
+        k = ref.nearest(x, y)
+        if self.path_closed and k > ref.M // 2:
+            k = 0  # behind the start line of a closed track: not a lap done
+        ref.t0 = t - k * self.cfg.Ts
+        self.anchor_pending = False
+        self.get_logger().info(f"time origin: reference index {k} (nearest to the bike, "
+                               f"{self._arc_length(k):.2f} m along the path)")
+
+    # ------------------------------------------------------------------ the cycle
+    def on_cycle(self) -> None:
+        now = self.get_clock().now()
+        self.cycles += 1
+        status = MpcStatus()
+        status.header.stamp = now.to_msg()
+        status.header.frame_id = topics.MAP_FRAME
+        status.rejected_states = self.rejected_states
+        status.rejected_paths = self.rejected_paths
+        status.cost = status.cross_track_error = status.heading_error = math.nan
+        status.progress = self.last_progress
+        if self.path_pts is None:
+            why = self.last_path_error and f" (last rejected: {self.last_path_error})"
+            self._publish_status(status, "no_path", f"no valid path{why}")
+            self.get_logger().warn(f"NO_PATH: no valid {topics.REFERENCE_PATH} yet{why}; "
+                                   "nothing commanded", throttle_duration_sec=5.0)
+            return
+        age = None if self.state_rx is None else (now - self.state_rx).nanoseconds * 1e-9
+        if age is None or age > self.p["state_timeout_s"]:
+            why = ("no valid state yet" if age is None else f"state {age:.2f} s old")
+            self._publish_status(status, "no_state", why)
+            self.get_logger().warn(f"NO_STATE: {why} on {topics.STATE}; nothing commanded",
+                                   throttle_duration_sec=5.0)
+            return
+        s = self.state
+        t = now.nanoseconds * 1e-9
+        if self.anchor_pending:
+            self._anchor(t, s.x, s.y)
+        e1 = e2 = None
+        if (self.p["use_balance_status"] and self.balance is not None
+                and (now - self.balance_rx).nanoseconds * 1e-9 <= self.p["balance_timeout_s"]):
+            b = self.balance
+            e1, e2 = pid_model_states(b.error, b.i_term, b.d_term, self.trk.gains)
+        st = MpcState(x=s.x, y=s.y, psi=s.psi, phi=s.phi, phi_dot=s.phi_dot, delta=s.delta,
+                      delta_dot=s.delta_dot, e1=e1, e2=e2, v=s.v)
+        res = self.trk.step(st, t)
+
+        v_cmd, phi_ref = res.v_cmd, res.phi_ref
+        if not (math.isfinite(v_cmd) and math.isfinite(phi_ref)):  # the core never does this
+            v_cmd, phi_ref = 0.0, 0.0
+        cmd = TrackingCommand()
+        cmd.header.stamp = status.header.stamp
+        cmd.header.frame_id = topics.BASE_FRAME
+        cmd.mode = _MODES.get(res.status, TrackingCommand.MODE_FALLBACK)
+        cmd.speed = float(v_cmd) if res.status != "goal" else 0.0
+        cmd.lean_setpoint = float(phi_ref)
+        cmd.state_stamp = s.header.stamp
+        self.pub_cmd.publish(cmd)
+        self.commands += 1
+
+        status.solver_status = res.solver_status
+        status.iterations = int(res.iterations)
+        status.solve_time = float(res.solve_time_s)
+        status.cycle_time = float(res.cycle_time_s)
+        status.cost = float(res.cost)
+        status.cross_track_error = float(res.cross_track_m)
+        status.heading_error = float(res.heading_err_rad)
+        if res.ref_index >= 0:
+            self.last_progress = self._arc_length(res.ref_index)
+        status.progress = self.last_progress
+        status.consecutive_failures = int(res.fallback_count)
+        self._publish_status(status, res.status, res.solver_status)
+        if res.status == "goal" and not self.goal_logged:
+            self.goal_logged = True
+            self.get_logger().info(f"GOAL reached at {self.last_progress:.1f} m: stopping")
+        elif res.status in ("fallback", "safe_stop"):
+            self.get_logger().warn(
+                f"solver failed ({res.solver_status}), {res.fallback_count} in a row: "
+                f"{res.status}", throttle_duration_sec=_THROTTLE_S)
+        if res.status == "solved" and len(res.predicted_xy):
+            self._publish_prediction(now, res.predicted_xy)
+
+    def _publish_status(self, status: MpcStatus, name: str, text: str) -> None:
+        status.status = STATUSES.index(name)
+        if not status.solver_status:
+            status.solver_status = text
+        self.status_counts[name] += 1
+        self.last_status = name
+        self.pub_status.publish(status)
+
+    def _publish_prediction(self, now: Time, xy: np.ndarray) -> None:
+        path = Path()
+        path.header.stamp = now.to_msg()
+        path.header.frame_id = topics.MAP_FRAME
+        d = np.diff(xy, axis=0)
+        head = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+        head = np.append(head, head[-1] if len(head) else 0.0)
+        for j, ((x, y), h) in enumerate(zip(xy, head, strict=True)):
+            ps = PoseStamped()
+            ps.header.frame_id = topics.MAP_FRAME
+            ps.header.stamp = (now + Duration(nanoseconds=int(j * self.cfg.Ts * 1e9))).to_msg()
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.z = math.sin(0.5 * h)
+            ps.pose.orientation.w = math.cos(0.5 * h)
+            path.poses.append(ps)
+        self.pub_pred.publish(path)
+
+    def on_diag(self) -> None:
+        level = {"solved": OK, "goal": OK, "fallback": WARN, "no_path": WARN,
+                 "no_state": WARN, "safe_stop": ERROR}[self.last_status]
+        self.pub_diag.publish(diagnostic_array(self, level, self.last_status, {
+            "cycles": self.cycles, "commands": self.commands, "paths": self.path_count,
+            "rejected_states": self.rejected_states, "rejected_paths": self.rejected_paths,
+            "invalid_states": self.invalid_states, "progress_m": round(self.last_progress, 2),
+            **{f"status_{k}": v for k, v in self.status_counts.items()}}))
+
+    def on_shutdown(self) -> None:
+        print(f"mpc_node: {self.cycles} cycles, {self.commands} commands, statuses "
+              f"{self.status_counts}, rejected states {self.rejected_states}, rejected paths "
+              f"{self.rejected_paths}", file=sys.stderr)
+
+
+def _default_core_config():
+    path = package_config("bike_mpc", "mpc.yaml")
+    if path is None:
+        from bike_mpc.config import MpcConfig
+
+        return MpcConfig()
+    return load_config(path)
+
+
+def main(args=None):
+    sys.exit(run_node(MpcNode, args))
+
+
+if __name__ == "__main__":
+    main()
