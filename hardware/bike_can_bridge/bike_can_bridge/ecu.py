@@ -325,19 +325,6 @@ class VirtualEcu:
 
 
 # ---------------------------------------------------------------------- console script
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--interface", default="virtual", help="python-can interface "
-                   "(socketcan, remote, virtual)")
-    p.add_argument("--channel", default="bike", help="channel (can0, ws://127.0.0.1:PORT/)")
-    p.add_argument("--bitrate", type=int, default=500000)
-    p.add_argument("--track", default="short", help="start pose from this track ('' = origin)")
-    p.add_argument("--speed-kmh", type=float, default=14.0, help="launch speed [km/h]")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-disturbance", action="store_true", help="no Sec. V-A disturbance")
-    p.add_argument("--min-hold", type=float, default=1.0, help="launch rig hold [s]")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many s")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     from bike_model.units import kmh_to_ms
 
@@ -364,8 +351,10 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from .cli import ecu_arguments
+
     p = argparse.ArgumentParser(prog="virtual_ecu", description=__doc__.splitlines()[0])
-    add_arguments(p)
+    ecu_arguments(p)
     sys.exit(run_from_args(p.parse_args(argv)))
 
 

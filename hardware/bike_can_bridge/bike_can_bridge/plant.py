@@ -1,0 +1,131 @@
+"""The CAN plant side as processes: a python-can-remote server on 127.0.0.1, the virtual ECU and
+the bridge node, all connected through the server's in-process virtual bus (no rclpy import).
+
+Only loopback: the server is started with ``-H 127.0.0.1`` (its default would be 0.0.0.0) and
+every client connects to ``ws://127.0.0.1:PORT/``. Never udp_multicast.
+"""
+
+from __future__ import annotations
+
+import socket
+import sys
+import time
+from dataclasses import dataclass
+
+__all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_server",
+           "start_can_plant", "ecu_argv", "bridge_argv", "remote_url"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free on ``host`` a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def remote_url(port: int, host: str = "127.0.0.1") -> str:
+    """python-can-remote channel of the server (``can.Bus(interface="remote", channel=...)``)."""
+    return f"ws://{host}:{port}/"
+
+
+def server_argv(port: int, channel: str = "bike", host: str = "127.0.0.1") -> list[str]:
+    """``python -m can_remote`` serving python-can's ``virtual`` bus ``channel`` on
+    ``host:port`` (every client gets its own virtual Bus on that channel in the server)."""
+    return [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", host,
+            "-p", str(port)]
+
+
+def wait_for_port(port: int, host: str = "127.0.0.1", timeout: float = 10.0,
+                  proc=None) -> bool:
+    """True once ``host:port`` accepts TCP connections (False on timeout or if ``proc``
+    died)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc is not None and not proc.alive():
+            return False
+        try:
+            with socket.create_connection((host, port), timeout=0.2):
+                return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+
+
+def start_server(procs, env: dict | None = None, port: int | None = None,
+                 channel: str = "bike", name: str = "can_server", attempts: int = 3):
+    """Start the server in ``procs`` (a ProcessGroup) and wait until it listens.
+
+    Returns ``(NodeProcess, port)``; retries on another port if the chosen one was taken.
+    """
+    last = None
+    for _ in range(attempts):
+        p = port or free_port()
+        proc = procs.start(name, server_argv(p, channel), env=env)
+        if wait_for_port(p, proc=proc):
+            return proc, p
+        proc.stop(timeout=2.0)
+        last = p
+        port = None
+    raise RuntimeError(f"python-can-remote server did not start (last port {last})")
+
+
+def ecu_argv(url: str, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
+             disturbance: bool = True, min_hold_s: float = 1.0,
+             extra: list[str] | None = None) -> list[str]:
+    from bike_common.rosenv import executable
+
+    argv = [str(executable("bike_can_bridge", "virtual_ecu")), "--interface", "remote",
+            "--channel", url, "--track", track, "--speed-kmh", f"{speed_kmh:g}",
+            "--seed", str(seed), "--min-hold", f"{min_hold_s:g}"]
+    if not disturbance:
+        argv.append("--no-disturbance")
+    return argv + list(extra or [])
+
+
+def bridge_argv(url: str, params: dict | None = None) -> list[str]:
+    from bike_common.rosenv import executable
+
+    p = {"autostart": True, "interface": "remote", "channel": url}
+    p.update(params or {})
+    argv = [str(executable("bike_can_bridge", "can_bridge_node")), "--ros-args"]
+    for k, v in p.items():
+        v = str(v).lower() if isinstance(v, bool) else v
+        argv += ["-p", f"{k}:={v}"]
+    return argv
+
+
+@dataclass
+class CanPlant:
+    """The processes of the CAN plant side and the bus address."""
+
+    server: object
+    ecu: object
+    bridge: object
+    port: int
+    url: str
+
+    def alive(self) -> bool:
+        return self.server.alive() and self.ecu.alive() and self.bridge.alive()
+
+
+def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 14.0,
+                    seed: int = 0, *, disturbance: bool = True, min_hold_s: float = 1.0,
+                    bridge_params: dict | None = None, port: int | None = None,
+                    channel: str = "bike", prefix: str = "") -> CanPlant:
+    """Start the CAN plant side in ``procs``: the python-can-remote server (127.0.0.1), the
+    virtual ECU (plant + sensors + motor driver, started at ``track``'s start pose rolling at
+    ``speed_kmh``, ``seed`` for disturbance and sensor noise) and ``can_bridge_node``
+    (autostart, ``interface:=remote``) with ``env`` (the DDS environment).
+
+    The bridge then publishes /bike/imu, /bike/joint_states, /bike/gnss like ``plant_node``
+    and takes /bike/cmd/steer_rate and /bike/tracking_cmd. ``bridge_params`` adds ROS
+    parameters (e.g. ``{"log_file": "run/can.log", "speed_max": 6.0}``). Every process is
+    owned by ``procs`` (stopped and reaped with it). Returns a :class:`CanPlant`.
+    """
+    server, port = start_server(procs, env, port=port, channel=channel,
+                                name=prefix + "can_server")
+    url = remote_url(port)
+    ecu = procs.start(prefix + "virtual_ecu",
+                      ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s), env=env)
+    bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params), env=env)
+    return CanPlant(server, ecu, bridge, port, url)

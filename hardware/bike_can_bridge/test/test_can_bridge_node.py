@@ -1,0 +1,112 @@
+"""The lifecycle node in its own process with the virtual ECU in another, over a
+python-can-remote server on 127.0.0.1 (three processes + a probe process)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from bike_can_bridge.plant import start_can_plant
+from bike_can_bridge.protocol import Codec
+from bike_common.netcheck import bound_addresses
+
+HERE = Path(__file__).resolve().parent
+
+
+class Monitor:
+    """A python-can-remote client in the test process recording (timestamp, name, values)."""
+
+    def __init__(self, url: str):
+        self.codec = Codec()
+        self.bus = can.Bus(interface="remote", channel=url)
+        self.frames: list = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while not self.stop.is_set():
+            msg = self.bus.recv(timeout=0.1)
+            if msg is None or msg.is_error_frame:
+                continue
+            m = self.codec.by_id.get(msg.arbitration_id)
+            if m is not None and m.name in ("STEER_CMD", "DRIVE_CMD"):
+                self.frames.append((msg.timestamp, m.name, self.codec.decode(msg)))
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(2.0)
+        self.bus.shutdown()
+
+
+@pytest.mark.ros
+def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path):
+    # the launch rig holds the bike for the whole test (an open-loop steer command would
+    # make it fall, and the tilt bit would stop the drive before the watchdog does)
+    plant = start_can_plant(procs, ros_env, "short", 14.0, 3, min_hold_s=60.0,
+                            bridge_params={"log_file": str(tmp_path / "bridge.log")})
+    # the server listens on loopback only
+    tcp = [a for a in bound_addresses(plant.server.pid, ("tcp", "tcp6"))]
+    assert tcp and all(ip in ("127.0.0.1", "::1") for _, ip, _ in tcp), tcp
+    mon = Monitor(plant.url)
+    out = tmp_path / "probe.json"
+    probe = procs.start("probe", [sys.executable, str(HERE / "can_probe.py"), str(out),
+                                  "--duration", "7", "--steer-from", "3.0", "--steer-for",
+                                  "2.0", "--steer-rate", "0.05"], env=ros_env)
+    deadline = time.monotonic() + 40
+    while probe.alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not probe.alive(), "probe did not finish"
+    mon.close()
+    assert plant.alive(), "a plant-side process died"
+    res = json.loads(out.read_text())
+
+    # sensor rates over a 2 s window once streaming (100 / 100 / 10 Hz)
+    arr = res["arrivals"]
+    assert arr["imu"], "no /bike/imu"
+    t_a = arr["imu"][0] + 0.5
+    t_b = t_a + 2.0
+    rates = {k: sum(t_a <= t < t_b for t in v) / 2.0 for k, v in arr.items()}
+    assert rates["imu"] >= 80, rates
+    assert rates["joints"] >= 80, rates
+    assert 7 <= rates["gnss"] <= 12, rates
+    s = res["samples"]
+    assert s["imu"]["frame_id"] == "imu_link" and s["imu"]["orientation_covariance0"] == -1.0
+    assert 9.0 < s["imu"]["acc_z"] < 10.6
+    assert s["joints"]["name"] == ["steer", "rear_wheel"]
+    assert abs(s["joints"]["velocity"][1] - (14 / 3.6) / 0.35) < 0.5
+    assert s["gnss"]["frame_id"] == "gnss_link" and s["gnss"]["cov_type"] == 2
+    assert abs(s["gnss"]["lat"] - 59.4798) < 0.01
+
+    # the steer command reached the ECU
+    ecu_log = plant.ecu.log_text()
+    assert "first enabled steer command: +0.050" in ecu_log, ecu_log[-2000:]
+    steer_on = [f for f in mon.frames if f[1] == "STEER_CMD" and f[2]["SteerEnable"] == "ENABLED"]
+    assert steer_on and abs(steer_on[-1][2]["SteerRateCmd"] - 0.05) < 1e-9
+    # ... and stopping the commands tripped the watchdog: drive stop frame after the last one
+    t_last = steer_on[-1][0]
+    stops = [f[0] for f in mon.frames if f[1] == "DRIVE_CMD" and f[2]["DriveMode"] == "STOP"
+             and f[0] > t_last]
+    assert stops, "no drive stop frame after the commands stopped"
+    latency = stops[0] - t_last
+    assert latency < 0.080, f"watchdog latency {latency * 1e3:.1f} ms (cross-process)"
+    assert "drive stop frame" in ecu_log
+    errors = [d for d in res["diag"] if d["level"] == 2]
+    assert any("steer_timeout" in d["message"] for d in errors), res["diag"][-5:]
+    assert not any("tilt" in d["message"] for d in res["diag"])
+    print(f"rates {rates}, cross-process watchdog latency {latency * 1e3:.1f} ms")
+
+    # clean stop: the node sends the disable frames and prints its counters
+    plant.bridge.stop()
+    log = plant.bridge.log_text()
+    assert "can_bridge_node summary" in log, log[-2000:]
+    summary = json.loads(log.split("can_bridge_node summary ", 1)[1].splitlines()[0])
+    assert summary["rx_decoded"] > 500 and summary["watchdog_trips"] >= 1
+    assert summary["bad_checksum"] == 0 and summary["repeated_counter"] == 0
+    assert (tmp_path / "bridge.log").stat().st_size > 10000
