@@ -42,13 +42,13 @@ class NodeSpec:
 #: What must be matched before the ride counts as started: topic -> (publisher node names,
 #: subscriber node names). The recorder subscribes to everything as well.
 MATCHES = {
-    topics.IMU: (["plant"], ["estimator_node"]),
-    topics.JOINT_STATES: (["plant"], ["estimator_node"]),
-    topics.GNSS: (["plant"], ["estimator_node"]),
+    topics.IMU: (["plant_node"], ["estimator_node"]),
+    topics.JOINT_STATES: (["plant_node"], ["estimator_node"]),
+    topics.GNSS: (["plant_node"], ["estimator_node"]),
     topics.STATE: (["estimator_node"], ["balance_node", "mpc_node"]),
     topics.REFERENCE_PATH: (["path_publisher"], ["mpc_node"]),
-    topics.TRACKING_CMD: (["mpc_node"], ["balance_node", "plant"]),
-    topics.STEER_RATE_CMD: (["balance_node"], ["plant"]),
+    topics.TRACKING_CMD: (["mpc_node"], ["balance_node", "plant_node"]),
+    topics.STEER_RATE_CMD: (["balance_node"], ["plant_node"]),
 }
 
 
@@ -104,6 +104,7 @@ class _Monitor:
 
     def __init__(self):
         import rclpy
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
         from bike_common.node import DEFAULT_QOS
@@ -113,6 +114,8 @@ class _Monitor:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
         self.node = Node("bike_run_monitor", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
         self.mpc: MpcStatus | None = None
         self.plant: PlantStatus | None = None
         self.truth: BikeState | None = None
@@ -143,7 +146,7 @@ class _Monitor:
             left = end - time.monotonic()
             if left <= 0:
                 break
-            self.rclpy.spin_once(self.node, timeout_sec=min(left, 0.05), executor=None)
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def missing_matches(self, expect: dict) -> list[str]:
         missing = []
@@ -155,6 +158,7 @@ class _Monitor:
         return missing
 
     def close(self) -> None:
+        self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
 
@@ -177,8 +181,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
     timeout = cfg.timeout_s or (traj.length / (cfg.speed_kmh / 3.6) * 2.0 + 30.0)
     expect = dict(MATCHES)
     if cfg.plant == "can":
-        expect = {k: ([("can_bridge_node" if n == "plant" else n) for n in p],
-                      [("can_bridge_node" if n == "plant" else n) for n in s])
+        expect = {k: ([("can_bridge_node" if n == "plant_node" else n) for n in p],
+                      [("can_bridge_node" if n == "plant_node" else n) for n in s])
                   for k, (p, s) in MATCHES.items()}
     wall0 = time.monotonic()
     group = ProcessGroup(log_dir=out / "logs", env=env)
