@@ -19,6 +19,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.time import Duration, Time
 
 from bike_common import topics
@@ -132,6 +133,7 @@ def parse_path(msg: Path) -> tuple[np.ndarray, np.ndarray, bool]:
 class MpcNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
+        _coerce_int_overrides(self, PARAMS)
         specs = tuple(ParamSpec(s.name, s.default, s.description, s.min, s.max,
                                 read_only=s.name in _READ_ONLY) for s in PARAMS)
         self.p = declare_parameters(self, specs, yaml_defaults(
@@ -168,6 +170,7 @@ class MpcNode(Node):
         self.rejected_paths = 0
         self.invalid_states = 0
         self.last_path_error = ""
+        self.path_log_t: Time | None = None
         self.cycles = 0
         self.commands = 0
         self.status_counts = dict.fromkeys(STATUSES, 0)
@@ -269,11 +272,17 @@ class MpcNode(Node):
             pts, stamps, closed = parse_path(msg)
         except PathError as exc:
             self.rejected_paths += 1
+            now = self.get_clock().now()
+            # throttled per reason: a repeated bad path is logged every _THROTTLE_S, a new
+            # reason at once
+            repeat = (str(exc) == self.last_path_error and self.path_log_t is not None
+                      and (now - self.path_log_t).nanoseconds * 1e-9 < _THROTTLE_S)
             self.last_path_error = str(exc)
-            kept = "keeping the previous path" if self.path_pts is not None else "no path"
-            self.get_logger().error(
-                f"rejected {topics.REFERENCE_PATH}: {exc} (total {self.rejected_paths}); {kept}",
-                throttle_duration_sec=_THROTTLE_S)
+            if not repeat:
+                self.path_log_t = now
+                kept = "keeping the previous path" if self.path_pts is not None else "no path"
+                self.get_logger().error(f"rejected {topics.REFERENCE_PATH}: {exc} (total "
+                                        f"{self.rejected_paths}); {kept}")
             return
         self.path_pts, self.path_closed = pts, closed
         self.path_count += 1
@@ -384,7 +393,8 @@ class MpcNode(Node):
             self.last_progress = self._arc_length(res.ref_index)
         status.progress = self.last_progress
         status.consecutive_failures = int(res.fallback_count)
-        self._publish_status(status, res.status, res.solver_status)
+        self._publish_status(status, res.status,
+                             "goal reached" if res.status == "goal" else res.solver_status)
         if res.status == "goal" and not self.goal_logged:
             self.goal_logged = True
             self.get_logger().info(f"GOAL reached at {self.last_progress:.1f} m: stopping")
@@ -433,6 +443,26 @@ class MpcNode(Node):
         print(f"mpc_node: {self.cycles} cycles, {self.commands} commands, statuses "
               f"{self.status_counts}, rejected states {self.rejected_states}, rejected paths "
               f"{self.rejected_paths}", file=sys.stderr)
+
+
+def _coerce_int_overrides(node: Node, specs) -> None:
+    """Accept ``-p speed_kmh:=14`` (an INTEGER on the command line) for a float parameter,
+    and integer arrays for float-array parameters, by converting the override before it is
+    declared (rclpy would refuse the type otherwise)."""
+    overrides = getattr(node, "_parameter_overrides", None)
+    if not isinstance(overrides, dict):
+        return
+    for spec in specs:
+        ov = overrides.get(spec.name)
+        if ov is None:
+            continue
+        if isinstance(spec.default, float) and ov.type_ == Parameter.Type.INTEGER:
+            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(ov.value))
+        elif (isinstance(spec.default, list) and spec.default
+              and isinstance(spec.default[0], float)
+              and ov.type_ == Parameter.Type.INTEGER_ARRAY):
+            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                             [float(v) for v in ov.value])
 
 
 def _default_core_config():
