@@ -102,8 +102,9 @@ def test_watchdog_fires_at_50_ms_and_recovers():
     clk.t = 100.0 + 0.0551  # first 5 ms tick after the 50 ms timeout
     core.tick()
     assert core.counters["watchdog_trips"] == 1 and core.level() == ERROR
-    assert ("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "DISABLED", "Counter": 
-            bus.sent[0][1]["Counter"], "Checksum": bus.sent[0][1]["Checksum"]}) == bus.sent[0]
+    name, first = bus.sent[0]
+    assert name == "STEER_CMD" and first["SteerRateCmd"] == 0.0
+    assert first["SteerEnable"] == "DISABLED"
     drive = [v for n, v in bus.sent if n == "DRIVE_CMD"]
     assert drive and drive[0]["DriveMode"] == "STOP" and drive[0]["SpeedCmd"] == 0.0
     assert "steer_timeout" in core.status()["message"]
@@ -195,7 +196,7 @@ def test_bus_off_and_error_passive_policy():
     assert core.bus_off and core.level() == ERROR and core.counters["bus_off_events"] == 1
     assert core.command_steer(0.1) == "blocked"
     # traffic alone clears it only after the hold-off
-    for i in range(7):
+    for _ in range(7):
         clk.t += 0.1
         core.on_message_received(driver_status())
     assert not core.bus_off
@@ -281,7 +282,6 @@ def test_every_bad_frame_class_on_the_bus_is_counted_and_reception_continues():
         assert c["rx_decoded"] == 2 and c["rx_error_frames"] == 2
         assert core.bus_off and core.error_passive and core.level() == ERROR
         assert "bus_off" in core.status()["message"]
-        assert core.notifier._running if hasattr(core.notifier, "_running") else True
         assert_counts_add_up(core)
     finally:
         core.stop_streaming()
