@@ -9,7 +9,14 @@
   <maintainer email="bike@example.com">bike team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>bike_common</exec_depend>
   <exec_depend>bike_model</exec_depend>
+  <exec_depend>bike_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -20,5 +20,7 @@ setup(
     description="Extended Kalman filter state estimation for the riderless bicycle",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": [
+        "estimator_node = bike_estimation.estimator_node:main",
+    ]},
 )

@@ -1,0 +1,609 @@
+"""``estimator_node``: the EKF core (:class:`bike_estimation.BikeEstimator`) on the graph.
+
+Subscribes /bike/imu, /bike/joint_states, /bike/gnss (SENSOR_QOS), optionally
+/bike/cmd/steer_rate and /bike/tracking_cmd (process-model inputs, CONTROL_QOS) and the latched
+/bike/reference_path (start heading); publishes /bike/state (BikeState, CONTROL_QOS) right after
+every IMU sample, stamped with that sample's stamp, and /diagnostics at 1 Hz.
+
+The node only converts messages, checks stamps and structure, decides when the estimate is
+initialised and publishes; filtering, NaN rejection, gating and out-of-order handling are the
+core's. See docs/estimation.md, section "Node".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+import pymap3d
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
+
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SENSOR_QOS,
+    WARN,
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_array,
+    package_config,
+    run_node,
+    stamp_to_ns,
+    yaml_defaults,
+)
+from bike_estimation.config import ConfigError, EstimatorConfig
+from bike_estimation.ekf import BikeEstimator
+from bike_estimation.model import PHI, PSI, V, X, Y
+from bike_msgs.msg import BikeState, SteerRateCommand, TrackingCommand
+
+NODE_NAME = "estimator_node"
+SENSOR_NAMES = ("imu", "steer", "wheel", "gnss")
+_D = EstimatorConfig()
+
+PARAMS = (
+    ParamSpec("params_file", "", "bike parameter YAML (empty: Table I)"),
+    ParamSpec("datum_lat", topics.DEFAULT_DATUM[0], "GNSS datum latitude [deg] (map origin)",
+              -90.0, 90.0),
+    ParamSpec("datum_lon", topics.DEFAULT_DATUM[1], "GNSS datum longitude [deg]",
+              -180.0, 180.0),
+    ParamSpec("datum_alt", topics.DEFAULT_DATUM[2], "GNSS datum altitude [m]", -1000.0, 9000.0),
+    ParamSpec("wheel_radius", topics.WHEEL_RADIUS_M,
+              "rear wheel radius [m]: speed = rear_wheel velocity * radius", 0.05, 2.0),
+    # measurement noise (sigma)
+    ParamSpec("gyro_sigma", _D.gyro_sigma, "gyro noise std [rad/s]", 1e-6, 10.0),
+    ParamSpec("accel_sigma", _D.accel_sigma, "accelerometer noise std [m/s^2]", 1e-6, 100.0),
+    ParamSpec("accel_x_unknown_vdot_sigma", _D.accel_x_unknown_vdot_sigma,
+              "extra std on accel x without a speed command [m/s^2]", 1e-6, 100.0),
+    ParamSpec("steer_sigma", _D.steer_sigma, "steer encoder noise std [rad]", 1e-7, 1.0),
+    ParamSpec("wheel_sigma", _D.wheel_sigma, "wheel speed noise std [m/s]", 1e-6, 10.0),
+    ParamSpec("gnss_sigma_m", _D.gnss_sigma_m, "GNSS std when a fix has no covariance [m]",
+              1e-4, 100.0),
+    ParamSpec("gnss_min_sigma_m", _D.gnss_min_sigma_m,
+              "GNSS std added in quadrature to a message covariance [m]", 1e-6, 10.0),
+    # process noise (PSD)
+    ParamSpec("steer_disturbance_psd", _D.steer_disturbance_psd,
+              "PSD of the steer-rate command disturbance [(rad/s)^2 s]", 1e-9, 100.0),
+    ParamSpec("q_steer_rate_free", _D.q_steer_rate_free,
+              "steer-rate random walk PSD without commands [(rad/s^2)^2 s]", 1e-6, 1e6),
+    ParamSpec("q_phi_ddot", _D.q_phi_ddot, "lean-acceleration model error PSD", 1e-12, 1e3),
+    ParamSpec("q_psi", _D.q_psi, "heading-rate model error PSD [rad^2/s]", 1e-15, 1.0),
+    ParamSpec("q_v", _D.q_v, "speed model error PSD [(m/s^2)^2 s]", 1e-12, 100.0),
+    ParamSpec("q_pos", _D.q_pos, "position model error PSD [m^2/s]", 1e-12, 100.0),
+    ParamSpec("q_bias", _D.q_bias, "gyro bias random walk PSD [(rad/s)^2/s]", 1e-20, 1.0),
+    # gating, late messages
+    ParamSpec("gate_probability_imu", _D.gate_probability["imu"],
+              "chi-square gate probability, IMU (1 = no gate)", 0.5, 1.0),
+    ParamSpec("gate_probability_steer", _D.gate_probability["steer"],
+              "chi-square gate probability, steer encoder", 0.5, 1.0),
+    ParamSpec("gate_probability_wheel", _D.gate_probability["wheel"],
+              "chi-square gate probability, wheel speed", 0.5, 1.0),
+    ParamSpec("gate_probability_gnss", _D.gate_probability["gnss"],
+              "chi-square gate probability, GNSS", 0.5, 1.0),
+    ParamSpec("gate_max_consecutive", _D.gate_max_consecutive,
+              "consecutive gate rejections after which a measurement is fused anyway", 1, 10000),
+    ParamSpec("history_window_s", _D.history_window_s,
+              "late-message window: older stamps are re-fused up to this age [s]", 0.01, 5.0),
+    ParamSpec("max_future_s", 0.5, "a stamp this far ahead of the filter time is rejected "
+              "(rejected_stamp) [s]", 0.01, 60.0),
+    ParamSpec("restart_after", 50, "this many consecutive, mutually consistent out-of-window "
+              "stamps (clock jump, long outage) restart the filter", 5, 100000),
+    # initialisation
+    ParamSpec("initial_heading", math.nan, "start heading [rad] from +x (map), "
+              "counter-clockwise; NaN (default) = not given"),
+    ParamSpec("initial_heading_sigma", 0.05, "std of a heading from the parameter or the "
+              "reference path [rad]", 1e-4, 3.2),
+    ParamSpec("heading_init_sigma", 0.035, "without a heading prior, the estimate becomes "
+              "valid once the heading std from GNSS motion is below this [rad]", 1e-4, 3.2),
+    ParamSpec("use_reference_path", True, "take the start heading from /bike/reference_path: "
+              "the heading of the path pose nearest to the GNSS fix"),
+    ParamSpec("path_start_radius_m", 3.0, "the nearest path pose must be this close to the fix "
+              "for its heading to be used [m]", 0.0, 1000.0),
+    ParamSpec("use_commands", True, "feed /bike/cmd/steer_rate and /bike/tracking_cmd speed "
+              "to the process model"),
+    ParamSpec("delta_dot_from_joint", False, "publish the steer joint velocity as delta_dot "
+              "instead of the filter's"),
+    # output
+    ParamSpec("imu_timeout_s", 0.05, "without IMU for this long the watchdog publishes "
+              "predictions with valid=false [s]", 0.005, 10.0),
+    ParamSpec("max_predict_s", 0.5, "the watchdog predicts at most this far past the last "
+              "sample; later states repeat that prediction [s]", 0.0, 10.0),
+    ParamSpec("watchdog_rate_hz", 100.0, "rate of the IMU-timeout watchdog [Hz]", 1.0, 1000.0),
+    ParamSpec("diagnostics_period_s", 1.0, "/diagnostics period [s]", 0.1, 60.0),
+)
+
+
+def _finite_float(v) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return f
+
+
+def core_config(p: dict) -> EstimatorConfig:
+    """The core's :class:`EstimatorConfig` from the node parameters."""
+    keys = ("gyro_sigma", "accel_sigma", "accel_x_unknown_vdot_sigma", "steer_sigma",
+            "wheel_sigma", "gnss_sigma_m", "gnss_min_sigma_m", "steer_disturbance_psd",
+            "q_steer_rate_free", "q_phi_ddot", "q_psi", "q_v", "q_pos", "q_bias",
+            "gate_max_consecutive", "history_window_s")
+    d = {k: p[k] for k in keys}
+    d["datum"] = (p["datum_lat"], p["datum_lon"], p["datum_alt"])
+    d["gate_probability"] = {s: p[f"gate_probability_{s}"] for s in SENSOR_NAMES}
+    try:
+        return EstimatorConfig.from_dict(d)
+    except ConfigError as exc:
+        raise ParameterError(str(exc)) from exc
+
+
+def path_poses(msg: Path) -> np.ndarray | None:
+    """Rows ``(x, y, heading)`` of a path's poses (heading from the pose yaw, or, where the
+    quaternion is unset, the direction to the next pose); None without a usable pose."""
+    rows = []
+    for ps in msg.poses:
+        p, q = ps.pose.position, ps.pose.orientation
+        qn = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
+        psi = (math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+               if math.isfinite(qn) and qn > 1e-6 else math.nan)
+        rows.append((float(p.x), float(p.y), psi))
+    if not rows:
+        return None
+    a = np.array(rows, float)
+    for i in range(len(a)):
+        if not math.isfinite(a[i, 2]) and i + 1 < len(a):
+            a[i, 2] = math.atan2(a[i + 1, 1] - a[i, 1], a[i + 1, 0] - a[i, 0])
+    a = a[np.all(np.isfinite(a), axis=1)]
+    return a if len(a) else None
+
+
+def path_heading_near(poses: np.ndarray, x: float, y: float, radius: float):
+    """Heading of the path pose nearest to (x, y) if it is within ``radius``, else None."""
+    d = np.hypot(poses[:, 0] - x, poses[:, 1] - y)
+    i = int(np.argmin(d))
+    return float(poses[i, 2]) if d[i] <= radius else None
+
+
+class _Counts:
+    """Node-level counters of one sensor (the core keeps the filter's)."""
+
+    __slots__ = ("received", "malformed", "rejected_stamp", "arrivals")
+
+    def __init__(self):
+        self.received = 0
+        self.malformed = 0
+        self.rejected_stamp = 0
+        self.arrivals = deque(maxlen=4096)   # monotonic arrival times (rate)
+
+    def rate(self, now: float, window: float) -> float:
+        n = sum(1 for a in self.arrivals if a > now - window)
+        return n / window
+
+
+class EstimatorNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, PARAMS, yaml_defaults(
+            package_config("bike_estimation", "estimator_node.yaml"), NODE_NAME))
+        h0 = _finite_float(p["initial_heading"])
+        if math.isfinite(h0) and abs(h0) > 4.0 * math.pi:
+            raise ParameterError(f"parameter 'initial_heading' refused: {h0} outside +-4 pi "
+                                 "(or NaN for 'not given')")
+        self.p = p
+        self.initial_heading = h0 if math.isfinite(h0) else None
+        params = None
+        if p["params_file"]:
+            from bike_model.params import ParamsError, load_params
+
+            try:
+                params = load_params(p["params_file"])
+            except ParamsError as exc:
+                raise ParameterError(f"parameter 'params_file': {exc}") from exc
+        self.config = core_config(p)
+        self.est = BikeEstimator(params, self.config)
+        self.fall_angle = self.est.params.fall_angle_rad
+        self.wheel_radius = float(p["wheel_radius"])
+
+        self.counts = {s: _Counts() for s in SENSOR_NAMES}
+        self.counts["joints"] = _Counts()
+        self.counts["steer_cmd"] = _Counts()
+        self.counts["tracking_cmd"] = _Counts()
+        self._t0_ns = None          # stamp (ns) of filter time 0
+        self._jump_n = 0
+        self._jump_t = None
+        self.restarts = 0
+        self.initialised = False
+        self.heading_source = ""
+        self.path = None            # (x, y, psi) of the reference path start
+        self._seen_since_reset = set()
+        self._u = None              # held steer-rate command
+        self._vcmd = None           # held speed command
+        self._joint_rate = math.nan  # last steer joint velocity
+        self._last_pub_t = -math.inf    # stamp of the last published (fused) state
+        self._last_stale_t = -math.inf  # stamp of the last watchdog prediction
+        self._last_imu_t = None
+        self._last_imu_wall = None
+        self._fix = None                # (t, east, north) of the newest GNSS fix
+        self.published = 0
+        self.published_stale = 0
+        self._pub_walls = deque(maxlen=4096)
+        self._proc_ms = deque(maxlen=1000)   # IMU callback: receive -> publish
+
+        self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.create_subscription(Imu, topics.IMU, self.on_imu, SENSOR_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
+        self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
+        if p["use_commands"]:
+            self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD,
+                                     self.on_steer_cmd, CONTROL_QOS)
+            self.create_subscription(TrackingCommand, topics.TRACKING_CMD,
+                                     self.on_tracking_cmd, CONTROL_QOS)
+        if p["use_reference_path"]:
+            self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
+        self.create_timer(1.0 / p["watchdog_rate_hz"], self.on_watchdog)
+        self.create_timer(p["diagnostics_period_s"], self.on_diag)
+        src = (f"parameter ({self.initial_heading:.3f} rad)" if self.initial_heading is not None
+               else ("reference path or GNSS motion" if p["use_reference_path"]
+                     else "GNSS motion"))
+        self.get_logger().info(
+            f"estimator up: datum {self.config.datum}, wheel radius {self.wheel_radius} m, "
+            f"heading from {src}, commands {'on' if p['use_commands'] else 'off'}")
+
+    # ------------------------------------------------------------------ time
+    def _time(self, name: str, stamp) -> float | None:
+        """Filter time [s] of a stamp, or None when the node rejects the stamp."""
+        try:
+            ns = stamp_to_ns(stamp)
+        except Exception:  # noqa: BLE001 - a malformed stamp must not stop the node
+            ns = 0
+        c = self.counts[name]
+        if ns <= 0:
+            c.rejected_stamp += 1
+            return None
+        if self._t0_ns is None:
+            self._t0_ns = ns
+        t = (ns - self._t0_ns) * 1e-9
+        ft = self.est.t
+        if ft is None:
+            return t
+        ahead = t > ft + self.p["max_future_s"]
+        behind = t < ft - self.config.history_window_s
+        if not (ahead or behind):
+            self._jump_n = 0
+            return t
+        # out of the window: a single bad stamp is rejected; a consistent stream of them
+        # (the sensor clock jumped, or a long outage) restarts the filter on the new time base
+        if self._jump_t is not None and abs(t - self._jump_t) <= self.p["max_future_s"]:
+            self._jump_n += 1
+        else:
+            self._jump_n = 1
+        self._jump_t = t
+        if self._jump_n >= self.p["restart_after"]:
+            self._restart(ns)
+            return 0.0
+        if ahead:
+            c.rejected_stamp += 1
+            return None
+        return t   # behind: the core drops it and counts dropped_late
+
+    def _restart(self, ns: int) -> None:
+        self.restarts += 1
+        self.get_logger().warn(
+            f"sensor stamps moved out of the filter window for {self._jump_n} consecutive "
+            "messages: restarting the filter on the new time base")
+        self.est.reset()
+        self._t0_ns = ns
+        self._jump_n = 0
+        self._jump_t = None
+        self.initialised = False
+        self.heading_source = ""
+        self._seen_since_reset = set()
+        self._last_pub_t = -math.inf
+        self._last_stale_t = -math.inf
+        self._last_imu_t = None
+        self._fix = None
+
+    def _stamp_of(self, t: float):
+        from builtin_interfaces.msg import Time as TimeMsg
+
+        ns = self._t0_ns + int(round(t * 1e9))
+        return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    # ------------------------------------------------------------------ sensors
+    def on_imu(self, msg: Imu) -> None:
+        wall = time.monotonic()
+        c = self.counts["imu"]
+        c.received += 1
+        c.arrivals.append(wall)
+        t = self._time("imu", msg.header.stamp)
+        if t is None:
+            return
+        try:
+            av, la = msg.angular_velocity, msg.linear_acceleration
+            self.est.on_imu(t, (av.x, av.y, av.z), (la.x, la.y, la.z))
+        except (TypeError, ValueError):
+            c.malformed += 1
+            return
+        self._after_measurement()
+        self._last_imu_wall = wall
+        ft = self.est.t
+        if ft is not None and ft > self._last_pub_t:
+            stamp = msg.header.stamp if ft == t else self._stamp_of(ft)
+            self._publish(self.est.estimate(), stamp, valid=self.initialised)
+        elif t > self._last_pub_t:      # a rejected sample with a good stamp: predict to it
+            self._publish(self.est.estimate(t), msg.header.stamp, valid=self.initialised)
+        else:
+            return
+        self._last_imu_t = self._last_pub_t
+        self._proc_ms.append((time.monotonic() - wall) * 1e3)
+
+    def on_joints(self, msg: JointState) -> None:
+        c = self.counts["joints"]
+        c.received += 1
+        c.arrivals.append(time.monotonic())
+        try:
+            names = list(msg.name)
+            pos, vel = list(msg.position), list(msg.velocity)
+        except Exception:  # noqa: BLE001
+            c.malformed += 1
+            return
+        steer = wheel = steer_rate = None
+        if topics.JOINT_STEER in names:
+            i = names.index(topics.JOINT_STEER)
+            if i < len(pos):
+                steer = pos[i]
+            if i < len(vel):
+                steer_rate = vel[i]
+        if topics.JOINT_REAR_WHEEL in names:
+            i = names.index(topics.JOINT_REAR_WHEEL)
+            if i < len(vel):
+                wheel = vel[i]
+        if steer is None:
+            self.counts["steer"].malformed += 1
+        if wheel is None:
+            self.counts["wheel"].malformed += 1
+        if steer is None and wheel is None:
+            c.malformed += 1
+            return
+        t = self._time("joints", msg.header.stamp)
+        if t is None:
+            return
+        if steer is not None:
+            self.counts["steer"].received += 1
+            if self.est.on_steer(t, steer):
+                self._seen_since_reset.add("steer")
+            if steer_rate is not None and math.isfinite(steer_rate):
+                self._joint_rate = float(steer_rate)
+        if wheel is not None:
+            self.counts["wheel"].received += 1
+            if self.est.on_wheel(t, float(wheel) * self.wheel_radius):
+                self._seen_since_reset.add("wheel")
+        self._after_measurement()
+
+    def on_gnss(self, msg: NavSatFix) -> None:
+        c = self.counts["gnss"]
+        c.received += 1
+        c.arrivals.append(time.monotonic())
+        if msg.status.status < NavSatStatus.STATUS_FIX:
+            c.malformed += 1          # no fix: nothing to fuse
+            return
+        t = self._time("gnss", msg.header.stamp)
+        if t is None:
+            return
+        cov = None
+        if msg.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN:
+            cov = np.asarray(msg.position_covariance, float)
+        lat, lon, alt = float(msg.latitude), float(msg.longitude), float(msg.altitude)
+        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)):
+            self.est.on_gnss(t, lat, lon, alt, cov)   # counted by the core (rejected_nan)
+            return
+        if abs(lat) > 90.0 or abs(lon) > 180.0:
+            c.malformed += 1
+            return
+        e, n, _u = pymap3d.geodetic2enu(lat, lon, alt, *self.config.datum)
+        if self.est.on_gnss_enu(t, float(e), float(n), cov):
+            self._seen_since_reset.add("gnss")
+            if self._fix is None or t >= self._fix[0]:
+                self._fix = (t, float(e), float(n))
+        self._after_measurement()
+
+    # ------------------------------------------------------------------ commands, path
+    def on_steer_cmd(self, msg: SteerRateCommand) -> None:
+        self.counts["steer_cmd"].received += 1
+        u = float(msg.steer_rate) if msg.enable else 0.0
+        self._u = u if math.isfinite(u) else None
+        self._send_commands()
+
+    def on_tracking_cmd(self, msg: TrackingCommand) -> None:
+        self.counts["tracking_cmd"].received += 1
+        v = float(msg.speed)
+        self._vcmd = v if math.isfinite(v) and v >= 0.0 else None
+        self._send_commands()
+
+    def _send_commands(self) -> None:
+        """Commands are held from the newest sensor stamp on (the plant applies them on
+        arrival, i.e. just after that sample): no clock of another node is needed."""
+        if self.est.t is not None and (self._u is not None or self._vcmd is not None):
+            self.est.on_command(self.est.t, self._u, self._vcmd)
+
+    def on_path(self, msg: Path) -> None:
+        poses = path_poses(msg)
+        if poses is None:
+            self.get_logger().warn("reference path without a usable pose: ignored")
+            return
+        self.path = poses
+        self.get_logger().info(f"reference path: {len(poses)} poses, start "
+                               f"({poses[0, 0]:.2f}, {poses[0, 1]:.2f}), heading "
+                               f"{poses[0, 2]:.4f} rad")
+        self._after_measurement()
+
+    # ------------------------------------------------------------------ initialisation
+    def _after_measurement(self) -> None:
+        if self.initialised or self.est.t is None:
+            return
+        if not {"gnss", "wheel", "steer"} <= self._seen_since_reset:
+            return
+        P = self.est.P
+        psi, src = self._heading_prior()
+        if psi is None:
+            # no prior: wait for the core's GNSS-motion bootstrap to bring the heading sigma
+            # below heading_init_sigma (an EKF started at psi = 0 +- pi also shrinks the
+            # variance by itself, hence a strict threshold rather than "bootstrapped")
+            if P[PSI, PSI] > self.p["heading_init_sigma"] ** 2:
+                return
+            self.heading_source = "gnss_motion"
+        else:
+            # heading from the prior; position from the newest fix, carried along that
+            # heading to the filter time (before the heading was known, the filter moved the
+            # position along a wrong one between fixes)
+            x0 = self.est.x.copy()
+            P0 = P.copy()
+            x0[PSI] = psi
+            idx = [PSI]
+            if self._fix is not None:
+                tf, e, n = self._fix
+                dt = max(0.0, self.est.t - tf)
+                x0[X] = e + x0[V] * math.cos(psi) * dt
+                x0[Y] = n + x0[V] * math.sin(psi) * dt
+                idx = [X, Y, PSI]
+            P0[idx, :] = 0.0
+            P0[:, idx] = 0.0
+            P0[PSI, PSI] = self.p["initial_heading_sigma"] ** 2
+            if len(idx) == 3:
+                P0[X, X] = P0[Y, Y] = 0.5 ** 2
+            self.est.reset(x0, P0, t0=self.est.t)
+            self.heading_source = src
+            self._send_commands()
+        self.initialised = True
+        e = self.est.estimate()
+        self.get_logger().info(
+            f"initialised at t = {e.t:.3f} s: x {e.x:.2f} y {e.y:.2f} psi {e.psi:.4f} "
+            f"v {e.v:.2f} (heading from {self.heading_source})")
+
+    def _heading_prior(self):
+        if self.initial_heading is not None:
+            return self.initial_heading, "parameter"
+        if self.path is not None and self._fix is not None:
+            psi = path_heading_near(self.path, self._fix[1], self._fix[2],
+                                    self.p["path_start_radius_m"])
+            if psi is not None:
+                return psi, "reference_path"
+        return None, ""
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, e, stamp, valid: bool, stale: bool = False) -> None:
+        m = BikeState()
+        m.header.stamp = stamp
+        m.header.frame_id = topics.MAP_FRAME
+        s = e.state
+        m.x, m.y, m.psi, m.v = float(s[0]), float(s[1]), float(s[2]), float(s[3])
+        m.v_dot = float(e.v_dot)
+        m.phi, m.phi_dot, m.delta, m.delta_dot = (float(s[4]), float(s[5]), float(s[6]),
+                                                  float(s[7]))
+        if self.p["delta_dot_from_joint"] and math.isfinite(self._joint_rate):
+            m.delta_dot = self._joint_rate
+        m.covariance = e.cov[:8, :8].reshape(-1)
+        m.valid = bool(valid and e.valid)
+        m.fallen = bool(valid and abs(s[PHI]) > self.fall_angle)
+        self.pub_state.publish(m)
+        if stale:
+            self.published_stale += 1
+            return
+        self._last_pub_t = e.t
+        self.published += 1
+        self._pub_walls.append(time.monotonic())
+
+    def on_watchdog(self) -> None:
+        """No IMU for ``imu_timeout_s``: publish the prediction (valid=false) at this rate.
+
+        The stamp runs on from the last IMU stamp with the wall clock (the time the prediction
+        refers to); the state is predicted at most ``max_predict_s`` past the filter time.
+        """
+        if self._last_imu_wall is None or self.est.t is None or self._last_imu_t is None:
+            return
+        elapsed = time.monotonic() - self._last_imu_wall
+        if elapsed < self.p["imu_timeout_s"]:
+            return
+        t = self._last_imu_t + elapsed
+        if t <= self._last_stale_t:
+            return
+        e = self.est.estimate(min(max(t, self.est.t), self.est.t + self.p["max_predict_s"]))
+        self._publish(e, self._stamp_of(t), valid=False, stale=True)
+        self._last_stale_t = t
+
+    def _status(self) -> tuple[int, str, dict]:
+        now = time.monotonic()
+        win = self.p["diagnostics_period_s"]
+        st = self.est.stats
+        values = {}
+        for name in SENSOR_NAMES:
+            s, c = st[name], self.counts[name]
+            src = self.counts["joints"] if name in ("steer", "wheel") else c
+            values[f"{name}.rate_hz"] = f"{src.rate(now, win):.1f}"
+            values[f"{name}.received"] = c.received
+            values[f"{name}.accepted"] = s.accepted
+            values[f"{name}.rejected_nan"] = s.rejected_nan
+            values[f"{name}.rejected_gate"] = s.rejected_gate
+            values[f"{name}.dropped_late"] = s.dropped_late
+            values[f"{name}.delayed"] = s.delayed
+            values[f"{name}.forced"] = s.forced
+            values[f"{name}.rejected_stamp"] = c.rejected_stamp
+            values[f"{name}.malformed"] = c.malformed
+            values[f"{name}.nis_mean"] = f"{s.nis_mean:.3f}"
+            values[f"{name}.nis_last"] = f"{s.nis_last:.3f}"
+        values["joints.malformed"] = self.counts["joints"].malformed
+        values["joints.rejected_stamp"] = self.counts["joints"].rejected_stamp
+        values["steer_cmd.received"] = self.counts["steer_cmd"].received
+        values["tracking_cmd.received"] = self.counts["tracking_cmd"].received
+        values["state.rate_hz"] = f"{sum(1 for a in self._pub_walls if a > now - win) / win:.1f}"
+        values["state.published"] = self.published
+        values["state.published_stale"] = self.published_stale
+        proc = sorted(self._proc_ms)
+        if proc:
+            values["imu_to_publish_p50_ms"] = f"{proc[len(proc) // 2]:.3f}"
+            p99 = proc[min(len(proc) - 1, int(0.99 * len(proc)))]
+            values["imu_to_publish_p99_ms"] = f"{p99:.3f}"
+        values["initialised"] = self.initialised
+        values["heading_source"] = self.heading_source or "none"
+        values["restarts"] = self.restarts
+        values["reruns"] = self.est.n_reruns
+        if self._last_imu_wall is None:
+            return WARN, "waiting for IMU", values
+        if now - self._last_imu_wall > self.p["imu_timeout_s"]:
+            return ERROR, "IMU timeout: publishing predictions with valid=false", values
+        if not self.initialised:
+            return WARN, "initialising (needs GNSS fix, wheel, steer and heading)", values
+        return OK, "ok", values
+
+    def on_diag(self) -> None:
+        level, message, values = self._status()
+        self.pub_diag.publish(diagnostic_array(self, level, message, values))
+
+    def on_shutdown(self) -> None:
+        level, message, values = self._status()
+        summary = {"message": message, "published": self.published,
+                   "published_stale": self.published_stale, "restarts": self.restarts,
+                   "stats": self.est.stats_dict(),
+                   "node": {k: {"received": c.received, "malformed": c.malformed,
+                                "rejected_stamp": c.rejected_stamp}
+                            for k, c in self.counts.items()}}
+        print("estimator_node summary " + json.dumps(summary, default=str), flush=True)
+
+
+def main(args=None):
+    sys.exit(run_node(EstimatorNode, args))
+
+
+if __name__ == "__main__":
+    main()

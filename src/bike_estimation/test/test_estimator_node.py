@@ -1,0 +1,103 @@
+"""estimator_node in its own process, fed by the real plant_node (bike_sim)."""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bike_common.rosenv import executable
+
+pytestmark = pytest.mark.ros
+PROBE = Path(__file__).with_name("estimator_probe.py")
+
+
+def _summary(log: str) -> dict:
+    for line in reversed(log.splitlines()):
+        if line.startswith("estimator_node summary "):
+            return json.loads(line.split(" ", 2)[2])
+    raise AssertionError("no summary in the estimator log:\n" + log[-3000:])
+
+
+def _run(procs, ros_env, mode, duration, est_params=(), path=True):
+    est_args = [executable("bike_estimation", "estimator_node"), "--ros-args"]
+    for p in est_params:
+        est_args += ["-p", p]
+    est = procs.start("estimator", est_args, env=ros_env)
+    if path:
+        procs.start("path", [executable("bike_sim", "path_publisher")], env=ros_env)
+    probe = procs.start("probe", [sys.executable, PROBE, str(duration), mode], env=ros_env)
+    if path:   # let the latched path reach the estimator before the first fix
+        time.sleep(1.5)
+    plant = procs.start("plant", [executable("bike_sim", "plant_node")], env=ros_env)
+    probe.popen.wait(timeout=duration + 30)
+    lines = probe.log_text().strip().splitlines()
+    assert lines, "probe printed nothing"
+    out = json.loads(lines[-1])
+    assert est.alive(), est.log_text()
+    assert est.stop() == 0, est.log_text()   # SIGINT: clean exit
+    plant.stop()
+    return out, est.log_text()
+
+
+def _check_tracking(out):
+    assert out["valid"] > 300, out
+    assert abs(out["rate_hz"] - 100.0) <= 10.0, out
+    assert out["stamps_increasing"], out
+    assert out["matched"] > 200, out
+    assert out["max_pos_m"] < 0.5, out
+    assert out["max_psi_deg"] < 3.0, out
+    assert out["max_phi_deg"] < 1.0, out
+
+
+def test_state_at_100hz_tracks_ground_truth(procs, ros_env):
+    out, log = _run(procs, ros_env, "track", 7.0)
+    _check_tracking(out)
+    d = out["diag"]
+    assert d["initialised"] == "True" and d["heading_source"] == "reference_path", d
+    for name in ("imu", "gnss"):
+        assert float(d[f"{name}.rate_hz"]) > 0
+    assert abs(float(d["imu.rate_hz"]) - 100.0) < 15.0, d
+    assert abs(float(d["gnss.rate_hz"]) - 10.0) < 3.0, d
+    assert "initialised at" in log
+
+
+def test_survives_malformed_and_out_of_order_messages(procs, ros_env):
+    # no reference path: the heading comes from the GNSS motion
+    out, log = _run(procs, ros_env, "inject", 8.0, path=False)
+    _check_tracking(out)
+    inj, d = out["injected"], out["diag"]
+    assert len(inj) == 12 and min(inj.values()) >= 2, inj
+    assert d["heading_source"] == "gnss_motion", d
+    # the 1 Hz diagnostics report every kind of rejection ...
+    for key in ("imu.rejected_nan", "imu.rejected_stamp", "imu.dropped_late", "imu.delayed",
+                "wheel.malformed", "joints.malformed", "joints.rejected_stamp",
+                "steer.rejected_nan", "wheel.rejected_nan", "steer.rejected_gate",
+                "gnss.rejected_nan", "gnss.rejected_gate", "gnss.malformed"):
+        assert int(d[key]) >= 1, (key, d)
+    for key in ("imu.nis_mean", "gnss.nis_mean", "imu.rate_hz", "state.rate_hz"):
+        assert float(d[key]) > 0, (key, d)
+    # ... and the final counts match what was injected
+    s = _summary(log)
+    st, nd = s["stats"], s["node"]
+    assert st["imu"]["rejected_nan"] == inj["imu_nan"] + inj["imu_inf"], s
+    assert nd["imu"]["rejected_stamp"] == inj["imu_future"], s
+    assert st["imu"]["dropped_late"] == inj["imu_late"], s
+    assert nd["joints"]["rejected_stamp"] == inj["joints_zero_stamp"], s
+    assert nd["joints"]["malformed"] == inj["joints_missing_names"], s
+    assert st["gnss"]["rejected_nan"] == inj["gnss_nan"], s
+    assert st["gnss"]["rejected_gate"] == inj["gnss_jump"], s
+    assert nd["gnss"]["malformed"] == inj["gnss_no_fix"], s
+    assert st["imu"]["accepted"] > 500, s
+
+
+def test_initial_heading_parameter_and_refused_parameter(procs, ros_env):
+    bad = procs.start("bad", [executable("bike_estimation", "estimator_node"), "--ros-args",
+                              "-p", "wheel_radius:=-1.0"], env=ros_env)
+    assert bad.popen.wait(timeout=20) == 2
+    assert "wheel_radius" in bad.log_text()
+    out, log = _run(procs, ros_env, "track", 5.0, est_params=["initial_heading:=0.0"],
+                    path=False)
+    assert out["diag"]["heading_source"] == "parameter", out
+    assert out["max_psi_deg"] < 3.0 and out["max_pos_m"] < 0.5, out
