@@ -22,7 +22,8 @@ HERE = Path(__file__).resolve().parent
 class Monitor:
     """A python-can-remote client in the test process recording (timestamp, name, values)."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, names=("STEER_CMD", "DRIVE_CMD")):
+        self.names = names
         self.codec = Codec()
         self.bus = can.Bus(interface="remote", channel=url)
         self.frames: list = []
@@ -36,7 +37,7 @@ class Monitor:
             if msg is None or msg.is_error_frame:
                 continue
             m = self.codec.by_id.get(msg.arbitration_id)
-            if m is not None and m.name in ("STEER_CMD", "DRIVE_CMD"):
+            if m is not None and m.name in self.names:
                 self.frames.append((msg.timestamp, m.name, self.codec.decode(msg)))
 
     def close(self):
@@ -110,3 +111,39 @@ def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path):
     assert summary["rx_decoded"] > 500 and summary["watchdog_trips"] >= 1
     assert summary["bad_checksum"] == 0 and summary["repeated_counter"] == 0
     assert (tmp_path / "bridge.log").stat().st_size > 10000
+
+
+@pytest.mark.ros
+def test_lifecycle_transitions_open_stream_disable_close(ros_env, procs, tmp_path):
+    from bike_can_bridge.plant import bridge_argv, remote_url, start_server
+
+    server, port = start_server(procs, ros_env)
+    url = remote_url(port)
+    mon = Monitor(url, names=("STEER_CMD", "DRIVE_CMD", "BRIDGE_HEARTBEAT"))
+    bridge = procs.start("can_bridge_node", bridge_argv(url, {"autostart": False}),
+                         env=ros_env)
+    out = tmp_path / "lifecycle.json"
+    probe = procs.start("lifecycle_probe", [sys.executable, str(HERE / "lifecycle_probe.py"),
+                                            str(out)], env=ros_env)
+    deadline = time.monotonic() + 40
+    while probe.alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.3)
+    mon.close()
+    steps = json.loads(out.read_text())["steps"]
+    assert [s["state"] for s in steps] == ["inactive", "active", "inactive", "unconfigured"]
+    assert all(s["success"] for s in steps), steps
+    t_activate, t_deact_done = steps[1]["t"], steps[2]["t_done"]
+    frames = mon.frames
+    assert frames, "the bridge sent nothing"
+    assert all(f[0] >= t_activate for f in frames), "frames before activate"
+    # while active: heartbeats every 20 ms, steer held DISABLED (no driver on the bus)
+    hb = [f for f in frames if f[1] == "BRIDGE_HEARTBEAT" and f[0] < steps[2]["t"]]
+    assert len(hb) >= 30
+    # deactivate: the disable frames are the last ones, nothing after
+    tail = frames[-3:]
+    assert [f[1] for f in tail] == ["STEER_CMD", "DRIVE_CMD", "BRIDGE_HEARTBEAT"], tail
+    assert tail[0][2]["SteerEnable"] == "DISABLED" and tail[1][2]["DriveMode"] == "STOP"
+    assert tail[2][2]["BridgeState"] == "IDLE"
+    assert tail[-1][0] <= t_deact_done + 0.05
+    assert bridge.alive()
