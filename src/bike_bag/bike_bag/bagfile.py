@@ -72,10 +72,14 @@ def chunk_closer(writer: Writer) -> Callable[[], None]:
 class ChunkTimer:
     """When to close the chunk in progress: every ``period`` seconds while it holds messages.
 
-    Pure bookkeeping on a monotonic clock given by the caller (testable without sleeping).
+    A chunk is due once it has been open for ``period - margin``: the caller checks on every
+    message and on a timer ticking every ``margin / 2`` (or faster), so that the interval
+    between closes stays within ``period`` also when the timer and the messages are late by
+    up to a tick. Pure bookkeeping on a monotonic clock given by the caller.
     """
 
     period: float = 1.0
+    margin: float = 0.0
     opened_at: float | None = None
     closes: list[float] = field(default_factory=list)
 
@@ -83,11 +87,11 @@ class ChunkTimer:
         """Record a message written at ``now``; True when the chunk is due to close."""
         if self.opened_at is None:
             self.opened_at = now
-        return now - self.opened_at >= self.period
+        return now - self.opened_at >= self.period - self.margin
 
     def due(self, now: float) -> bool:
         """True when a chunk with messages is open for ``period`` or longer (timer check)."""
-        return self.opened_at is not None and now - self.opened_at >= self.period
+        return self.opened_at is not None and now - self.opened_at >= self.period - self.margin
 
     def closed(self, now: float) -> None:
         self.closes.append(now)
@@ -118,6 +122,8 @@ class BagWriter:
         ``overwrite``.
     chunk_seconds : float
         Close the chunk in progress once it is this old (and at ``chunk_bytes``).
+    chunk_margin : float
+        Close this much earlier than ``chunk_seconds`` (see :class:`ChunkTimer`).
     compression : {"zstd", "lz4", "none"}
     clock : callable
         Monotonic clock in seconds (for the chunk timer).
@@ -125,6 +131,7 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike, chunk_seconds: float = 1.0,
                  chunk_bytes: int = 4 * 1024 * 1024, compression: str = "zstd",
+                 chunk_margin: float = 0.0,
                  overwrite: bool = False, clock: Callable[[], float] = time.monotonic,
                  metadata: dict[str, str] | None = None):
         self.path = Path(path)
@@ -147,7 +154,7 @@ class BagWriter:
             raise
         self._file.flush()
         self._clock = clock
-        self.timer = ChunkTimer(period=float(chunk_seconds))
+        self.timer = ChunkTimer(period=float(chunk_seconds), margin=float(chunk_margin))
         self._schemas: dict[str, int] = {}
         self.channels: dict[int, str] = {}
         self.stats: dict[int, TopicStats] = {}

@@ -122,8 +122,12 @@ class Recorder(Node):
             raise ParameterError(f"parameter topics_regex/exclude_regex: bad regex: {exc}") \
                 from exc
         output = Path(p["output"]) if p["output"] else default_output()
+        # the chunk timer ticks 10 times per chunk period (at most every 50 ms) and a chunk
+        # closes two ticks early, so that closes stay within chunk_seconds of each other
+        tick = min(0.05, p["chunk_seconds"] / 10.0)
         try:
             self.writer = BagWriter(output, chunk_seconds=p["chunk_seconds"],
+                                    chunk_margin=2.0 * tick,
                                     compression=p["compression"], overwrite=p["overwrite"],
                                     metadata={"recorder": self.get_fully_qualified_name(),
                                               "started": datetime.now().isoformat()})
@@ -139,7 +143,7 @@ class Recorder(Node):
                                                DEFAULT_QOS)
         self._poll()
         self.create_timer(p["poll_period"], self._poll)
-        self.create_timer(min(0.1, p["chunk_seconds"] / 4.0), self._chunk_tick)
+        self.create_timer(tick, self._chunk_tick)
         self.create_timer(p["status_period"], self._status)
         self.get_logger().info(
             f"recording to {output} (chunks closed every {p['chunk_seconds']:.2f} s, "
@@ -282,11 +286,10 @@ class Recorder(Node):
                     f"{c['write_errors']}, {c['topics']} topics, {c['chunks']} chunks "
                     f"(max interval {c['max_chunk_interval_s']} s), {c['seconds']} s; "
                     f"per topic: {per_topic}")
-            try:
+            if self.context.ok():
                 self.get_logger().info(line)
-            except Exception:  # noqa: BLE001 - logging after the context went down
-                pass
-            print(line, file=sys.stderr, flush=True)
+            else:  # after SIGINT/SIGTERM the context is down: /rosout is gone
+                print(f"[INFO] [{self.get_name()}]: {line}", file=sys.stderr, flush=True)
 
 
 def _message_class(type_name: str):

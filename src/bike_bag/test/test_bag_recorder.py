@@ -1,0 +1,178 @@
+"""The recorder in its own process against a publisher process (one graph, three recorders).
+
+One scenario for the module (it is the slow part): the publisher (bag_test_publisher.py)
+latches a nav_msgs/Path, then three recorders start; the publisher waits for all three, then
+publishes ~530 msg/s on 8 topics for 5 s, one of them appearing late. Recorder A is stopped
+with SIGINT, B with SIGTERM, C is SIGKILLed 3 s into the run and its file salvaged.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from bike_bag.bagfile import BagError, check_file
+from bike_bag.qos import METADATA_KEY, profiles_from_yaml
+from bike_common import topics
+from bike_common.procs import ProcessGroup
+from bike_common.rosenv import dds_env, executable, install_dir, pick_domain_id
+
+pytestmark = pytest.mark.ros
+
+HERE = Path(__file__).resolve().parent
+PUBLISHER = HERE / "bag_test_publisher.py"
+CHECK_MCAP = Path("/work/shared/tools/check_mcap.py")
+DURATION = 5.0
+KILL_AFTER = 3.0
+PUBLISHED_TOPICS = {topics.REFERENCE_PATH, topics.IMU, topics.JOINT_STATES, topics.STATE,
+                    topics.STEER_RATE_CMD, topics.TRACKING_CMD, topics.GNSS, topics.MPC_STATUS,
+                    topics.BALANCE_STATUS}
+
+
+def _wait_file(path: Path, timeout: float, procs=()) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        for p in procs:
+            assert p.alive(), f"{p.name} exited early:\n{p.log_text()[-3000:]}"
+        assert time.monotonic() < deadline, f"timed out waiting for {path}"
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    if not (install_dir() / "bike_bag").is_dir():
+        pytest.fail("bike_bag is not built: run `make build`", pytrace=False)
+    tmp = tmp_path_factory.mktemp("bag_recorder")
+    env = dds_env(pick_domain_id())
+    rec = str(executable("bike_bag", "recorder"))
+    out = {"tmp": tmp}
+    with ProcessGroup(log_dir=tmp / "logs") as group:
+        pub = group.start("publisher", [sys.executable, str(PUBLISHER), "--out",
+                                        tmp / "published.json", "--ready", tmp / "ready",
+                                        "--duration", DURATION, "--subscribers", 3,
+                                        "--late-after", 1.0], env=env)
+        time.sleep(1.0)  # the latched path is published before the recorders exist
+        recs = {}
+        for name in ("A", "B", "C"):
+            recs[name] = group.start(f"recorder_{name}", [
+                rec, "--ros-args", "-p", f"output:={tmp / (name + '.mcap')}",
+                "-p", "poll_period:=0.1", "-r", f"__node:=recorder_{name}"], env=env)
+        _wait_file(tmp / "ready", 60.0, [pub, *recs.values()])
+        ready = time.time()
+        while time.time() < ready + KILL_AFTER:
+            time.sleep(0.02)
+        out["kill_time"] = time.time()
+        recs["C"].popen.send_signal(signal.SIGKILL)
+        recs["C"].popen.wait(timeout=10)
+        pub.popen.wait(timeout=DURATION + 30)
+        assert pub.popen.returncode == 0, pub.log_text()
+        time.sleep(0.5)
+        recs["A"].popen.send_signal(signal.SIGINT)
+        recs["B"].popen.send_signal(signal.SIGTERM)
+        for name in ("A", "B"):
+            try:
+                recs[name].popen.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                pass
+        out["codes"] = {n: p.popen.poll() for n, p in recs.items()}
+        out["logs"] = {n: p.log_text() for n, p in recs.items()}
+        out["published"] = json.loads((tmp / "published.json").read_text())
+    return out
+
+
+def _read(path: Path):
+    """Decode every message as check_mcap.py does; per-topic counts, channels, summary."""
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        summary = reader.get_summary()
+        for schema, channel, _message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            assert decoded is not None
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return header, summary, counts
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_recorder_exits_zero_with_valid_summary(scenario, name):
+    assert scenario["codes"][name] == 0, scenario["logs"][name][-3000:]
+    path = scenario["tmp"] / f"{name}.mcap"
+    check_file(path)
+    header, summary, counts = _read(path)
+    assert header.profile == "ros2"
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == sum(counts.values())
+    assert summary.chunk_indexes
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_recorder_records_every_message_of_every_topic(scenario, name):
+    _h, _s, counts = _read(scenario["tmp"] / f"{name}.mcap")
+    published = scenario["published"]
+    assert set(published) == PUBLISHED_TOPICS
+    assert published[topics.BALANCE_STATUS] > 100  # the late topic was published
+    got = {t: counts.get(t, 0) for t in published}
+    assert got == published, f"recorded {got}, published {published}"
+    log = scenario["logs"][name]
+    assert "dropped 0" in log and "write errors 0" in log, log[-2000:]
+
+
+def test_recorded_qos_metadata(scenario):
+    with open(scenario["tmp"] / "A.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    for t in PUBLISHED_TOPICS:
+        assert METADATA_KEY in by_topic[t].metadata
+    path = profiles_from_yaml(by_topic[topics.REFERENCE_PATH].metadata[METADATA_KEY])
+    assert [(p["reliability"], p["durability"]) for p in path] == [("reliable",
+                                                                      "transient_local")]
+    imu = profiles_from_yaml(by_topic[topics.IMU].metadata[METADATA_KEY])
+    assert (imu[0]["reliability"], imu[0]["durability"]) == ("best_effort", "volatile")
+    state = profiles_from_yaml(by_topic[topics.STATE].metadata[METADATA_KEY])
+    assert state[0]["reliability"] == "reliable"
+    # DDS discovery does not carry the history: rmw reports it as unknown with depth 0
+    assert state[0]["history"] in ("unknown", "keep_last", "system_default")
+    schemas = {summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert {"bike_msgs/msg/BikeState", "nav_msgs/msg/Path", "sensor_msgs/msg/Imu"} <= schemas
+
+
+@pytest.mark.skipif(not CHECK_MCAP.is_file(), reason="shared check_mcap.py not present")
+def test_check_mcap_conformance(scenario):
+    res = subprocess.run([sys.executable, str(CHECK_MCAP), str(scenario["tmp"] / "A.mcap")],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "decode" in res.stdout
+
+
+def test_salvage_after_sigkill(scenario):
+    killed = scenario["tmp"] / "C.mcap"
+    assert scenario["codes"]["C"] == -signal.SIGKILL
+    with pytest.raises(BagError, match="truncated"):
+        check_file(killed)
+    out = scenario["tmp"] / "C_salvaged.mcap"
+    bike = install_dir() / "bike_common" / "lib" / "bike_common" / "bike"
+    res = subprocess.run([str(bike), "bag", "salvage", str(killed), str(out)],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "recovered" in res.stdout
+    check_file(out)
+    _h, summary, counts = _read(out)
+    assert counts.get(topics.STATE, 0) > 100
+    for t, n in counts.items():
+        if t in scenario["published"]:
+            assert n <= scenario["published"][t]
+    last = summary.statistics.message_end_time / 1e9
+    assert last >= scenario["kill_time"] - 1.5, (
+        f"recovered up to {last:.3f}, killed at {scenario['kill_time']:.3f}")
+    info = subprocess.run([str(bike), "bag", "info", str(out)], capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 0 and topics.STATE in info.stdout, info.stdout + info.stderr
