@@ -12,6 +12,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>bike_model</exec_depend>
+  <exec_depend>bike_common</exec_depend>
+  <exec_depend>bike_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <depend>python3-numpy</depend>
   <depend>python3-scipy</depend>
   <depend>python3-yaml</depend>

@@ -17,8 +17,16 @@ setup(
     zip_safe=True,
     maintainer="bike team",
     maintainer_email="bike@example.com",
-    description="Balance PID core (Eq. 13/17) and PSO tuner (Eq. 15-16) for the riderless bicycle",
+    description="Balance PID core (Eq. 13/17) + 100 Hz node and PSO tuner (Eq. 15-16) for the "
+    "riderless bicycle",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["bike_balance = bike_balance.cli:main"]},
+    entry_points={
+        "console_scripts": [
+            "bike_balance = bike_balance.cli:main",
+            "balance_node = bike_balance.balance_node:main",
+            "balance_relay = bike_balance.bench_node:relay_main",
+            "balance_bench_driver = bike_balance.bench_node:driver_main",
+        ],
+    },
 )

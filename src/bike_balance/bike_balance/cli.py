@@ -1,8 +1,9 @@
-"""``bike tune-pid``: PSO tuning of the balance PID (Eq. 15-16).
+"""``bike tune-pid``: PSO tuning of the balance PID (Eq. 15-16); ``bike bench balance``: the
+balance-node latency and jitter benchmark (:mod:`bike_balance.bench`).
 
 Registered into the single ``bike`` command by ``bike_common/cli.py`` through
-:func:`register`; also runnable as ``python -m bike_balance.cli tune-pid ...``.
-Heavy imports happen inside the handler.
+:func:`register` and :func:`register_bench`; also runnable as
+``python -m bike_balance.cli tune-pid ...``. Heavy imports happen inside the handlers.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import argparse
 import json
 import sys
 
-__all__ = ["register", "main"]
+__all__ = ["register", "register_bench", "main"]
 
 
 def _int_at_least(minimum: int):
@@ -67,6 +68,25 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help='print {"Kp","Ki","Kd","N","crossover_rad_s","cost","table2_cost"}')
     p.set_defaults(func=_cmd_tune_pid)
+
+
+def _cmd_bench_balance(args: argparse.Namespace) -> int:
+    from .bench import handle
+
+    return handle(args)
+
+
+def register_bench(bench_subparsers) -> None:
+    """Add ``balance`` to ``bike bench``."""
+    p = bench_subparsers.add_parser(
+        "balance", help="balance_node state -> command latency (p50/p99 ms) vs a minimal relay, "
+        "and command period jitter",
+        description="Starts balance_node, a minimal relay and a 100 Hz driver on a fresh "
+        "ROS_DOMAIN_ID and measures the round trips side by side (bike_balance.bench).")
+    from .bench import add_arguments  # light: the bench's heavy imports are in run_bench
+
+    add_arguments(p)
+    p.set_defaults(func=_cmd_bench_balance)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,286 @@
+"""Input supervision of the balance node around :class:`~bike_balance.pid.BalancePid` (no rclpy).
+
+:class:`BalanceLoop` is what ``balance_node`` does between a message and a command, with every
+time an integer nanosecond count of the node clock (wall or sim time), so it runs in plain
+pytest:
+
+* a state (``/bike/state``) is **used** only if its fields are finite, ``valid`` is true,
+  ``fallen`` is false, its stamp is within ``state_timeout_s`` of the node clock (either way)
+  and newer than the last used one; otherwise it is counted (``rejected_nan``,
+  ``rejected_stale``, ``rejected_invalid``, ``rejected_order``) and ignored;
+* a used state gives one PID sample (:meth:`BalanceLoop.on_state`, event-driven) with
+  ``dt`` = the difference of the state stamps (the measurement times), the nominal ``Ts`` for
+  the first sample after a (re)start;
+* :meth:`BalanceLoop.tick` is the periodic watchdog (100 Hz): once the newest used state is
+  older than ``state_timeout_s`` it returns a zero, disabled command every period
+  (``STATE_ERROR``, ``rejected_stale`` counts those periods) and the next used state restarts
+  the PID from a clean state (:meth:`BalancePid.reset`). Before the first used state it
+  returns nothing to publish: the plant's launcher holds the bike until the first command;
+* the lean setpoint is the newest tracking command's ``lean_setpoint`` (clamped to
+  ``+-max_lean_setpoint``) while that command is at most ``tracking_timeout_s`` old; after
+  that, or before the first one, it ramps to zero at ``setpoint_ramp_rate`` rad/s
+  (``STATE_NO_TRACKING``, ``stale_tracking`` counts those samples).
+
+With ``trigger="timer"`` the PID sample runs in :meth:`tick` on the newest unused state
+instead of in :meth:`on_state` (the periodic design, kept for the benchmark comparison).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from .pid import BalanceInputError, BalancePid
+
+__all__ = [
+    "STATE_ERROR",
+    "STATE_NO_TRACKING",
+    "STATE_OK",
+    "TRIGGERS",
+    "BalanceLoop",
+    "Command",
+    "LoopConfig",
+    "StateSample",
+]
+
+#: Same values as ``bike_msgs/BalanceStatus``.
+STATE_OK, STATE_NO_TRACKING, STATE_ERROR = 0, 1, 2
+TRIGGERS = ("event", "timer")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Timing and supervision settings (SI units; parameters of ``balance_node``).
+
+    Attributes
+    ----------
+    Ts : float
+        Nominal period, s (0.01): the watchdog period and the first sample's ``dt``.
+    state_timeout_s : float
+        A state whose stamp is further than this from the node clock is not used, and once the
+        newest used state is this old the command goes to zero (0.05 s).
+    tracking_timeout_s : float
+        A tracking command older than this no longer sets the lean setpoint (0.3 s).
+    setpoint_ramp_rate : float
+        Rate at which the lean setpoint returns to zero without tracking, rad/s.
+    max_lean_setpoint : float
+        ``|phi*|`` is clamped to this, rad (Table III: pi/6).
+    steer_protection : bool
+        Pass the measured steer angle to the PID (steer-angle protection).
+    trigger : str
+        ``"event"``: a PID sample per used state, in :meth:`BalanceLoop.on_state`;
+        ``"timer"``: a PID sample per :meth:`BalanceLoop.tick` on the newest unused state.
+    """
+
+    Ts: float = 0.01
+    state_timeout_s: float = 0.05
+    tracking_timeout_s: float = 0.3
+    setpoint_ramp_rate: float = math.radians(10.0)
+    max_lean_setpoint: float = math.pi / 6
+    steer_protection: bool = True
+    trigger: str = "event"
+
+    def __post_init__(self) -> None:
+        for name in ("Ts", "state_timeout_s", "tracking_timeout_s", "setpoint_ramp_rate"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise BalanceInputError(f"{name} must be finite and > 0, got {v!r}")
+        if not (math.isfinite(self.max_lean_setpoint) and self.max_lean_setpoint >= 0):
+            raise BalanceInputError("max_lean_setpoint must be finite and >= 0")
+        if self.trigger not in TRIGGERS:
+            raise BalanceInputError(f"trigger must be one of {TRIGGERS}, got {self.trigger!r}")
+
+
+@dataclass
+class StateSample:
+    """The fields of a ``BikeState`` the loop uses (``stamp_ns``: header stamp, ns)."""
+
+    stamp_ns: int
+    phi: float
+    delta: float
+
+
+@dataclass
+class Command:
+    """One command to publish, with what the status message reports about it."""
+
+    steer_rate: float
+    enable: bool
+    state_stamp_ns: int          # stamp of the state used; 0 for watchdog (zero) commands
+    state: int                   # STATE_OK / STATE_NO_TRACKING / STATE_ERROR
+    lean_setpoint: float
+    lean_measured: float
+    error: float = 0.0
+    p: float = 0.0
+    i: float = 0.0
+    d: float = 0.0
+    u_unsat: float = 0.0
+    rate_saturated: bool = False
+    angle_limited: bool = False
+    windup_active: bool = False
+    loop_period: float = 0.0     # s since the previous command (node clock)
+
+
+class BalanceLoop:
+    """Gating, timeouts, setpoint ramp and the PID (see the module docstring).
+
+    Parameters
+    ----------
+    pid : BalancePid
+    config : LoopConfig
+
+    Attributes
+    ----------
+    rejected_nan, rejected_stale, rejected_invalid, rejected_order, stale_tracking,
+    rejected_tracking : int
+        Counters (``rejected_stale`` also counts watchdog periods in STATE_ERROR).
+    started : bool
+        A state has been used at least once (commands are published from then on).
+    mode : int
+        STATE_* of the last command (STATE_ERROR before the first).
+    """
+
+    def __init__(self, pid: BalancePid | None = None, config: LoopConfig | None = None) -> None:
+        self.pid = pid if pid is not None else BalancePid()
+        self.cfg = config if config is not None else LoopConfig()
+        self.rejected_nan = 0
+        self.rejected_stale = 0
+        self.rejected_invalid = 0
+        self.rejected_order = 0
+        self.stale_tracking = 0
+        self.rejected_tracking = 0
+        self.states_used = 0
+        self.errors_entered = 0
+        self.started = False
+        self.mode = STATE_ERROR
+        self.setpoint = 0.0
+        self._last: StateSample | None = None      # newest used state
+        self._pending: StateSample | None = None   # timer trigger: used, not yet controlled
+        self._prev_ctrl_stamp: int | None = None   # stamp of the state of the last PID sample
+        self._restart = True
+        self._last_cmd_ns: int | None = None
+        self._track_lean = 0.0
+        self._track_stamp: int | None = None
+
+    # ------------------------------------------------------------------ configuration
+    def configure(self, pid: BalancePid | None = None, config: LoopConfig | None = None) -> None:
+        """Swap in new settings at runtime. A new PID takes over the old one's integral and
+        memories (bumpless), so a gain change does not jump the command."""
+        if config is not None:
+            self.cfg = config
+        if pid is not None:
+            old = self.pid.diagnostics
+            if old.step > 0:
+                pid.reset(integral=old.i, phi_ref=old.phi_ref, phi_meas=old.phi_meas)
+            self.pid = pid
+
+    def with_config(self, **changes) -> LoopConfig:
+        """A copy of the config with ``changes`` (validated)."""
+        return replace(self.cfg, **changes)
+
+    # ------------------------------------------------------------------ inputs
+    def on_tracking(self, lean_setpoint: float, stamp_ns: int) -> bool:
+        """Store a tracking command; False (counted) if the lean setpoint is NaN/Inf."""
+        if not math.isfinite(lean_setpoint):
+            self.rejected_tracking += 1
+            return False
+        lim = self.cfg.max_lean_setpoint
+        self._track_lean = min(max(lean_setpoint, -lim), lim)
+        self._track_stamp = stamp_ns
+        return True
+
+    def accept_state(self, sample: StateSample, now_ns: int, finite: bool = True,
+                     valid: bool = True, fallen: bool = False) -> bool:
+        """Gate a state; True if it is used (then it is the newest state)."""
+        if not finite or not (math.isfinite(sample.phi) and math.isfinite(sample.delta)):
+            self.rejected_nan += 1
+            return False
+        if not valid or fallen:
+            self.rejected_invalid += 1
+            return False
+        if abs(now_ns - sample.stamp_ns) > self.cfg.state_timeout_s * 1e9:
+            self.rejected_stale += 1
+            return False
+        if self._last is not None and sample.stamp_ns <= self._last.stamp_ns:
+            self.rejected_order += 1
+            return False
+        self._last = sample
+        self._pending = sample
+        self.states_used += 1
+        return True
+
+    def on_state(self, sample: StateSample, now_ns: int, finite: bool = True,
+                 valid: bool = True, fallen: bool = False) -> Command | None:
+        """Gate a state and, with the event trigger, return the command answering it."""
+        if not self.accept_state(sample, now_ns, finite, valid, fallen):
+            return None
+        if self.cfg.trigger != "event":
+            return None
+        return self._control(now_ns)
+
+    # ------------------------------------------------------------------ periodic
+    def tick(self, now_ns: int) -> Command | None:
+        """The periodic cycle: watchdog (zero command after the state timeout) and, with the
+        timer trigger, the PID sample on the newest unused state."""
+        if self._last is None:
+            return None  # nothing used yet: publish nothing, the launcher keeps holding
+        if now_ns - self._last.stamp_ns > self.cfg.state_timeout_s * 1e9:
+            return self._zero(now_ns)
+        if self.cfg.trigger == "timer" and self._pending is not None:
+            return self._control(now_ns)
+        return None
+
+    # ------------------------------------------------------------------ internals
+    def _period(self, now_ns: int) -> float:
+        prev, self._last_cmd_ns = self._last_cmd_ns, now_ns
+        return 0.0 if prev is None else (now_ns - prev) * 1e-9
+
+    def _zero(self, now_ns: int) -> Command:
+        self.rejected_stale += 1
+        if self.mode != STATE_ERROR:
+            self.errors_entered += 1
+        self.mode = STATE_ERROR
+        self._restart = True
+        self._pending = None
+        last = self._last
+        return Command(steer_rate=0.0, enable=False, state_stamp_ns=0, state=STATE_ERROR,
+                       lean_setpoint=self.setpoint,
+                       lean_measured=last.phi if last is not None else 0.0,
+                       loop_period=self._period(now_ns))
+
+    def _control(self, now_ns: int) -> Command | None:
+        s = self._pending
+        self._pending = None
+        cfg = self.cfg
+        if self._restart or self._prev_ctrl_stamp is None:
+            self.pid.reset()
+            dt = cfg.Ts
+        else:
+            dt = (s.stamp_ns - self._prev_ctrl_stamp) * 1e-9
+        # setpoint: tracking command while fresh, else ramp to zero
+        if self._track_stamp is not None and \
+                abs(now_ns - self._track_stamp) <= cfg.tracking_timeout_s * 1e9:
+            sp = self._track_lean
+            state = STATE_OK
+        else:
+            self.stale_tracking += 1
+            step = cfg.setpoint_ramp_rate * dt
+            sp = self.setpoint
+            sp = 0.0 if abs(sp) <= step else sp - math.copysign(step, sp)
+            state = STATE_NO_TRACKING
+        try:
+            u = self.pid.update(sp, s.phi, s.delta if cfg.steer_protection else None, dt)
+        except BalanceInputError:  # overflow of a term: treat like a non-finite state
+            self.rejected_nan += 1
+            return None
+        self.setpoint = sp
+        self._prev_ctrl_stamp = s.stamp_ns
+        self._restart = False
+        self.started = True
+        self.mode = state
+        dg = self.pid.diagnostics
+        return Command(steer_rate=u, enable=True, state_stamp_ns=s.stamp_ns, state=state,
+                       lean_setpoint=sp, lean_measured=s.phi, error=dg.error, p=dg.p, i=dg.i,
+                       d=dg.d, u_unsat=dg.u_unsat, rate_saturated=dg.rate_saturated,
+                       angle_limited=dg.angle_limited, windup_active=dg.windup_active,
+                       loop_period=self._period(now_ns))

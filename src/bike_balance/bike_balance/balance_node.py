@@ -1,0 +1,317 @@
+"""``balance_node``: the 100 Hz balance PID on the graph (thin wrapper of :class:`BalanceLoop`).
+
+Subscribes ``/bike/state`` (BikeState) and ``/bike/tracking_cmd`` (TrackingCommand), publishes
+``/bike/cmd/steer_rate`` (SteerRateCommand), ``/bike/balance/status`` (BalanceStatus) and
+``/diagnostics`` (1 Hz and on every change of state).
+
+Timing (``trigger``, default ``event``): each used state is answered at once in its callback
+(the command is published before anything else is done), and a timer at ``rate_hz`` is the
+watchdog that commands zero steer rate (``enable`` false) once the newest used state is older
+than ``state_timeout_s``. With ``trigger:=timer`` the timer also runs the PID on the newest
+state (the periodic design, for comparison; see docs/balance.md). Ages are node-clock time
+minus header stamps, so ``use_sim_time`` works. Nothing is published on /bike/cmd/steer_rate
+before the first used state (the plant's launcher holds the bike until the first command).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from bike_balance.balance_loop import (
+    STATE_ERROR,
+    STATE_NO_TRACKING,
+    TRIGGERS,
+    BalanceLoop,
+    LoopConfig,
+    StateSample,
+)
+from bike_balance.pid import (
+    ANTI_WINDUP_MODES,
+    DERIVATIVE_METHODS,
+    BalanceInputError,
+    BalanceLimits,
+    BalanceOptions,
+    BalancePid,
+    Gains,
+)
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    ERROR,
+    OK,
+    WARN,
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_array,
+    package_config,
+    run_node,
+    yaml_defaults,
+)
+from bike_msgs.msg import BalanceStatus, BikeState, SteerRateCommand, TrackingCommand
+
+NODE_NAME = "balance_node"
+CONFIG_FILE = "balance_node.yaml"
+
+#: Every parameter; the defaults are Table II and the plant's limits (config/balance_node.yaml
+#: carries the same values and wins over these).
+PARAMS = (
+    ParamSpec("Kp", -82.6193, "proportional gain [rad/s per rad] (Table II; <= 0, paper sign)",
+              -1000.0, 0.0),
+    ParamSpec("Ki", -69.4433, "integral gain [rad/s per rad s] (Table II; <= 0)", -1000.0, 0.0),
+    ParamSpec("Kd", -22.4138, "derivative gain [rad/s per rad/s] (Table II; <= 0)", -200.0, 0.0),
+    ParamSpec("N", 234.4655, "derivative filter bandwidth [rad/s] (Table II)", 1.0, 5000.0),
+    ParamSpec("steer_rate_limit", 20.0, "max |steer rate| commanded [rad/s]", 0.1, 50.0),
+    ParamSpec("steer_limit", math.pi / 3, "steer-angle stop max |delta| [rad]", 0.05,
+              math.pi / 2),
+    ParamSpec("steer_margin", 0.02, "steer protection keeps |delta| <= steer_limit - margin "
+              "[rad]", 0.0, 0.3),
+    ParamSpec("steer_protection", True, "use the measured steer angle for the steer-angle "
+              "protection"),
+    ParamSpec("rate_hz", 100.0, "watchdog (and timer-trigger) rate; nominal PID rate [Hz]",
+              10.0, 1000.0),
+    ParamSpec("derivative", "lead", "derivative-filter discretisation: lead, tustin, backward, "
+              "ramp_invariant, or a pole in (-1, 1) as text"),
+    ParamSpec("setpoint_weight_p", 1.0, "b: P acts on b*phi_ref - phi [-]", 0.0, 1.0),
+    ParamSpec("setpoint_weight_d", 0.0, "c: D acts on c*phi_ref - phi [-] (0 = on measurement)",
+              0.0, 1.0),
+    ParamSpec("anti_windup", "conditional", "anti-windup: conditional, back_calculation, none"),
+    ParamSpec("tracking_time", 0.0, "back-calculation time constant [s] (0 = sqrt(Kd/Ki))",
+              0.0, 10.0),
+    ParamSpec("state_timeout_s", 0.05, "a state further than this from the node clock is not "
+              "used; this long without a used state: zero steer rate [s]", 0.005, 1.0),
+    ParamSpec("tracking_timeout_s", 0.3, "a tracking command older than this is stale; the "
+              "lean setpoint then ramps to zero [s]", 0.02, 10.0),
+    ParamSpec("setpoint_ramp_rate", math.radians(10.0), "ramp rate of the lean setpoint to zero "
+              "without tracking [rad/s]", 0.001, 10.0),
+    ParamSpec("max_lean_setpoint", math.pi / 6, "|lean setpoint| is clamped to this [rad] "
+              "(Table III)", 0.0, math.pi / 3),
+    ParamSpec("trigger", "event", "when the PID runs: event (in the state callback) or timer "
+              "(at rate_hz on the newest state)"),
+    ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate [Hz]", 0.1, 10.0),
+)
+PARAM_NAMES = frozenset(s.name for s in PARAMS)
+#: Changing these at runtime would need new timers: refused.
+RESTART_ONLY = frozenset(("rate_hz", "diagnostics_rate_hz", "trigger"))
+
+
+def _derivative(text: str):
+    text = str(text).strip()
+    if text in DERIVATIVE_METHODS:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise BalanceInputError(f"derivative must be one of {DERIVATIVE_METHODS} or a number in "
+                                f"(-1, 1), got {text!r}") from None
+
+
+def build(p: dict) -> tuple[BalancePid, LoopConfig]:
+    """The PID and the loop settings from a parameter dict; BalanceInputError if invalid."""
+    if p["anti_windup"] not in ANTI_WINDUP_MODES:
+        raise BalanceInputError(f"anti_windup must be one of {ANTI_WINDUP_MODES}, "
+                                f"got {p['anti_windup']!r}")
+    if p["steer_margin"] >= p["steer_limit"]:
+        raise BalanceInputError(f"steer_margin {p['steer_margin']} must be < steer_limit "
+                                f"{p['steer_limit']}")
+    Ts = 1.0 / p["rate_hz"]
+    pid = BalancePid(
+        Gains(p["Kp"], p["Ki"], p["Kd"], p["N"]),
+        BalanceLimits(p["steer_rate_limit"], p["steer_limit"], p["steer_margin"]),
+        BalanceOptions(Ts=Ts, derivative=_derivative(p["derivative"]),
+                       setpoint_weight_p=p["setpoint_weight_p"],
+                       setpoint_weight_d=p["setpoint_weight_d"], anti_windup=p["anti_windup"],
+                       tracking_time=p["tracking_time"] or None))
+    if p["trigger"] not in TRIGGERS:
+        raise BalanceInputError(f"trigger must be one of {TRIGGERS}, got {p['trigger']!r}")
+    cfg = LoopConfig(Ts=Ts, state_timeout_s=p["state_timeout_s"],
+                     tracking_timeout_s=p["tracking_timeout_s"],
+                     setpoint_ramp_rate=p["setpoint_ramp_rate"],
+                     max_lean_setpoint=p["max_lean_setpoint"],
+                     steer_protection=p["steer_protection"], trigger=p["trigger"])
+    return pid, cfg
+
+
+_isfinite = math.isfinite
+_STATE_NAMES = {0: "OK", 1: "NO_TRACKING", 2: "ERROR"}
+
+
+class BalanceNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_balance",
+                                                                          CONFIG_FILE),
+                                                           NODE_NAME))
+        try:
+            pid, cfg = build(p)
+        except BalanceInputError as exc:
+            raise ParameterError(f"balance_node parameters refused: {exc}") from exc
+        self.p = p
+        self.loop = BalanceLoop(pid, cfg)
+        self._clock = self.get_clock()
+
+        self.pub_cmd = self.create_publisher(SteerRateCommand, topics.STEER_RATE_CMD,
+                                             CONTROL_QOS)
+        self.pub_status = self.create_publisher(BalanceStatus, topics.BALANCE_STATUS,
+                                                DEFAULT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
+        self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
+                                 CONTROL_QOS)
+        # reused messages: publish() serialises at once, so refilling them is safe
+        self._cmd = SteerRateCommand()
+        self._cmd.header.frame_id = topics.BASE_FRAME
+        self._status = BalanceStatus()
+        self._status.header.frame_id = topics.BASE_FRAME
+        self.commands = 0
+        self.commands_disabled = 0
+        self.speed_cmd = math.nan
+        self._diag_mode: int | None = None
+        self._diag_started = False
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(cfg.Ts, self.on_tick)
+        self.create_timer(1.0 / p["diagnostics_rate_hz"], self.publish_diagnostics)
+        self.get_logger().info(
+            f"balance PID Kp={p['Kp']:g} Ki={p['Ki']:g} Kd={p['Kd']:g} N={p['N']:g}, "
+            f"{p['rate_hz']:g} Hz, trigger {cfg.trigger}, state timeout "
+            f"{cfg.state_timeout_s * 1e3:.0f} ms, tracking timeout "
+            f"{cfg.tracking_timeout_s * 1e3:.0f} ms; waiting for a valid {topics.STATE}")
+
+    # ------------------------------------------------------------------ callbacks
+    def on_state(self, msg: BikeState) -> None:
+        t0 = time.perf_counter()
+        st = msg.header.stamp
+        sample = StateSample(st.sec * 1_000_000_000 + st.nanosec, msg.phi, msg.delta)
+        finite = (_isfinite(msg.phi_dot) and _isfinite(msg.delta_dot) and _isfinite(msg.v)
+                  and _isfinite(msg.x) and _isfinite(msg.y) and _isfinite(msg.psi)
+                  and _isfinite(msg.v_dot))
+        cmd = self.loop.on_state(sample, self._clock.now().nanoseconds, finite, msg.valid,
+                                 msg.fallen)
+        if cmd is not None:
+            self.publish_command(cmd, t0)
+
+    def on_tracking(self, msg: TrackingCommand) -> None:
+        st = msg.header.stamp
+        if self.loop.on_tracking(msg.lean_setpoint, st.sec * 1_000_000_000 + st.nanosec):
+            self.speed_cmd = msg.speed
+        else:
+            self.get_logger().warn("tracking command with a NaN/Inf lean setpoint rejected",
+                                   throttle_duration_sec=1.0)
+
+    def on_tick(self) -> None:
+        t0 = time.perf_counter()
+        cmd = self.loop.tick(self._clock.now().nanoseconds)
+        if cmd is not None:
+            self.publish_command(cmd, t0)
+
+    def publish_command(self, cmd, t0: float) -> None:
+        now_ns = self._clock.now().nanoseconds
+        m = self._cmd
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
+        m.steer_rate = cmd.steer_rate
+        m.enable = cmd.enable
+        m.state_stamp.sec, m.state_stamp.nanosec = divmod(cmd.state_stamp_ns, 1_000_000_000)
+        self.pub_cmd.publish(m)
+        compute = time.perf_counter() - t0
+        self.commands += 1
+        self.commands_disabled += not cmd.enable
+        # ---- after the command is out: status and state changes
+        s = self._status
+        s.header.stamp.sec, s.header.stamp.nanosec = m.header.stamp.sec, m.header.stamp.nanosec
+        s.state = cmd.state
+        s.lean_setpoint = cmd.lean_setpoint
+        s.lean_measured = cmd.lean_measured
+        s.error = cmd.error
+        s.p_term, s.i_term, s.d_term = cmd.p, cmd.i, cmd.d
+        s.steer_rate_unlimited = cmd.u_unsat
+        s.steer_rate = cmd.steer_rate
+        s.rate_saturated = cmd.rate_saturated
+        s.angle_protection = cmd.angle_limited
+        s.windup_hold = cmd.windup_active
+        s.loop_period = cmd.loop_period
+        s.compute_time = compute
+        lp = self.loop
+        s.rejected_nan = lp.rejected_nan
+        s.rejected_stale = lp.rejected_stale
+        s.stale_tracking = lp.stale_tracking
+        self.pub_status.publish(s)
+        if cmd.state != self._diag_mode:
+            self._on_mode_change(cmd.state)
+
+    def _on_mode_change(self, mode: int) -> None:
+        log = self.get_logger()
+        if mode == STATE_ERROR:
+            log.error(f"no valid {topics.STATE} for {self.loop.cfg.state_timeout_s * 1e3:.0f} "
+                      "ms: commanding zero steer rate (enable false)")
+        elif mode == STATE_NO_TRACKING:
+            log.warn(f"no fresh {topics.TRACKING_CMD}: lean setpoint ramps to zero")
+        elif self._diag_mode is not None:
+            log.info("controlling (state and tracking fresh)")
+        self._diag_mode = mode
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        lp = self.loop
+        if not lp.started:
+            level, text = WARN, f"waiting for the first valid {topics.STATE}"
+        elif lp.mode == STATE_ERROR:
+            level, text = ERROR, f"{topics.STATE} stale or invalid: zero steer rate"
+        elif lp.mode == STATE_NO_TRACKING:
+            level, text = WARN, f"{topics.TRACKING_CMD} stale: lean setpoint ramps to zero"
+        else:
+            level, text = OK, "controlling"
+        self.pub_diag.publish(diagnostic_array(self, level, text, {
+            "state": _STATE_NAMES[lp.mode], "trigger": lp.cfg.trigger,
+            "commands": self.commands, "commands_disabled": self.commands_disabled,
+            "states_used": lp.states_used,
+            "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
+            "rejected_invalid": lp.rejected_invalid, "rejected_order": lp.rejected_order,
+            "stale_tracking": lp.stale_tracking, "rejected_tracking": lp.rejected_tracking,
+            "errors_entered": lp.errors_entered,
+            "lean_setpoint_rad": f"{lp.setpoint:.5f}", "speed_cmd_m_s": f"{self.speed_cmd:.3f}",
+        }))
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        mine = [q for q in params if q.name in PARAM_NAMES]
+        if not mine:
+            return SetParametersResult(successful=True)
+        fixed = sorted(q.name for q in mine if q.name in RESTART_ONLY)
+        if fixed:
+            return SetParametersResult(successful=False,
+                                       reason=f"{', '.join(fixed)}: set at start only")
+        p = dict(self.p)
+        for q in mine:
+            v = q.value
+            if isinstance(self.p[q.name], float) and isinstance(v, int) \
+                    and not isinstance(v, bool):
+                v = float(v)
+            p[q.name] = v
+        try:
+            pid, cfg = build(p)
+        except BalanceInputError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        gains_changed = any(p[k] != self.p[k] for k in p
+                            if k not in ("state_timeout_s", "tracking_timeout_s",
+                                         "setpoint_ramp_rate", "max_lean_setpoint",
+                                         "steer_protection"))
+        self.loop.configure(pid if gains_changed else None, cfg)
+        self.p = p
+        self.get_logger().info("parameters set: " + ", ".join(
+            f"{q.name}={q.value}" for q in mine))
+        return SetParametersResult(successful=True)
+
+
+def main(args=None):
+    sys.exit(run_node(BalanceNode, args))
+
+
+if __name__ == "__main__":
+    main()

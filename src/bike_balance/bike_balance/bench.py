@@ -1,0 +1,122 @@
+"""Balance-node latency and jitter benchmark (``bike bench balance``; no rclpy import here).
+
+Starts, on a fresh ``ROS_DOMAIN_ID`` with the project's DDS rules
+(:func:`bike_common.rosenv.dds_env`), three processes with
+:class:`bike_common.procs.ProcessGroup` (all stopped and reaped at the end):
+
+* ``balance_node`` (the installed node, default parameters; ``--trigger`` selects the timing
+  design);
+* ``balance_relay``, the floor: a minimal rclpy node answering each BikeState with a
+  SteerRateCommand at once (:class:`bike_balance.bench_node.RelayNode`);
+* ``balance_bench_driver``: publishes BikeState at 100 Hz to both (the relay half a period
+  after the balance node, so the two round trips never overlap and both see the same machine
+  load) and timestamps the returning commands.
+
+Reported (ms): ``latency_p50_ms`` / ``latency_p99_ms``, the round trip state publish ->
+command callback in the driver for the balance node, ``relay_p50_ms`` / ``relay_p99_ms`` the
+same for the relay (same method, nothing subtracted); ``jitter_p99_ms``, the p99 of
+``|dt - 10 ms|`` over the inter-arrival times of consecutive balance commands at the driver;
+and, as context, ``latency_ratio_p99`` (balance p99 / relay p99), ``relay_jitter_p99_ms``,
+``send_jitter_p99_ms`` (the driver's own publish schedule), ``status_jitter_p99_ms`` (from
+BalanceStatus.loop_period), ``compute_p50_ms`` / ``compute_p99_ms`` (BalanceStatus.compute_time:
+callback entry -> command published), ``lost`` / ``relay_lost`` (states without an answer).
+Goals: ``latency_p99_ms <= 1.3 relay_p99_ms`` and ``jitter_p99_ms < 1``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+__all__ = ["GOAL_JITTER_P99_MS", "GOAL_RATIO_P99", "handle", "main", "run_bench"]
+
+GOAL_RATIO_P99 = 1.3
+GOAL_JITTER_P99_MS = 1.0
+
+
+def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event",
+              log_dir: Path | None = None) -> dict:
+    """Run the benchmark once and return the flat result dict (see the module docstring)."""
+    from bike_common.procs import ProcessGroup
+    from bike_common.rosenv import dds_env, executable, pick_domain_id
+
+    env = dds_env(pick_domain_id())
+    with tempfile.TemporaryDirectory(prefix="bench_balance_") as tmp:
+        logs = Path(log_dir) if log_dir is not None else Path(tmp)
+        with ProcessGroup(log_dir=logs, env=env) as group:
+            bal = group.start("balance_node", [executable("bike_balance", "balance_node"),
+                                               "--ros-args", "-p", f"trigger:={trigger}"])
+            relay = group.start("balance_relay", [
+                executable("bike_balance", "balance_relay"), "--ros-args",
+                "-p", "state_topic:=/bench/relay/state", "-p", "cmd_topic:=/bench/relay/cmd"])
+            drv = group.start("driver", [executable("bike_balance", "balance_bench_driver"),
+                                         "--duration", str(duration), "--warmup", str(warmup)])
+            drv.popen.wait(timeout=duration + warmup + 90.0)
+            text = drv.log_text()
+            alive = {"balance_node": bal.alive(), "balance_relay": relay.alive()}
+            if drv.popen.returncode != 0 or not all(alive.values()):
+                raise RuntimeError(
+                    f"benchmark failed (driver exit {drv.popen.returncode}, alive {alive}):\n"
+                    f"{text[-2000:]}\n--- balance_node ---\n{bal.log_text()[-2000:]}")
+        raw = json.loads(text.strip().splitlines()[-1])
+    b, r, s = raw["balance"], raw["relay"], raw["status"]
+    out = {
+        "latency_p50_ms": b["p50_ms"], "latency_p99_ms": b["p99_ms"],
+        "relay_p50_ms": r["p50_ms"], "relay_p99_ms": r["p99_ms"],
+        "jitter_p99_ms": b["jitter_p99_ms"],
+        "latency_ratio_p99": b["p99_ms"] / r["p99_ms"],
+        "latency_max_ms": b["max_ms"], "relay_max_ms": r["max_ms"],
+        "relay_jitter_p99_ms": r["jitter_p99_ms"],
+        "send_jitter_p99_ms": b["send_jitter_p99_ms"],
+        "status_jitter_p99_ms": s["period_jitter_p99_ms"],
+        "compute_p50_ms": s["compute_p50_ms"], "compute_p99_ms": s["compute_p99_ms"],
+        "n": b["n"], "lost": b["lost"], "relay_n": r["n"], "relay_lost": r["lost"],
+        "trigger": trigger, "duration_s": duration,
+    }
+    out["goals_met"] = bool(out["latency_ratio_p99"] <= GOAL_RATIO_P99
+                            and out["jitter_p99_ms"] < GOAL_JITTER_P99_MS)
+    return out
+
+
+def _print_table(res: dict) -> None:
+    print(f"balance_node ({res['trigger']} trigger) vs minimal relay, {res['duration_s']:g} s "
+          f"at 100 Hz, round trip state -> command (ms)")
+    print(f"{'':14s}{'p50':>9s}{'p99':>9s}{'max':>9s}{'jitter p99':>12s}{'lost':>6s}")
+    print(f"{'balance_node':14s}{res['latency_p50_ms']:9.3f}{res['latency_p99_ms']:9.3f}"
+          f"{res['latency_max_ms']:9.3f}{res['jitter_p99_ms']:12.3f}{res['lost']:6d}")
+    print(f"{'relay':14s}{res['relay_p50_ms']:9.3f}{res['relay_p99_ms']:9.3f}"
+          f"{res['relay_max_ms']:9.3f}{res['relay_jitter_p99_ms']:12.3f}{res['relay_lost']:6d}")
+    print(f"p99 ratio {res['latency_ratio_p99']:.2f} (goal <= {GOAL_RATIO_P99}), jitter p99 "
+          f"{res['jitter_p99_ms']:.3f} ms (goal < {GOAL_JITTER_P99_MS}); driver send jitter p99 "
+          f"{res['send_jitter_p99_ms']:.3f} ms; node compute p50/p99 "
+          f"{res['compute_p50_ms']:.3f}/{res['compute_p99_ms']:.3f} ms")
+
+
+def handle(args) -> int:
+    """Handler of ``bike bench balance`` (and ``bench/bench_balance_node.py``)."""
+    res = run_bench(duration=args.duration, warmup=args.warmup, trigger=args.trigger)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        _print_table(res)
+    return 0
+
+
+def add_arguments(p) -> None:
+    """The options of the benchmark (shared by the CLI and the bench script)."""
+    p.add_argument("--duration", type=float, default=60.0, help="measured seconds (60)")
+    p.add_argument("--warmup", type=float, default=2.0, help="seconds sent first, not counted")
+    p.add_argument("--trigger", choices=("event", "timer"), default="event",
+                   help="balance_node timing design (event: default)")
+    p.add_argument("--json", action="store_true",
+                   help='print one JSON object {"latency_p50_ms","latency_p99_ms",'
+                   '"relay_p50_ms","relay_p99_ms","jitter_p99_ms",...}')
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(ap)
+    return handle(ap.parse_args(argv))

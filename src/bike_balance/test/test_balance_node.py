@@ -1,0 +1,126 @@
+"""balance_node in its own process against the sim plant: upright riding and a 5 deg lean step
+(wall time and sim time), the installed config, and parameter ranges at start and at runtime.
+
+Graph: plant_node (bike_sim) -> /sim/ground_truth -> lean_step_probe.py (relays it as
+/bike/state with the Sec. V-A lean noise, publishes /bike/tracking_cmd: 0, then 5 deg after
+2 s, 14 km/h; records phi) -> balance_node -> /bike/cmd/steer_rate -> plant.
+"""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from bike_common.rosenv import executable, install_dir
+
+pytestmark = pytest.mark.ros
+HERE = Path(__file__).parent
+STEP = HERE / "lean_step_probe.py"
+PARAMS = HERE / "param_probe.py"
+#: The plant samples at this rate and the probe forwards one sample per 10 ms, so the node
+#: runs at 100 Hz on states at most 5 ms old. (At imu_rate_hz 100, plant_node publishes a
+#: sample on the tick after it falls due, up to 10 ms late; with Table II the loop is very
+#: sensitive to delay (docs/balance.md) and, with the transport delays of a loaded machine,
+#: it can then fall.)
+PLANT_RATE_HZ = 200.0
+
+
+def _last_json(proc):
+    lines = [ln for ln in proc.log_text().strip().splitlines() if ln.startswith("{")]
+    assert lines, proc.log_text()
+    return json.loads(lines[-1])
+
+
+def _ride(procs, ros_env, sim_time: bool, duration=5.0):
+    plant_args = [executable("bike_sim", "plant_node"), "--ros-args", "-p", "min_hold_s:=0.5",
+                  "-p", "seed:=7", "-p", f"imu_rate_hz:={PLANT_RATE_HZ}"]
+    balance_args = [executable("bike_balance", "balance_node")]
+    probe_args = [sys.executable, STEP, "--duration", str(duration), "--step-at", "2.0",
+                  "--step-deg", "5.0", "--speed-kmh", "14", "--period-ms", "10",
+                  "--lean-noise-seed", "11"]
+    if sim_time:
+        plant_args += ["-p", "sim_time:=true", "-p", "real_time_factor:=1.0"]
+        balance_args += ["--ros-args", "-p", "use_sim_time:=true"]
+        probe_args += ["--sim-time"]
+    plant = procs.start("plant", plant_args, env=ros_env)
+    balance = procs.start("balance", balance_args, env=ros_env)
+    probe = procs.start("probe", probe_args, env=ros_env)
+    probe.popen.wait(timeout=60)
+    out = _last_json(probe)
+    assert balance.alive(), balance.log_text()
+    assert plant.alive(), plant.log_text()
+    assert balance.stop() == 0, balance.log_text()
+    return out
+
+
+def _check_ride(out, duration=5.0):
+    assert out["started"], out
+    assert not out["fallen"], out
+    assert out["t_end"] >= duration - 0.1, out
+    assert out["max_abs_before_deg"] < 1.0, out           # upright before the step
+    assert abs(out["mean_last_s_deg"] - 5.0) < 1.0, out   # phi > 0: leans left, as commanded
+    assert out["min_last_s_deg"] > 3.0 and out["max_last_s_deg"] < 7.0, out
+    assert "ERROR" not in out["states"], out               # never STATE_ERROR
+    assert out["diag"]["commands_disabled"] == "0", out
+    assert out["diag"]["rejected_nan"] == "0", out
+    assert int(out["diag"]["commands"]) > 0, out
+
+
+def test_rides_upright_and_follows_a_5_deg_lean_step(procs, ros_env):
+    _check_ride(_ride(procs, ros_env, sim_time=False))
+
+
+def test_follows_the_lean_step_on_sim_time_at_twice_real_time(procs, ros_env):
+    # ages are node clock (the plant's /clock) minus stamps: at 2x real time a wall-clock age
+    # would be wrong by half and every state would look stale or the command late
+    _check_ride(_ride(procs, ros_env, sim_time=True))
+
+
+def test_installed_config_holds_table2_and_every_parameter():
+    from bike_balance.balance_node import PARAMS as SPECS
+
+    path = install_dir() / "bike_balance" / "share" / "bike_balance" / "config" / \
+        "balance_node.yaml"
+    values = yaml.safe_load(path.read_text())["balance_node"]["ros__parameters"]
+    assert set(values) == {s.name for s in SPECS}
+    assert (values["Kp"], values["Ki"], values["Kd"], values["N"]) == (
+        -82.6193, -69.4433, -22.4138, 234.4655)
+    for s in SPECS:
+        assert type(values[s.name]) is type(s.default), s.name
+        assert values[s.name] == pytest.approx(s.default), s.name
+        if s.min is not None:
+            assert s.min <= values[s.name] <= s.max, s.name
+    assert values["max_lean_setpoint"] == pytest.approx(math.pi / 6)
+
+
+@pytest.mark.parametrize("param", ["Kp:=5.0", "state_timeout_s:=5.0", "trigger:=sometimes",
+                                   "steer_margin:=0.3"])
+def test_refuses_a_bad_parameter_at_start_with_exit_code_2(procs, ros_env, param):
+    extra = ["-p", "steer_limit:=0.2"] if param.startswith("steer_margin") else []
+    p = procs.start("balance", [executable("bike_balance", "balance_node"), "--ros-args",
+                                "-p", param, *extra], env=ros_env)
+    assert p.popen.wait(timeout=20) == 2, p.log_text()
+    assert param.split(":=")[0] in p.log_text()
+
+
+def test_runtime_set_parameters_are_range_checked(procs, ros_env):
+    bal = procs.start("balance", [executable("bike_balance", "balance_node")], env=ros_env)
+    probe = procs.start("probe", [sys.executable, PARAMS], env=ros_env)
+    probe.popen.wait(timeout=30)
+    out = _last_json(probe)
+    assert out["initial"]["Kp"] == -82.6193 and out["initial"]["N"] == 234.4655, out
+    assert out["initial"]["state_timeout_s"] == 0.05, out
+    assert not out["Kp=5.0"]["ok"], out
+    assert "range" in out["Kp=5.0"]["reason"], out
+    assert not out["state_timeout_s=2.0"]["ok"], out
+    assert not out["anti_windup=sometimes"]["ok"], out
+    assert "anti_windup" in out["anti_windup=sometimes"]["reason"], out
+    assert not out["trigger=timer"]["ok"], out
+    assert out["tracking_timeout_s=0.5"]["ok"], out
+    assert out["Kp=-80.0"]["ok"], out
+    assert out["final"]["Kp"] == -80.0 and out["final"]["tracking_timeout_s"] == 0.5, out
+    assert out["final"]["state_timeout_s"] == 0.05, out
+    assert bal.alive(), bal.log_text()
