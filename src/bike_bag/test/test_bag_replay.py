@@ -1,0 +1,117 @@
+"""The replayer in its own process against a counting subscriber process, and its errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bike_bag.bagfile import BagWriter
+from bike_bag.synthetic import T0, write_synthetic
+from bike_common.rosenv import executable
+
+pytestmark = pytest.mark.ros
+
+HERE = Path(__file__).resolve().parent
+COUNTER = HERE / "bag_test_counter.py"
+SPAN = 2.0
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bag_replay") / "synthetic.mcap"
+    counts = write_synthetic(path, seconds=SPAN, state_hz=50.0, gnss_hz=10.0)
+    return path, counts
+
+
+def _replay(procs, ros_env, tmp_path, file, replay_args, counter_topics, clock=False):
+    out, ready = tmp_path / "counts.json", tmp_path / "ready"
+    argv = [sys.executable, str(COUNTER), "--out", out, "--ready", ready]
+    for t in counter_topics:
+        argv += ["--topic", t]
+    if clock:
+        argv.append("--clock")
+    counter = procs.start("counter", argv, env=ros_env)
+    deadline = time.monotonic() + 30
+    while not ready.exists():
+        assert counter.alive(), counter.log_text()
+        assert time.monotonic() < deadline, "counter did not start"
+        time.sleep(0.05)
+    rep = procs.start("replayer", [executable("bike_bag", "replayer"), file,
+                                   "--wait-subscribers", "20", "--delay", "0.3",
+                                   *replay_args], env=ros_env)
+    rep.popen.wait(timeout=60)
+    assert rep.popen.returncode == 0, rep.log_text()
+    time.sleep(0.3)
+    assert counter.stop() == 0, counter.log_text()
+    return json.loads(out.read_text()), rep.log_text()
+
+
+def test_replay_republishes_everything_with_clock(procs, ros_env, tmp_path, recording):
+    path, counts = recording
+    got, log = _replay(procs, ros_env, tmp_path, path, ["--clock"], [
+        "/bike/state=bike_msgs/msg/BikeState", "/bike/gnss=sensor_msgs/msg/NavSatFix",
+        "/bike/reference_path=nav_msgs/msg/Path:latched"], clock=True)
+    assert {t: got[t]["count"] for t in counts} == counts, log
+    span = got["/bike/state"]["last"] - got["/bike/state"]["first"]
+    assert span == pytest.approx(SPAN, abs=0.3)
+    assert got["/clock"]["count"] > 50
+    assert got["/clock"]["last_value"] == pytest.approx((T0 + SPAN * 1e9) / 1e9, abs=0.05)
+    assert "published" in log
+
+
+def test_replay_rate_2_halves_the_duration_and_topics_filter(procs, ros_env, tmp_path,
+                                                             recording):
+    path, counts = recording
+    got, log = _replay(procs, ros_env, tmp_path, path,
+                       ["--rate", "2", "--topics", "/bike/state"], [
+                           "/bike/state=bike_msgs/msg/BikeState",
+                           "/bike/gnss=sensor_msgs/msg/NavSatFix"])
+    assert got["/bike/state"]["count"] == counts["/bike/state"], log
+    assert got["/bike/gnss"]["count"] == 0
+    span = got["/bike/state"]["last"] - got["/bike/state"]["first"]
+    assert span == pytest.approx(SPAN / 2, abs=0.2)
+
+
+def _bad_files(tmp_path: Path, recording_path: Path) -> dict[str, Path]:
+    files = {}
+    files["not_mcap"] = tmp_path / "notes.mcap"
+    files["not_mcap"].write_text("this is not an mcap file\n")
+    data = recording_path.read_bytes()
+    files["truncated"] = tmp_path / "truncated.mcap"
+    files["truncated"].write_bytes(data[: len(data) // 2])
+    files["unknown_schema"] = tmp_path / "unknown.mcap"
+    w = BagWriter(files["unknown_schema"])
+    cid = w.add_topic("/mystery", "no_such_msgs/msg/Thing", "float64 x\n")
+    w.write(cid, T0, b"\x00\x01\x00\x00" + bytes(8))
+    w.finish()
+    files["missing"] = tmp_path / "missing.mcap"
+    return files
+
+
+def test_bad_files_exit_2_with_one_clear_line(tmp_path, recording, ros_env):
+    files = _bad_files(tmp_path, recording[0])
+    exe = str(executable("bike_bag", "replayer"))
+    running = {name: subprocess.Popen([exe, str(f)], env=ros_env, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True)
+               for name, f in files.items()}
+    want = {"not_mcap": "not an MCAP file", "truncated": "truncated",
+            "unknown_schema": "unknown message type no_such_msgs/msg/Thing",
+            "missing": "no such file"}
+    try:
+        for name, p in running.items():
+            out, err = p.communicate(timeout=60)
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            assert p.returncode == 2, (name, out, err)
+            assert len(lines) == 1 and lines[0].startswith("error: "), (name, err)
+            assert want[name] in lines[0], (name, err)
+            assert "Traceback" not in err
+    finally:
+        for p in running.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
