@@ -108,6 +108,14 @@ class MpcConfig:
         OSQP settings. ``time_limit`` in s, 0 disables it.
     accept_inaccurate : bool
         Treat OSQP's "solved inaccurate" as a success (True).
+    pid_model : {"eq17", "measured_derivative"}
+        Inner loop in the prediction model. ``"eq17"`` (default, the paper): Eq. 17-19, the
+        PID's P, I and D all act on ``e = phi* - phi``. ``"measured_derivative"``: the PID as
+        ``bike_balance`` runs it, P on ``b phi* - phi``, D on ``c phi* - phi``, I on ``e``
+        (``b, c`` = ``pid_setpoint_weight_p``, ``pid_setpoint_weight_d``); model states 3, 4
+        are then the derivative-filter state and the integral of ``e`` (docs/mpc.md).
+    pid_setpoint_weight_p, pid_setpoint_weight_d : float
+        ``b`` and ``c`` of the balance PID for ``pid_model: measured_derivative`` (1, 0).
     """
 
     Ts: float = 0.1
@@ -150,6 +158,9 @@ class MpcConfig:
     sigma: float = 1e-6
     alpha: float = 1.6
     accept_inaccurate: bool = True
+    pid_model: str = "eq17"
+    pid_setpoint_weight_p: float = 1.0
+    pid_setpoint_weight_d: float = 0.0
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
@@ -202,7 +213,7 @@ _INTS = ("Hp", "Hu", "reference_offset", "nearest_lookahead", "search_window", "
          "max_iter", "check_termination", "scaling")
 _BOOLS = ("soft_outputs", "polish", "warm_start", "adaptive_rho", "accept_inaccurate")
 _STRS = {"output_bounds_on": _BOUND_MODES, "reference_mode": _REFERENCE_MODES,
-         "frame_rotation": _ROTATIONS}
+         "frame_rotation": _ROTATIONS, "pid_model": ("eq17", "measured_derivative")}
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}

@@ -113,8 +113,11 @@ class ModelCache:
     Ts : float
     """
 
-    def __init__(self, params, gains, Ts: float):
+    def __init__(self, params, gains, Ts: float, pid_model: str = "eq17",
+                 setpoint_weights: tuple = (1.0, 0.0)):
         self.params, self.gains, self.Ts = params, gains, float(Ts)
+        self.pid_model = pid_model
+        self.setpoint_weights = tuple(float(w) for w in setpoint_weights)
         self._cache: dict[float, tuple] = {}
 
     @staticmethod
@@ -127,7 +130,12 @@ class ModelCache:
         if k not in self._cache:
             from bike_model.linear import c2d_zoh, mpc_model_ss
 
-            sysd = c2d_zoh(mpc_model_ss(self.params, float(v), self.gains), self.Ts)
+            if self.pid_model == "measured_derivative":
+                sysc = measured_derivative_model_ss(self.params, float(v), self.gains,
+                                                    *self.setpoint_weights)
+            else:
+                sysc = mpc_model_ss(self.params, float(v), self.gains)
+            sysd = c2d_zoh(sysc, self.Ts)
             A, B, C = sysd.A, sysd.B, sysd.C
             if A.shape != (9, 9) or B.shape != (9, 2) or C.shape != (5, 9):
                 raise ValueError(f"mpc_model_ss returned shapes A{A.shape} B{B.shape} "
@@ -137,6 +145,46 @@ class ModelCache:
 
     def __len__(self) -> int:
         return len(self._cache)
+
+
+def measured_derivative_model_ss(params, v: float, gains, b: float = 1.0, c: float = 0.0):
+    """Eq. 21 with the balance PID as ``bike_balance`` implements it (``pid_model:
+    measured_derivative``): P on ``b phi* - phi``, D filtered on ``y_d = c phi* - phi``, I on
+    ``e = phi* - phi``::
+
+        xf' = -N xf + y_d,   xi' = e
+        delta_dot* = Kp (b phi* - phi) + Ki xi + Kd N (y_d - N xf)
+
+    State ``[psi, x, y, xf, xi, delta_dot, phi_dot, phi, delta]`` (with ``b = c = 1`` this is
+    Eq. 21 up to the change of PID coordinates), input ``[v, phi*]``, output as Eq. 21.
+    """
+    from bike_model.linear import StateSpace, lateral_ss, roll_with_motor_ss
+
+    Kp, Ki, Kd, N = (float(gains.Kp), float(gains.Ki), float(gains.Kd), float(gains.N))
+    Aw, Bw, Cw, _ = roll_with_motor_ss(params, v)  # [delta_dot, phi_dot, phi, delta]
+    Bw = Bw[:, 0]
+    Cw = Cw[0]
+    Ain = np.zeros((6, 6))
+    Ain[0, 0] = -N
+    Ain[0, 2:] = -Cw
+    Ain[1, 2:] = -Cw
+    Ain[2:, 0] = Bw * (-Kd * N * N)
+    Ain[2:, 1] = Bw * Ki
+    Ain[2:, 2:] = Aw + np.outer(Bw, -(Kp + Kd * N) * Cw)
+    Bin = np.concatenate([[c, 1.0], Bw * (Kp * b + Kd * N * c)])
+    Ak, Bk, Ck, _ = lateral_ss(params, v)
+    A = np.zeros((9, 9))
+    A[:3, :3] = Ak
+    A[:3, 8] = Bk[:, 0]
+    A[3:, 3:] = Ain
+    B = np.zeros((9, 2))
+    B[:3, 0] = Bk[:, 1]
+    B[3:, 1] = Bin
+    C = np.zeros((5, 9))
+    C[:3, :3] = Ck
+    C[3, 7] = 1.0
+    C[4, 8] = 1.0
+    return StateSpace(A, B, C, np.zeros((5, 2)))
 
 
 class MpcTracker:
@@ -171,10 +219,14 @@ class MpcTracker:
         self.params = params
         self.gains = gains
         self.config = config if config is not None else MpcConfig()
-        self.models = ModelCache(params, gains, self.config.Ts)
+        self._md = self.config.pid_model == "measured_derivative"
+        self.models = ModelCache(params, gains, self.config.Ts, self.config.pid_model,
+                                 (self.config.pid_setpoint_weight_p,
+                                  self.config.pid_setpoint_weight_d))
         # QP variables for e1, e2 in units of N e (rad, rad s): see MpcQp(state_scale=...)
         n_inv = 1.0 / float(gains.N)
-        self.state_scale = np.array([1.0, 1.0, 1.0, n_inv, n_inv, 1.0, 1.0, 1.0, 1.0])
+        self.state_scale = np.array([1.0, 1.0, 1.0, n_inv, 1.0 if self._md else n_inv,
+                                     1.0, 1.0, 1.0, 1.0])
         self._qps: dict[float, MpcQp] = {}
         self._traj = None
         self._raw_path = None
@@ -315,6 +367,10 @@ class MpcTracker:
             x0[3], x0[4] = e1, -e1 / N
         else:
             x0[3], x0[4] = st.e1, st.e2
+        if self._md:  # Eq. 17 coordinates -> filter state and integral of e
+            N = float(self.gains.N)
+            c = self.config.pid_setpoint_weight_d
+            x0[3], x0[4] = x0[3] + (c - 1.0) * self._u_prev[1] / N, N * x0[4] + x0[3]
         x0[5], x0[6], x0[7], x0[8] = st.delta_dot, st.phi_dot, st.phi, st.delta
 
         qp = self._qp
