@@ -1,35 +1,44 @@
-"""The MPC quadratic program of Eq. 23 in sparse OSQP form, built once and updated per step.
+"""The MPC quadratic program of Eq. 23 in condensed OSQP form, built once and updated per step.
 
-Structure as in OSQP's MPC example: states and inputs are decision variables, the dynamics
-are equality constraints, ``P`` and ``A`` are sparse and built once per model (per nominal
-speed). A step only rewrites the vectors ``q``, ``l``, ``u`` (``OSQP.update``) and solves
-warm-started from the previous solution.
+The dynamics are eliminated (condensed): with inputs held after the control horizon the
+predicted states are an affine function of ``x_hat`` and the ``Hu`` free inputs,
+``X = Phi x_hat + Gam U``, so the decision vector is only (``N = Hp``, ``M = Hu``, ``nu = 2``,
+``ny = 5``)::
 
-Decision vector (``N = Hp``, ``M = Hu``, ``nx = 9``, ``nu = 2``, ``ny = 5``)::
+    z = [u_0, ..., u_{M-1},  s_1, ..., s_N]
+         M nu                N ny   (slacks, soft output bounds only)
 
-    z = [x_0, x_1, ..., x_N,  u_0, ..., u_{M-1},  s_1, ..., s_N]
-         (N+1) nx             M nu                N ny   (slacks, soft output bounds only)
-
-with ``u_k = u_{M-1}`` for ``k >= M`` (inputs held after the control horizon).
+with ``u_k = u_{M-1}`` for ``k >= M``. Outputs ``Y = [y_1..y_N] = Py x_hat + G U``
+(``Py = C Phi``, ``G = C Gam``, precomputed once per model).
 
 Cost (Eq. 23; ``y_0 = C x_0`` is fixed by the measurement, so its term is a constant and
 left out)::
 
-    J = sum_{k=1}^{N} |C x_k - r_k|_Q^2 + sum_{j=0}^{M-1} |u_j - u_r|_R^2 + |du_j|_S^2
+    J = sum_{k=1}^{N} |y_k - r_k|_Q^2 + sum_{j=0}^{M-1} |u_j - u_r|_R^2 + |du_j|_S^2
         + sum_{k=1}^{N} (w1' s_k + w2 |s_k|^2),      du_j = u_j - u_{j-1},  u_{-1} = u_prev
+
+i.e. ``P = 2 (G' Qb G + R_M + Dm' S_M Dm)`` (dense ``M nu`` block) ``+ 2 w2 I`` (slacks) and
+``q_U = 2 G' Qb (Py x_hat - r) - 2 R u_r - 2 S u_prev e_0``.
 
 Constraints ``l <= A z <= u``, row blocks::
 
-    x0    -x_0                                 = -x_hat                      (nx)
-    dyn   A x_k - x_{k+1} + B u_{min(k, M-1)}  = 0,     k = 0..N-1          (N nx)
     inp   u_min <= u_j <= u_max                         j = 0..M-1  (hard)  (M nu)
     rate  du_min <= u_j - u_{j-1} <= du_max             j = 0..M-1  (hard)  (M nu)
-    ylo   C x_k + s_k >= y_min (+ r_k)                  k = 1..N    (soft)  (N ny)
-    yhi   C x_k - s_k <= y_max (+ r_k)                  k = 1..N    (soft)  (N ny)
+    ylo   G_k U + s_k >= y_min (+ r_k) - Py_k x_hat     k = 1..N    (soft)  (N ny)
+    yhi   G_k U - s_k <= y_max (+ r_k) - Py_k x_hat     k = 1..N    (soft)  (N ny)
     slack s_k >= 0                                                          (N ny)
 
 (``+ r_k`` only when the bounds apply to the tracking error, ``output_bounds_on="error"``.)
-With hard output bounds there are no slacks and one block ``y_min <= C x_k <= y_max``.
+With hard output bounds there are no slacks and one block ``y_min <= y_k <= y_max``.
+
+This is the same optimisation problem as the sparse form with states as variables and the
+dynamics as equality rows (OSQP's MPC example, used before; ``docs/mpc.md``): the same
+minimiser ``(U, s)``, the same multipliers of the bound rows. Condensing removes the
+``(N+1) nx`` state variables and equality rows: ADMM then needs about half the iterations
+(no equality multipliers to converge along the integrator chains ``phi -> psi -> y``,
+``v -> x``), each iteration is cheaper (``n = M nu + N ny``), and ``x_hat`` enters only the
+vectors, not a 1e-4-scaled row (no state scaling needed; ``state_scale`` is accepted for
+compatibility and has no effect on the solution).
 
 The L1 weight ``w1`` makes the penalty exact: when the hard-bounded problem is feasible and
 ``w1 > |lambda|_inf`` (its optimal output-bound multipliers), the soft problem has the same
@@ -48,7 +57,7 @@ import scipy.sparse as sp
 
 from .config import MpcConfig
 
-__all__ = ["MpcQp", "QpSolution", "QpLayout"]
+__all__ = ["MpcQp", "QpSolution", "QpLayout", "prediction_matrices"]
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
@@ -57,7 +66,7 @@ _INF = np.inf
 
 @dataclass(frozen=True)
 class QpLayout:
-    """Sizes and offsets of the decision vector and the constraint row blocks."""
+    """Sizes and offsets of the (condensed) decision vector and the constraint row blocks."""
 
     N: int
     M: int
@@ -67,42 +76,62 @@ class QpLayout:
     soft: bool
 
     @property
-    def nX(self) -> int:  # noqa: N802 - matches the docs
-        return (self.N + 1) * self.nx
-
-    @property
-    def nU(self) -> int:  # noqa: N802
+    def nU(self) -> int:  # noqa: N802 - matches the docs
         return self.M * self.nu
 
     @property
+    def nY(self) -> int:  # noqa: N802
+        return self.N * self.ny
+
+    @property
     def nS(self) -> int:  # noqa: N802
-        return self.N * self.ny if self.soft else 0
+        return self.nY if self.soft else 0
 
     @property
     def n(self) -> int:
-        return self.nX + self.nU + self.nS
+        return self.nU + self.nS
 
     # row offsets
     @property
     def r_inp(self) -> int:
-        return self.nX
+        return 0
 
     @property
     def r_rate(self) -> int:
-        return self.nX + self.nU
+        return self.nU
 
     @property
     def r_ylo(self) -> int:
-        return self.nX + 2 * self.nU
+        return 2 * self.nU
 
     @property
     def r_yhi(self) -> int:
         """Upper output rows (equal to ``r_ylo`` for hard bounds: one two-sided block)."""
-        return self.r_ylo + (self.N * self.ny if self.soft else 0)
+        return self.r_ylo + (self.nY if self.soft else 0)
 
     @property
     def m(self) -> int:
-        return self.r_yhi + self.N * self.ny + self.nS
+        return self.r_yhi + self.nY + self.nS
+
+
+def prediction_matrices(A, B, N: int, M: int):
+    """``Phi`` ((N+1) nx, nx) and ``Gam`` ((N+1) nx, M nu) with ``X = Phi x_0 + Gam U``.
+
+    ``x_{k+1} = A x_k + B u_{min(k, M-1)}`` (inputs held after the control horizon), rows
+    ``k = 0..N`` stacked.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    nx, nu = B.shape
+    Phi = np.zeros((N + 1, nx, nx))
+    Gam = np.zeros((N + 1, nx, M * nu))
+    Phi[0] = np.eye(nx)
+    for k in range(N):
+        Phi[k + 1] = A @ Phi[k]
+        Gam[k + 1] = A @ Gam[k]
+        j = min(k, M - 1)
+        Gam[k + 1][:, j * nu:(j + 1) * nu] += B
+    return Phi.reshape(-1, nx), Gam.reshape(-1, M * nu)
 
 
 @dataclass
@@ -148,7 +177,7 @@ class QpSolution:
 
 
 class MpcQp:
-    """Sparse OSQP problem of Eq. 23 for one discrete model ``(A, B, C)``.
+    """Condensed OSQP problem of Eq. 23 for one discrete model ``(A, B, C)``.
 
     Parameters
     ----------
@@ -158,11 +187,8 @@ class MpcQp:
         Horizons, weights, bounds and OSQP settings. ``config.nominal_speed`` sets the
         speed bounds and ``u_r``; it must be the speed the model was built for.
     state_scale : array_like, shape (nx,), optional
-        Diagonal ``T`` of the change of variables ``x = T xs``: the QP's state variables are
-        ``xs`` (model ``T^-1 A T``, ``T^-1 B``, ``C T``). It only changes the conditioning
-        (OSQP's tolerances are absolute per row): the PID states of Eq. 17 are ~``e / N``
-        and get ``T = 1/N`` (see :class:`bike_mpc.tracker.MpcTracker`). ``update`` takes and
-        :class:`QpSolution` returns unscaled states.
+        Kept for compatibility with the sparse form (diagonal state scaling there); checked
+        (positive, finite) but without effect: the condensed QP has no state variables.
     """
 
     def __init__(self, A, B, C, config: MpcConfig, state_scale=None):
@@ -173,105 +199,94 @@ class MpcQp:
         if T.shape != (A.shape[0],) or not (np.isfinite(T).all() and (T > 0).all()):
             raise ValueError("state_scale must be positive and finite, one per state")
         self.state_scale = T
-        self._Tinv = 1.0 / T
-        self.model = (A, B, C)
-        A = (A * T[None, :]) * self._Tinv[:, None]
-        B = B * self._Tinv[:, None]
-        C = C * T[None, :]
         nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
         if A.shape != (nx, nx) or B.shape[0] != nx or C.shape[1] != nx:
             raise ValueError(f"inconsistent model shapes A{A.shape} B{B.shape} C{C.shape}")
         if len(config.Q) != ny or len(config.R) != nu:
             raise ValueError(f"weights do not fit the model (ny={ny}, nu={nu})")
-        self.config = config
+        self.model = (A, B, C)
         self.A, self.B, self.C = A, B, C
+        self.config = config
         self.layout = L = QpLayout(config.Hp, config.Hu, nx, nu, ny, config.soft_outputs)
-        N, M = L.N, L.M
-        Q = np.diag(config.Q)
+        N, M, nU, nY, nS = L.N, L.M, L.nU, L.nY, L.nS
+
+        # ---------------- prediction: X = Phi x0 + Gam U, Y = Py x0 + G U ----------------
+        self.Phi, self.Gam = prediction_matrices(A, B, N, M)
+        Cb = np.kron(np.eye(N), C)
+        self.Py = Cb @ self.Phi[nx:]          # (N ny, nx)
+        self.G = Cb @ self.Gam[nx:]           # (N ny, M nu)
+        Qb = np.tile(np.asarray(config.Q, float), N)
+        self._Qb = Qb
+        self._Qdiag = np.asarray(config.Q, float)
         R = np.diag(config.R)
         S = np.diag(config.S)
-        self._Qdiag = np.asarray(config.Q)
         self._S = S
         self._u_ref = config.u_ref
-        self._Ru_ref = R @ self._u_ref
         self._const_R = M * float(self._u_ref @ R @ self._u_ref)
-        # -2 Q C (ny, nx): q_x_k = -2 C^T Q r_k, written as r (N, ny) @ (-2 Q C)
-        self._m2QC = -2.0 * Q @ C
 
         # ---------------- P (built once) ----------------
-        wx = np.ones(N + 1)
-        wx[0] = 0.0
-        Px = sp.kron(sp.diags(wx), sp.csc_matrix(2.0 * C.T @ Q @ C))
-        Dm = sp.kron(sp.eye(M) - sp.eye(M, k=-1), sp.eye(nu))  # du = Dm u - [u_prev; 0]
-        Pu = 2.0 * (sp.kron(sp.eye(M), sp.csc_matrix(R)) + Dm.T @ sp.kron(sp.eye(M), S) @ Dm)
-        blocks = [Px, Pu]
-        w1 = np.asarray(config.slack_l1, float)
-        self._cs = np.ones(L.nS)  # slack variable scale s = cs * ss (kept at 1)
+        Dm = np.kron(np.eye(M) - np.eye(M, k=-1), np.eye(nu))  # du = Dm U - [u_prev; 0]
+        PU = 2.0 * (self.G.T @ (Qb[:, None] * self.G) + np.kron(np.eye(M), R)
+                    + Dm.T @ np.kron(np.eye(M), S) @ Dm)
+        PU = 0.5 * (PU + PU.T)
+        blocks = [sp.csc_matrix(PU)]
         if L.soft:
-            blocks.append(sp.diags(2.0 * config.slack_l2 * self._cs ** 2))
-        P = sp.block_diag(blocks, format="csc")
-        self.P = sp.triu(P, format="csc")
+            blocks.append(sp.diags(np.full(nS, 2.0 * config.slack_l2)))
+        self.P = sp.triu(sp.block_diag(blocks, format="csc"), format="csc")
 
         # ---------------- A (built once) ----------------
-        Ax = sp.kron(sp.eye(N + 1), -sp.eye(nx)) + sp.kron(sp.eye(N + 1, k=-1), sp.csc_matrix(A))
-        E = np.zeros((N + 1, M))  # row k+1 of the dynamics uses u_{min(k, M-1)}
-        E[np.arange(1, N + 1), np.minimum(np.arange(N), M - 1)] = 1.0
-        Bu = sp.kron(sp.csc_matrix(E), sp.csc_matrix(B))
         Z = lambda r, c: sp.csc_matrix((r, c))  # noqa: E731
-        nS = L.nS
-        rows = [sp.hstack([Ax, Bu, Z(L.nX, nS)])]
-        rows.append(sp.hstack([Z(L.nU, L.nX), sp.eye(L.nU), Z(L.nU, nS)]))
-        rows.append(sp.hstack([Z(L.nU, L.nX), Dm, Z(L.nU, nS)]))
-        Cx = sp.hstack([Z(N * ny, nx), sp.kron(sp.eye(N), sp.csc_matrix(C))])  # C x_k, k>=1
+        Gs = sp.csc_matrix(self.G)
+        rows = [sp.hstack([sp.eye(nU), Z(nU, nS)]), sp.hstack([sp.csc_matrix(Dm), Z(nU, nS)])]
         if L.soft:
-            Cs = sp.diags(self._cs)
-            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), Cs]))
-            rows.append(sp.hstack([Cx, Z(N * ny, L.nU), -Cs]))
-            rows.append(sp.hstack([Z(nS, L.nX + L.nU), sp.eye(nS)]))
+            rows.append(sp.hstack([Gs, sp.eye(nS)]))
+            rows.append(sp.hstack([Gs, -sp.eye(nS)]))
+            rows.append(sp.hstack([Z(nS, nU), sp.eye(nS)]))
         else:
-            rows.append(sp.hstack([Cx, Z(N * ny, L.nU)]))
+            rows.append(Gs)
         self.Acon = sp.vstack(rows, format="csc")
         assert self.Acon.shape == (L.m, L.n)
 
-        # ---------------- constant parts of q, l, u ----------------
+        # ---------------- constant parts of q, l, u and update operators ----------------
+        # q_U = 2 G' Qb (Py x0 - r) - 2 R u_r - 2 S u_prev (first move only)
+        self._qGt = 2.0 * (self.G.T * Qb)                        # (nU, nY)
+        self._qx = self._qGt @ self.Py                           # (nU, nx): x0 -> q_U
+        self._qS = -2.0 * S                                      # u_prev -> q_U[:nu]
         q = np.zeros(L.n)
-        q[L.nX:L.nX + L.nU] = np.tile(-2.0 * self._Ru_ref, M)
+        q[:nU] = np.tile(-2.0 * (R @ self._u_ref), M)
         if L.soft:
-            q[L.nX + L.nU:] = np.tile(w1, N) * self._cs
-        self._q0 = q
+            q[nU:] = np.tile(np.asarray(config.slack_l1, float), N)
+        self._q0U = q[:nU].copy()
         lo = np.zeros(L.m)
         hi = np.zeros(L.m)
-        i0, i1 = L.r_inp, L.r_inp + L.nU
-        lo[i0:i1] = np.tile(config.u_min, M)
-        hi[i0:i1] = np.tile(config.u_max, M)
-        i0, i1 = L.r_rate, L.r_rate + L.nU
-        lo[i0:i1] = np.tile(config.du_min, M)
-        hi[i0:i1] = np.tile(config.du_max, M)
-        ymin = np.tile(config.y_min, N)
-        ymax = np.tile(config.y_max, N)
+        lo[:nU] = np.tile(config.u_min, M)
+        hi[:nU] = np.tile(config.u_max, M)
+        lo[nU:2 * nU] = np.tile(config.du_min, M)
+        hi[nU:2 * nU] = np.tile(config.du_max, M)
+        self._ymin = np.tile(np.asarray(config.y_min, float), N)
+        self._ymax = np.tile(np.asarray(config.y_max, float), N)
         if L.soft:
-            lo[L.r_ylo:L.r_yhi] = ymin
-            hi[L.r_ylo:L.r_yhi] = _INF
-            lo[L.r_yhi:L.r_yhi + N * ny] = -_INF
-            hi[L.r_yhi:L.r_yhi + N * ny] = ymax
-            lo[L.r_yhi + N * ny:] = 0.0
-            hi[L.r_yhi + N * ny:] = _INF
-        else:
-            lo[L.r_ylo:L.r_ylo + N * ny] = ymin
-            hi[L.r_ylo:L.r_ylo + N * ny] = ymax
-        self._ymin = np.asarray(config.y_min)
-        self._ymax = np.asarray(config.y_max)
-        self._du_min = np.asarray(config.du_min)
-        self._du_max = np.asarray(config.du_max)
+            hi[L.r_ylo:L.r_ylo + nY] = _INF
+            lo[L.r_yhi:L.r_yhi + nY] = -_INF
+            lo[L.r_yhi + nY:] = 0.0
+            hi[L.r_yhi + nY:] = _INF
+        self._du_min = np.asarray(config.du_min, float)
+        self._du_max = np.asarray(config.du_max, float)
         self._u_min = config.u_min
         self._u_max = config.u_max
         self._error_bounds = config.output_bounds_on == "error"
-        self._l0 = lo
-        self._u0 = hi
+        # row slices rewritten each step
+        self._s_lo = slice(L.r_ylo, L.r_ylo + nY)
+        self._s_hi = slice(L.r_yhi, L.r_yhi + nY)
+        self._s_rate0 = slice(nU, nU + nu)
+        self._held_rows = np.arange(L.r_yhi + 1, L.r_yhi + nY, ny)  # upper x-error rows
+        self._ybuf = np.empty(nY)
         # working copies, rewritten in place each step
-        self.q = q.copy()
-        self.l = lo.copy()
-        self.u = hi.copy()
+        self.q = q
+        self.l = lo
+        self.u = hi
+        self._x0 = np.zeros(nx)
+        self._u_prev = self._u_ref.copy()
         self._const = 0.0
 
         self.solver = osqp.OSQP()
@@ -301,27 +316,31 @@ class MpcQp:
             cannot stop (``v >= v_min``) would otherwise violate it for certain.
         """
         L = self.layout
-        nx, nu = L.nx, L.nu
+        nU = L.nU
         u_prev = self.clip_u_prev(u_prev)
+        self._u_prev = u_prev
+        x0 = np.asarray(x0, float)
+        self._x0[:] = x0
+        rf = np.ravel(r)
+        e = self._ybuf
+        np.dot(self.Py, x0, out=e)               # free response Py x0
         q, lo, hi = self.q, self.l, self.u
-        q[nx:L.nX] = (r @ self._m2QC).ravel()
-        q[L.nX:L.nX + nu] = self._q0[L.nX:L.nX + nu] - 2.0 * (self._S @ u_prev)
-        xs0 = x0 * self._Tinv
-        lo[:nx] = -xs0
-        hi[:nx] = -xs0
-        i = L.r_rate
-        lo[i:i + nu] = self._du_min + u_prev
-        hi[i:i + nu] = self._du_max + u_prev
+        # free response minus reference: e = Py x0 - r
+        y0 = e.copy()
+        e -= rf
+        q[:nU] = self._qGt @ e
+        q[:nU] += self._q0U
+        q[:L.nu] += self._qS @ u_prev
+        lo[self._s_rate0] = self._du_min + u_prev
+        hi[self._s_rate0] = self._du_max + u_prev
         if self._error_bounds:
-            rf = r.ravel()
-            n = L.N * L.ny
-            lo[L.r_ylo:L.r_ylo + n] = self._l0[L.r_ylo:L.r_ylo + n] + rf
-            hi[L.r_yhi:L.r_yhi + n] = self._u0[L.r_yhi:L.r_yhi + n] + rf
-            if held is not None:
-                hi[L.r_yhi + 1:L.r_yhi + n:L.ny][held] = _INF
-        # objective constant: sum |r_k|_Q^2 + |u_prev|_S^2 + M |u_r|_R^2
-        self._const = float(np.dot(np.einsum("ij,ij->j", r, r), self._Qdiag)
-                            + u_prev @ self._S @ u_prev) + self._const_R
+            y0 -= rf                              # bounds on y - r: shift by -(Py x0 - r)
+        lo[self._s_lo] = self._ymin - y0
+        hi[self._s_hi] = self._ymax - y0
+        if held is not None and self._error_bounds:
+            hi[self._held_rows[np.asarray(held, bool)]] = _INF
+        # objective constant: |Py x0 - r|_Q^2 + |u_prev|_S^2 + M |u_r|_R^2
+        self._const = float(e @ (self._Qb * e) + u_prev @ self._S @ u_prev) + self._const_R
         self.solver.update(q=q, l=lo, u=hi)
 
     def solve(self) -> QpSolution:
@@ -343,15 +362,25 @@ class MpcQp:
         z = res.x
         if z is None or len(z) != L.n:
             z = np.full(L.n, np.nan)
-        X = z[:L.nX].reshape(L.N + 1, L.nx) * self.state_scale
-        U = z[L.nX:L.nX + L.nU].reshape(L.M, L.nu)
-        slack = ((z[L.nX + L.nU:] * self._cs).reshape(L.N, L.ny) if L.soft
-                 else np.zeros((L.N, L.ny)))
+        # ADMM meets the hard input and move rows to within its tolerance: project the plan
+        # onto them (sequentially, u_j onto the input box and the move box around u_{j-1};
+        # both contain u_{j-1}), a change within the primal residual
+        U = z[:L.nU].reshape(L.M, L.nu).copy()
+        if ok:
+            lo_u, hi_u = self._u_min, self._u_max
+            prev = self._u_prev
+            for j in range(L.M):
+                U[j] = np.minimum(np.maximum(U[j], np.maximum(lo_u, prev + self._du_min)),
+                                  np.minimum(hi_u, prev + self._du_max))
+                prev = U[j]
+        Uf = U.ravel()
+        X = (self.Phi @ self._x0 + self.Gam @ Uf).reshape(L.N + 1, L.nx)
+        slack = z[L.nU:].reshape(L.N, L.ny) if L.soft else np.zeros((L.N, L.ny))
         if ok and not (np.isfinite(U).all() and np.isfinite(X).all()):
             ok = False
         cost = float(info.obj_val) + self._const if ok else float("nan")
         y = res.y
-        dual_max = (float(np.abs(y[L.r_ylo:L.r_yhi + L.N * L.ny]).max())
+        dual_max = (float(np.abs(y[L.r_ylo:L.r_yhi + L.nY]).max())
                     if ok and y is not None and len(y) == L.m else float("nan"))
         return QpSolution(ok=ok, status=str(info.status), status_val=sv,
                           iterations=int(info.iter), solve_time_s=dt, cost=cost,
