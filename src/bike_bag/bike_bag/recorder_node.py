@@ -8,7 +8,6 @@ bytes go straight into :class:`bike_bag.bagfile.BagWriter`, which closes a chunk
 
 from __future__ import annotations
 
-import re
 import sys
 import time
 from datetime import datetime
@@ -26,6 +25,7 @@ from rclpy.qos import (
 from bike_bag import qos as bagqos
 from bike_bag.bagfile import BagError, BagWriter
 from bike_bag.schema import SchemaError, definition_text, full_type_name
+from bike_bag.selection import TopicFilter
 from bike_common import topics
 from bike_common.node import (
     DEFAULT_QOS,
@@ -89,10 +89,6 @@ def profile_dict(q: QoSProfile) -> dict:
     }
 
 
-def is_hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/"))
-
-
 class TopicRecord:
     """One recorded topic: its channel, subscription and counters."""
 
@@ -116,11 +112,10 @@ class Recorder(Node):
         p = declare_parameters(self, SPECS)
         self.p = p
         try:
-            self._include = re.compile(p["topics_regex"]) if p["topics_regex"] else None
-            self._exclude = re.compile(p["exclude_regex"]) if p["exclude_regex"] else None
-        except re.error as exc:
-            raise ParameterError(f"parameter topics_regex/exclude_regex: bad regex: {exc}") \
-                from exc
+            self._wanted = TopicFilter(p["topics_regex"], p["exclude_regex"],
+                                       p["include_hidden"])
+        except ValueError as exc:
+            raise ParameterError(f"parameter topics_regex/exclude_regex: {exc}") from exc
         output = Path(p["output"]) if p["output"] else default_output()
         # the chunk timer ticks 10 times per chunk period (at most every 50 ms) and a chunk
         # closes two ticks early, so that closes stay within chunk_seconds of each other
@@ -150,13 +145,6 @@ class Recorder(Node):
             f"polling the graph every {p['poll_period']:.2f} s)")
 
     # ------------------------------------------------------------------ discovery
-    def _wanted(self, topic: str) -> bool:
-        if is_hidden(topic) and not self.p["include_hidden"]:
-            return False
-        if self._include is not None and not self._include.search(topic):
-            return False
-        return not (self._exclude is not None and self._exclude.search(topic))
-
     def _poll(self) -> None:
         if self.writer.finished:
             return

@@ -176,3 +176,17 @@ def test_salvage_after_sigkill(scenario):
     info = subprocess.run([str(bike), "bag", "info", str(out)], capture_output=True,
                           text=True, timeout=60)
     assert info.returncode == 0 and topics.STATE in info.stdout, info.stdout + info.stderr
+
+
+def test_recorder_status_on_diagnostics(scenario):
+    """The recorders' own 1 Hz status (received / written / dropped) is in the recording."""
+    seen = []
+    with open(scenario["tmp"] / "A.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, _c, _m, msg in reader.iter_decoded_messages(topics=[topics.DIAGNOSTICS]):
+            for st in msg.status:
+                if st.name == "bike_bag/recorder":
+                    seen.append({kv.key: kv.value for kv in st.values})
+    assert seen, "no recorder status recorded"
+    assert {"received", "written", "dropped", "chunks"} <= set(seen[-1])
+    assert all(v["dropped"] == "0" for v in seen)
