@@ -27,6 +27,7 @@ from bike_bag.bagfile import BagError, BagWriter
 from bike_bag.schema import SchemaError, definition_text, full_type_name
 from bike_bag.selection import TopicFilter
 from bike_common import topics
+from bike_common.msgfill import message_class as _message_class
 from bike_common.node import (
     DEFAULT_QOS,
     OK,
@@ -278,13 +279,6 @@ class Recorder(Node):
                 self.get_logger().info(line)
             else:  # after SIGINT/SIGTERM the context is down: /rosout is gone
                 print(f"[INFO] [{self.get_name()}]: {line}", file=sys.stderr, flush=True)
-
-
-def _message_class(type_name: str):
-    import importlib
-
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 def main(args=None) -> None:
