@@ -214,6 +214,10 @@ def _fmt(x, nd=4):
     return "-" if not (isinstance(x, (int, float)) and math.isfinite(x)) else f"{x:.{nd}f}"
 
 
+def _sci(x):
+    return "-" if not (isinstance(x, (int, float)) and math.isfinite(x)) else f"{x:.2e}"
+
+
 def write_csv(rows, path: Path) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
@@ -326,7 +330,7 @@ def _table(summary, cfgs) -> list[str]:
                     row += " - | - | - |"
                     continue
                 row += (f" {st['completed']}/{st['runs']} |"
-                        f" {_fmt(st['mse_mean'], 5)} ({_fmt(st['mse_std'], 5)}) |"
+                        f" {_sci(st['mse_mean'])} ({_sci(st['mse_std'])}) |"
                         f" {_fmt(st['hausdorff_mean'], 3)} ({_fmt(st['hausdorff_std'], 3)}) |")
             if tr == "short":
                 row += f" {PAPER_REPORTED['short']['completed'].get(int(float(v)), '?')} |"
@@ -444,8 +448,14 @@ def main_cli(args) -> int:
     for r, c in zip(rows, [s.config for s in specs], strict=True):
         r["config"] = _cached("setup", c, lambda c=c: load_setup(c)).name
     cfg_names = list(dict.fromkeys(r["config"] for r in rows))
-    meta = {"command": "bike experiment " + " ".join(sys.argv[2:]) if len(sys.argv) > 2
-            else "bike experiment", "wall_s": wall, "jobs": jobs, "runs": len(rows),
+    cmd = (f"bike experiment {args.experiment_cmd} "
+           + (f"--config {args.config}" if args.experiment_cmd == "paper"
+              else f"--configs {args.configs}")
+           + f" --jobs {jobs} --speeds {args.speeds} --seeds {args.seeds} "
+           f"--gokart-seeds {args.gokart_seeds} --tracks {args.tracks}"
+           + (f" --params {args.params}" if args.params else "")
+           + (" --estimator on" if args.estimator == "on" else ""))
+    meta = {"command": cmd, "wall_s": wall, "jobs": jobs, "runs": len(rows),
             "estimator": args.estimator == "on", "speeds": speeds, "tracks": tracks,
             "seeds": args.seeds, "gokart_seeds": args.gokart_seeds, "configs": cfgs}
     summary = write_outputs(rows, out, cfg_names, meta)

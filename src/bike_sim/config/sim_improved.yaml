@@ -1,0 +1,22 @@
+# bike sim / bike experiment: our design (docs/improvements.md has each change and its
+# measured effect). Same plant, noise, PID gains and Table III bounds as `paper`.
+name: improved
+description: "MPC model of the PID as implemented (derivative on measurement); retuned Q"
+mpc:
+  # 1. prediction model: the balance PID as bike_balance runs it (P on phi* - phi, D on the
+  #    measured lean only, I on e) instead of Eq. 17's derivative on the error. Eq. 17 predicts
+  #    a lean step response 2-3x faster than the real loop (derivative kick), which drove the
+  #    paper's MPC into a +-30 deg lean-setpoint limit cycle at >= 16 km/h.
+  pid_model: measured_derivative
+  pid_setpoint_weight_p: 1.0     # must equal the balance PID's setpoint_weight_p (b)
+  pid_setpoint_weight_d: 0.0     # ... and setpoint_weight_d (c)
+  # 2. weights on [psi, x, y, phi, delta]: position x4, heading x2, lean 10 -> 3
+  Q: [10, 40, 20, 3, 0]
+balance: {}          # Table II gains, lead derivative pole (docs/balance.md)
+speed_profile:
+  enabled: false     # curvature-aware speed: measured, not adopted (docs/improvements.md)
+  lean_max_deg: 20
+  decel: 1.0
+  accel: 1.0
+disturbance_std: 0.701
+lean_noise_std_deg: 0.0316227766

@@ -1,0 +1,143 @@
+"""In-process closed loop (bike_sim.batch) and ``bike sim``: determinism, JSON, files, errors."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bike_model.params import BikeParams, save_params
+from bike_sim import cli as sim_cli
+from bike_sim.batch import SimSetupError, load_setup, simulate, speed_profile_points
+
+JSON_KEYS = {"completed": bool, "fell": bool, "mse": float, "hausdorff_m": float,
+             "cross_track_rms_m": float, "sim_time_s": float, "wall_time_s": float}
+
+
+def _bike(argv):
+    parser = argparse.ArgumentParser(prog="bike")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    sim_cli.register(sub)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _det(m):
+    d = m.to_dict()
+    d.pop("wall_time_s")
+    return d
+
+
+def test_same_seed_is_bit_identical_and_seeds_differ():
+    a = simulate("short", 16.0, 3, "paper")
+    b = simulate("short", 16.0, 3, "paper")
+    c = simulate("short", 16.0, 4, "paper")
+    assert _det(a.metrics) == _det(b.metrics)  # exact equality, not approx
+    assert np.array_equal(a.truth, b.truth)
+    assert a.metrics.mse != c.metrics.mse
+    assert not np.array_equal(a.truth[-100:], c.truth[-100:])
+
+
+def test_named_setups_load_and_paper_is_table3():
+    from bike_mpc.config import MpcConfig
+
+    paper = load_setup("paper")
+    cfg = paper.mpc_config(14 / 3.6)
+    assert cfg == MpcConfig().with_speed(14 / 3.6)
+    assert (cfg.Hp, cfg.Hu, cfg.Q, cfg.S) == (10, 4, (5.0, 10.0, 5.0, 10.0, 0.0), (0.1, 0.1))
+    pid = paper.make_pid()
+    assert (pid.gains.Kp, pid.gains.N) == (-82.6193, 234.4655)
+    assert load_setup("improved").name == "improved"
+
+
+def test_sim_json_output_keys_and_types(capsys, tmp_path):
+    png = tmp_path / "run.png"
+    rc = _bike(["sim", "--track", "short", "--speed-kmh", "14", "--seed", "1", "--json",
+                "--plot", str(png)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(out) == set(JSON_KEYS)
+    for k, t in JSON_KEYS.items():
+        assert isinstance(out[k], t), k
+    assert out["completed"] and not out["fell"]
+    assert 0 < out["mse"] < 0.01
+    assert out["sim_time_s"] > 30 and out["wall_time_s"] < out["sim_time_s"]
+    assert png.stat().st_size > 10_000
+
+
+def test_estimator_on_completes():
+    r = simulate("short", 14.0, 2, "paper", estimator=True)
+    assert r.metrics.completed and not r.fell
+    assert r.est_error_rms["pos_m"] < 0.1 and r.est_error_rms["phi_deg"] < 0.5
+    assert r.metrics.mse < 0.01
+
+
+def test_custom_track_csv_from_track_import_and_params_file(tmp_path, capsys):
+    from bike_model.cli import main as model_main
+
+    # an S-bend drawn as raw points, imported with `bike track import`
+    s = np.linspace(0, 60, 121)
+    raw = np.column_stack([s, 4.0 * np.tanh((s - 30) / 6)])
+    src = tmp_path / "raw.csv"
+    np.savetxt(src, raw, delimiter=",", header="x,y", comments="")
+    out_csv = tmp_path / "sbend.csv"
+    assert model_main(["track", "import", str(src), "-o", str(out_csv)]) == 0
+    params = tmp_path / "heavy.yaml"
+    save_params(replace(BikeParams(), m=30.0, h=0.6, b=1.1), params)
+    capsys.readouterr()
+    rc = _bike(["sim", "--track", str(out_csv), "--speed-kmh", "12", "--params", str(params),
+                "--config", "improved", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] and out["mse"] < 0.01
+
+
+@pytest.mark.parametrize("kind", ["track", "params", "config", "config_key", "track_missing"])
+def test_bad_files_exit_2_with_one_line(kind, tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    argv = ["sim", "--speed-kmh", "14"]
+    if kind == "track":
+        p = tmp_path / "bad.csv"
+        p.write_text("x,y\n1,2\nfoo,bar\n")
+        argv += ["--track", str(p)]
+    elif kind == "track_missing":
+        argv += ["--track", str(tmp_path / "nope.gpx")]
+    elif kind == "params":
+        bad.write_text("a: 0.473\nwheels: 3\n")
+        argv += ["--params", str(bad)]
+    elif kind == "config":
+        bad.write_text("mpc: [1, 2\n")
+        argv += ["--config", str(bad)]
+    else:
+        bad.write_text("mpc:\n  Hp: 0\n")
+        argv += ["--config", str(bad)]
+    rc = _bike(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and err.startswith("error:")
+
+
+def test_setup_errors_name_the_key(tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text("speed_profile:\n  lean_max: 10\n")
+    with pytest.raises(SimSetupError, match="lean_max"):
+        load_setup(str(p))
+    p.write_text("mpc:\n  nominal_speed: 3\n")
+    with pytest.raises(SimSetupError, match="nominal_speed"):
+        load_setup(str(p))
+
+
+def test_speed_profile_points_slow_down_in_curves():
+    from bike_model.track import load_track
+
+    traj = load_track("short")
+    v = 20 / 3.6
+    pts = speed_profile_points(traj, v, 0.1, 9.82, lean_max_deg=20.0, decel=1.0, accel=1.0)
+    step = np.hypot(*np.diff(pts[:, 1:], axis=0).T)
+    assert step[:50].max() == pytest.approx(v * 0.1, rel=1e-3)  # the first straight
+    assert step.min() < 0.8 * v * 0.1  # the R 5.5 m S-curve
+    assert math.dist(pts[-1, 1:], traj.xy[-1]) < 1e-6
