@@ -123,7 +123,7 @@ def _step(rate: float, seconds: float, tmp: Path) -> dict:
         spans = [(c.message_end_time - c.message_start_time) / 1e9
                  for c in summary.chunk_indexes]
     gaps = [(b - a) / 1e9 for a, b in zip(starts, starts[1:], strict=False)]
-    m = re.search(r"max interval ([\d.]+) s", log)
+    m = re.search(r"closed at most ([\d.]+) s after", log)
     total_pub = sum(published["counts"])
     return {
         "target_rate": rate,
@@ -137,7 +137,7 @@ def _step(rate: float, seconds: float, tmp: Path) -> dict:
         "chunks": len(starts),
         "chunk_start_interval_max_s": round(max(gaps, default=0.0), 3),
         "chunk_span_max_s": round(max(spans, default=0.0), 3),
-        "recorder_max_close_interval_s": float(m.group(1)) if m else None,
+        "recorder_max_chunk_age_s": float(m.group(1)) if m else None,
         "file_bytes": out.stat().st_size,
     }
 
@@ -164,7 +164,7 @@ def main() -> int:
                       f"achieved: published {s['published']}, recorded {s['recorded']}, "
                       f"dropped {s['dropped']}; recorder CPU {s['recorder_cpu_share']:.0%}; "
                       f"chunk starts <= {s['chunk_start_interval_max_s']} s apart "
-                      f"(recorder: {s['recorder_max_close_interval_s']} s)", flush=True)
+                      f"(oldest chunk at close: {s['recorder_max_chunk_age_s']} s)", flush=True)
     zero = [s["achieved_rate"] for s in steps if s["dropped"] == 0]
     result = {"bench": "bag_recorder", "topics": N_TOPICS, "seconds": a.seconds,
               "max_rate_zero_drops": max(zero, default=0.0), "steps": steps}

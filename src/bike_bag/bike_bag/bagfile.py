@@ -82,6 +82,8 @@ class ChunkTimer:
     margin: float = 0.0
     opened_at: float | None = None
     closes: list[float] = field(default_factory=list)
+    #: largest age of a chunk when it was closed [s]: how long a message can wait in memory
+    max_age: float = 0.0
 
     def on_message(self, now: float) -> bool:
         """Record a message written at ``now``; True when the chunk is due to close."""
@@ -94,13 +96,16 @@ class ChunkTimer:
         return self.opened_at is not None and now - self.opened_at >= self.period - self.margin
 
     def closed(self, now: float) -> None:
+        if self.opened_at is not None:
+            self.max_age = max(self.max_age, now - self.opened_at)
         self.closes.append(now)
         if len(self.closes) > 10_000:
             del self.closes[:5_000]
         self.opened_at = None
 
     def max_interval(self) -> float:
-        """Largest time between consecutive closes seen (0 with fewer than two)."""
+        """Largest time between consecutive closes seen (0 with fewer than two); includes
+        idle time without messages, unlike :attr:`max_age`."""
         c = self.closes
         return max((b - a for a, b in zip(c, c[1:], strict=False)), default=0.0)
 

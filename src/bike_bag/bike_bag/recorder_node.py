@@ -250,7 +250,7 @@ class Recorder(Node):
             "write_errors": self.write_errors,
             "topics": len(self.topics),
             "chunks": self.writer.chunks,
-            "max_chunk_interval_s": round(self.writer.timer.max_interval(), 3),
+            "max_chunk_age_s": round(self.writer.timer.max_age, 3),
             "seconds": round(time.monotonic() - self._started, 1),
             "output": str(self.output),
         }
@@ -273,7 +273,8 @@ class Recorder(Node):
             line = (f"recorder: finished {c['output']}: received {c['received']}, written "
                     f"{c['written']}, dropped {c['dropped']}, write errors "
                     f"{c['write_errors']}, {c['topics']} topics, {c['chunks']} chunks "
-                    f"(max interval {c['max_chunk_interval_s']} s), {c['seconds']} s; "
+                    f"(closed at most {c['max_chunk_age_s']} s after their first message), "
+                    f"{c['seconds']} s; "
                     f"per topic: {per_topic}")
             if self.context.ok():
                 self.get_logger().info(line)

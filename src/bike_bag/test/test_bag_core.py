@@ -67,6 +67,7 @@ def test_chunk_timer_closes_within_the_period():
     assert not t.on_message(20.0) and t.on_message(20.95)
     t.closed(20.95)
     assert t.max_interval() == pytest.approx(10.05)
+    assert t.max_age == pytest.approx(0.95)
 
 
 def test_writer_closes_a_chunk_every_chunk_seconds(tmp_path):

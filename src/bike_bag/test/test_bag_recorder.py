@@ -9,6 +9,7 @@ with SIGINT, B with SIGTERM, C is SIGKILLed 3 s into the run and its file salvag
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -124,6 +125,8 @@ def test_recorder_records_every_message_of_every_topic(scenario, name):
     assert got == published, f"recorded {got}, published {published}"
     log = scenario["logs"][name]
     assert "dropped 0" in log and "write errors 0" in log, log[-2000:]
+    age = float(re.search(r"closed at most ([\d.]+) s after", log).group(1))
+    assert age <= 1.0 + 0.3, log[-2000:]  # chunk_seconds 1.0; slack for a loaded machine
 
 
 def test_recorded_qos_metadata(scenario):
