@@ -8,8 +8,9 @@ horizon. Then, on that same sequence:
   wall time around the call;
 * ``solve``: the bare ``OSQP.solve()`` of the same QP inside those steps
   (:attr:`MpcResult.solve_time_s`);
-* ``cvxpy``: the same QP written in cvxpy with Parameters (DPP, compiled once), solved by
-  OSQP warm-started with the same tolerances, wall time of ``Problem.solve``.
+* ``cvxpy``: the same (condensed) QP written in cvxpy with Parameters (DPP, compiled once),
+  solved by OSQP warm-started with the same settings, wall time of ``Problem.solve``;
+* ``cvxpy_default``: the same cvxpy problem with ``Problem.solve()``'s defaults.
 
 Garbage collection is disabled during the timed loops (all three alike).
 """
@@ -21,6 +22,7 @@ import gc
 import json
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -76,9 +78,12 @@ def _tracker(hp: int, kmh: float, track: str):
     return trk
 
 
-def time_steps(hp: int, states, repeats: int = 3, kmh: float = 14.0, track: str = "short"):
-    """Step and bare-solve times (s) over ``repeats`` passes of ``states``."""
-    step_t, solve_t = [], []
+def time_steps(hp: int, states, repeats: int = 3, kmh: float = 14.0, track: str = "short",
+               with_stats: bool = False):
+    """Step and bare-solve times (s) over ``repeats`` passes of ``states`` (with
+    ``with_stats``: also the iteration counts and the number of steps not solved)."""
+    step_t, solve_t, its = [], [], []
+    nfail = 0
     for _ in range(repeats):
         trk = _tracker(hp, kmh, track)
         trk.step(*states[0])  # warm-up outside the timing (first call allocations)
@@ -92,8 +97,12 @@ def time_steps(hp: int, states, repeats: int = 3, kmh: float = 14.0, track: str 
                 res = trk.step(st, t)
                 step_t.append(pc() - t0)
                 solve_t.append(res.solve_time_s)
+                its.append(res.iterations)
+                nfail += res.status != "solved"
         finally:
             gc.enable()
+    if with_stats:
+        return np.array(step_t), np.array(solve_t), np.array(its), nfail
     return np.array(step_t), np.array(solve_t)
 
 
@@ -119,46 +128,49 @@ def _record_qp_data(hp: int, states, kmh: float, track: str):
 def cvxpy_problem(qp):
     """The QP of :class:`bike_mpc.qp.MpcQp` in cvxpy with Parameters (DPP).
 
-    Returns ``(problem, params, U)`` with ``params`` = dict of ``x0, r, up, ylo, yhi``.
+    The same condensed problem: ``Y = Py x0 + G U`` (``Py x0 - r`` is the parameter ``e0``,
+    as a user condensing the prediction would write it), slacks, hard input/move bounds.
+    Returns ``(problem, params, U)`` with ``params`` = dict of ``e0, up, ylo, yhi``.
     """
     import cvxpy as cp
 
     cfg = qp.config
-    A, B, C = qp.A, qp.B, qp.C  # the (scaled) model of the QP
-    N, M, nx, nu, ny = cfg.Hp, cfg.Hu, A.shape[0], B.shape[1], C.shape[0]
-    X = cp.Variable((N + 1, nx))
-    U = cp.Variable((M, nu))
-    x0 = cp.Parameter(nx)
-    r = cp.Parameter((N, ny))
+    N, M, nu, ny = cfg.Hp, cfg.Hu, qp.layout.nu, qp.layout.ny
+    G = qp.G
+    U = cp.Variable(M * nu)
+    e0 = cp.Parameter(N * ny)   # free response minus reference, Py x0 - r
     up = cp.Parameter(nu)
-    ylo = cp.Parameter((N, ny))
-    yhi = cp.Parameter((N, ny))
-    Uexp = cp.vstack([U[min(k, M - 1)] for k in range(N)])
-    Y = X[1:] @ C.T
-    dU = cp.vstack([cp.reshape(U[0] - up, (1, nu), order="C"), U[1:] - U[:-1]])
-    wq = np.tile(np.sqrt(cfg.Q), (N, 1))
-    ws = np.tile(np.sqrt(cfg.S), (M, 1))
-    wr = np.tile(np.sqrt(cfg.R), (M, 1))
-    cost = (cp.sum_squares(cp.multiply(wq, Y - r)) + cp.sum_squares(cp.multiply(ws, dU))
-            + cp.sum_squares(cp.multiply(wr, U - np.tile(cfg.u_ref, (M, 1)))))
-    cons = [X[0] == x0, X[1:] == X[:-1] @ A.T + Uexp @ B.T,
-            U >= np.tile(cfg.u_min, (M, 1)), U <= np.tile(cfg.u_max, (M, 1)),
-            dU >= np.tile(cfg.du_min, (M, 1)), dU <= np.tile(cfg.du_max, (M, 1))]
+    ylo = cp.Parameter(N * ny)  # bounds on G U (free response removed)
+    yhi = cp.Parameter(N * ny)
+    dU = cp.hstack([U[:nu] - up, U[nu:] - U[:-nu]])
+    wq = np.sqrt(np.tile(cfg.Q, N))
+    ws = np.sqrt(np.tile(cfg.S, M))
+    wr = np.sqrt(np.tile(cfg.R, M))
+    GU = G @ U
+    cost = (cp.sum_squares(cp.multiply(wq, GU + e0)) + cp.sum_squares(cp.multiply(ws, dU))
+            + cp.sum_squares(cp.multiply(wr, U - np.tile(cfg.u_ref, M))))
+    cons = [U >= np.tile(cfg.u_min, M), U <= np.tile(cfg.u_max, M),
+            dU >= np.tile(cfg.du_min, M), dU <= np.tile(cfg.du_max, M)]
     if cfg.soft_outputs:
-        Sl = cp.Variable((N, ny), nonneg=True)
-        w1 = np.tile(cfg.slack_l1, (N, 1))
-        cost = cost + cp.sum(cp.multiply(w1, Sl)) + cfg.slack_l2 * cp.sum_squares(Sl)
-        cons += [Y + Sl >= ylo, Y - Sl <= yhi]
+        Sl = cp.Variable(N * ny, nonneg=True)
+        cost = cost + np.tile(cfg.slack_l1, N) @ Sl + cfg.slack_l2 * cp.sum_squares(Sl)
+        cons += [GU + Sl >= ylo, GU - Sl <= yhi]
     else:
-        cons += [Y >= ylo, Y <= yhi]
+        cons += [GU >= ylo, GU <= yhi]
     prob = cp.Problem(cp.Minimize(cost), cons)
     assert prob.is_dpp()
-    return prob, dict(x0=x0, r=r, up=up, ylo=ylo, yhi=yhi), U
+    return prob, dict(e0=e0, up=up, ylo=ylo, yhi=yhi), U
 
 
-def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short"):
+def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short",
+                 default_settings: bool = False):
     """cvxpy solve times (s) over the QPs of ``states``, and the largest difference of the
-    first input to the MPC's own solution."""
+    first input to the MPC's own solution.
+
+    ``default_settings=False``: OSQP, warm-started, with the MPC's tolerances, no polish,
+    same ``check_termination`` / ``adaptive_rho`` (the fair comparison). ``True``:
+    ``Problem.solve()`` with cvxpy's defaults (its default QP solver and tolerances).
+    """
     import cvxpy as cp
 
     trk, data, sols = _record_qp_data(hp, states, kmh, track)
@@ -166,22 +178,28 @@ def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short"):
     cfg = qp.config
     prob, p, U = cvxpy_problem(qp)
     big = 1e6  # cvxpy parameters must be finite
-    ymin = np.tile(cfg.y_min, (cfg.Hp, 1))
-    ymax = np.tile(cfg.y_max, (cfg.Hp, 1))
+    ymin = np.tile(cfg.y_min, cfg.Hp)
+    ymax = np.tile(cfg.y_max, cfg.Hp)
     err_bound = cfg.output_bounds_on == "error"
-    opts = dict(solver=cp.OSQP, warm_start=True, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
-                max_iter=cfg.max_iter, polish=False, adaptive_rho=cfg.adaptive_rho,
-                check_termination=cfg.check_termination, verbose=False)
+    if default_settings:
+        opts = {}
+    else:
+        opts = dict(solver=cp.OSQP, warm_start=True, eps_abs=cfg.eps_abs,
+                    eps_rel=cfg.eps_rel, max_iter=cfg.max_iter, polish=cfg.polish,
+                    adaptive_rho=cfg.adaptive_rho, check_termination=cfg.check_termination,
+                    rho=cfg.rho, sigma=cfg.sigma, alpha=cfg.alpha, scaling=cfg.scaling,
+                    verbose=False)
 
     def load(x0, r, up, held):
-        p["x0"].value = x0 * qp._Tinv
-        p["r"].value = r
+        rf = r.ravel()
+        free = qp.Py @ x0
+        p["e0"].value = free - rf
         p["up"].value = up
-        lo = ymin + r if err_bound else ymin
-        hi = (ymax + r if err_bound else ymax).copy()
+        off = rf if err_bound else 0.0
+        hi = ymax + off - free
         if held is not None and err_bound:
-            hi[held, 1] = big
-        p["ylo"].value = np.maximum(lo, -big)
+            hi[1::qp.layout.ny][held] = big
+        p["ylo"].value = np.maximum(ymin + off - free, -big)
         p["yhi"].value = np.minimum(hi, big)
 
     load(*data[0])
@@ -190,13 +208,15 @@ def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short"):
     gc.collect()
     gc.disable()
     try:
-        for (x0, r, up, held), sol in zip(data, sols, strict=True):
-            load(x0, r, up, held)
-            t0 = time.perf_counter()
-            prob.solve(**opts)
-            times.append(time.perf_counter() - t0)
-            if U.value is not None:
-                diffs.append(float(np.abs(U.value[0] - sol[0]).max()))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "solution may be inaccurate"
+            for (x0, r, up, held), sol in zip(data, sols, strict=True):
+                load(x0, r, up, held)
+                t0 = time.perf_counter()
+                prob.solve(**opts)
+                times.append(time.perf_counter() - t0)
+                if U.value is not None:
+                    diffs.append(float(np.abs(U.value[:2] - sol[0]).max()))
     finally:
         gc.enable()
     return np.array(times), (max(diffs) if diffs else float("nan"))
@@ -204,24 +224,32 @@ def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short"):
 
 def run_benchmark(hps=(10, 50), repeats: int = 3, kmh: float = 14.0, track: str = "short",
                   extra: bool = False) -> dict:
-    """``{"hp10": {step_p50_ms, step_p99_ms, solve_p50_ms, solve_p99_ms, cvxpy_p50_ms},
-    "hp50": {...}}`` (with ``extra``: also p99 of cvxpy, ratios, sample count, the largest
-    first-input difference to cvxpy and the iteration-free overhead)."""
+    """``{"hp10": {step_p50_ms, step_p99_ms, solve_p50_ms, solve_p99_ms, cvxpy_p50_ms,
+    cvxpy_p99_ms, cvxpy_default_p50_ms}, "hp50": {...}}`` (with ``extra``: also ratios,
+    sample count, iterations, fallbacks, the largest first-input difference to cvxpy and the
+    iteration-free overhead)."""
     out = {}
     for hp in hps:
         states = record_states(hp, track, kmh)
-        step_t, solve_t = time_steps(hp, states, repeats, kmh, track)
+        step_t, solve_t, its, nfail = time_steps(hp, states, repeats, kmh, track,
+                                                 with_stats=True)
         cv_t, diff = cvxpy_replay(hp, states, kmh, track)
+        cvd_t, diff_d = cvxpy_replay(hp, states, kmh, track, default_settings=True)
         ms = lambda a, q: float(np.percentile(a, q) * 1e3)  # noqa: E731
         row = {"step_p50_ms": ms(step_t, 50), "step_p99_ms": ms(step_t, 99),
                "solve_p50_ms": ms(solve_t, 50), "solve_p99_ms": ms(solve_t, 99),
-               "cvxpy_p50_ms": ms(cv_t, 50)}
+               "cvxpy_p50_ms": ms(cv_t, 50), "cvxpy_p99_ms": ms(cv_t, 99),
+               "cvxpy_default_p50_ms": ms(cvd_t, 50)}
         if extra:
-            row.update(cvxpy_p99_ms=ms(cv_t, 99), samples=int(step_t.size),
+            row.update(cvxpy_default_p99_ms=ms(cvd_t, 99), samples=int(step_t.size),
+                       iter_p50=float(np.median(its)), iter_p99=float(np.percentile(its, 99)),
+                       not_solved=int(nfail),
                        step_over_solve_p50=row["step_p50_ms"] / row["solve_p50_ms"],
                        cvxpy_over_step_p50=row["cvxpy_p50_ms"] / row["step_p50_ms"],
+                       cvxpy_default_over_step_p50=row["cvxpy_default_p50_ms"]
+                       / row["step_p50_ms"],
                        overhead_p50_ms=ms(step_t - solve_t, 50),
-                       max_abs_u0_diff_vs_cvxpy=diff)
+                       max_abs_u0_diff_vs_cvxpy=diff, max_abs_u0_diff_vs_cvxpy_default=diff_d)
         out[f"hp{hp}"] = {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
     return out
 

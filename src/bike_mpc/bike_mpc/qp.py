@@ -280,7 +280,6 @@ class MpcQp:
         self._s_hi = slice(L.r_yhi, L.r_yhi + nY)
         self._s_rate0 = slice(nU, nU + nu)
         self._held_rows = np.arange(L.r_yhi + 1, L.r_yhi + nY, ny)  # upper x-error rows
-        self._ybuf = np.empty(nY)
         # working copies, rewritten in place each step
         self.q = q
         self.l = lo
@@ -298,12 +297,12 @@ class MpcQp:
         """``u_prev`` clipped to the input bounds, so the rate rows stay feasible."""
         return np.minimum(np.maximum(u_prev, self._u_min), self._u_max)
 
-    def update(self, x0, r, u_prev, held=None) -> None:
+    def update(self, x0_in, r, u_prev, held=None) -> None:
         """Write the step's data into ``q``, ``l``, ``u`` and pass them to OSQP.
 
         Parameters
         ----------
-        x0 : ndarray, shape (nx,)
+        x0_in : ndarray, shape (nx,)
             Current model state ``x_hat``.
         r : ndarray, shape (Hp, ny)
             Output references ``r_1..r_Hp``.
@@ -317,28 +316,25 @@ class MpcQp:
         """
         L = self.layout
         nU = L.nU
-        u_prev = self.clip_u_prev(u_prev)
+        u_prev = np.minimum(np.maximum(u_prev, self._u_min), self._u_max)
         self._u_prev = u_prev
-        x0 = np.asarray(x0, float)
-        self._x0[:] = x0
-        rf = np.ravel(r)
-        e = self._ybuf
-        np.dot(self.Py, x0, out=e)               # free response Py x0
+        x0 = self._x0
+        x0[:] = x0_in
+        rf = r.reshape(-1)
+        free = self.Py @ x0                       # free response Py x0
+        e = free - rf                             # Py x0 - r
         q, lo, hi = self.q, self.l, self.u
-        # free response minus reference: e = Py x0 - r
-        y0 = e.copy()
-        e -= rf
-        q[:nU] = self._qGt @ e
-        q[:nU] += self._q0U
-        q[:L.nu] += self._qS @ u_prev
+        qU = self._qGt @ e
+        qU += self._q0U
+        qU[:L.nu] += self._qS @ u_prev
+        q[:nU] = qU
         lo[self._s_rate0] = self._du_min + u_prev
         hi[self._s_rate0] = self._du_max + u_prev
-        if self._error_bounds:
-            y0 -= rf                              # bounds on y - r: shift by -(Py x0 - r)
-        lo[self._s_lo] = self._ymin - y0
-        hi[self._s_hi] = self._ymax - y0
+        off = e if self._error_bounds else free   # bounds on y - r (or y) minus free part
+        lo[self._s_lo] = self._ymin - off
+        hi[self._s_hi] = self._ymax - off
         if held is not None and self._error_bounds:
-            hi[self._held_rows[np.asarray(held, bool)]] = _INF
+            hi[self._held_rows[held]] = _INF
         # objective constant: |Py x0 - r|_Q^2 + |u_prev|_S^2 + M |u_r|_R^2
         self._const = float(e @ (self._Qb * e) + u_prev @ self._S @ u_prev) + self._const_R
         self.solver.update(q=q, l=lo, u=hi)
@@ -367,12 +363,15 @@ class MpcQp:
         # both contain u_{j-1}), a change within the primal residual
         U = z[:L.nU].reshape(L.M, L.nu).copy()
         if ok:
-            lo_u, hi_u = self._u_min, self._u_max
-            prev = self._u_prev
-            for j in range(L.M):
-                U[j] = np.minimum(np.maximum(U[j], np.maximum(lo_u, prev + self._du_min)),
-                                  np.minimum(hi_u, prev + self._du_max))
-                prev = U[j]
+            np.clip(U, self._u_min, self._u_max, out=U)
+            du = np.diff(U, axis=0, prepend=self._u_prev[None, :])
+            if (du < self._du_min).any() or (du > self._du_max).any():
+                prev = self._u_prev
+                for j in range(L.M):
+                    U[j] = np.minimum(np.maximum(U[j], np.maximum(self._u_min,
+                                                                  prev + self._du_min)),
+                                      np.minimum(self._u_max, prev + self._du_max))
+                    prev = U[j]
         Uf = U.ravel()
         X = (self.Phi @ self._x0 + self.Gam @ Uf).reshape(L.N + 1, L.nx)
         slack = z[L.nU:].reshape(L.N, L.ny) if L.soft else np.zeros((L.N, L.ny))
