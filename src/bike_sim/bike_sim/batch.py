@@ -14,8 +14,9 @@ One run (:func:`simulate`) composes
 Timing of one 10 ms tick at ``t_i = i * 0.01``: sensor samples of ``t_i`` (estimator mode) ->
 estimate at ``t_i`` -> MPC step (when ``i % 10 == 0``) -> PID update -> plant integrated over
 ``[t_i, t_i + 0.01)`` in ten 1 ms RK4 steps with both commands held. There is no
-computation delay (every core runs in zero simulated time), so the result is a pure function
-of ``(track, speed, seed, setup, params, estimator)``: the same seed gives bit-identical
+computation delay (every core runs in zero simulated time) and OSQP's wall-clock
+``time_limit`` is disabled (unless a setup sets it), so the result is a pure function of
+``(track, speed, seed, setup, params, estimator)``: the same seed gives bit-identical
 metrics.
 
 Named setups (:func:`load_setup`): ``paper`` (Table I-III, Hp = 10, Hu = 4, Table II PID) and
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -343,6 +344,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     traj, track_name = _trajectory(track)
     v = kmh_to_ms(speed_kmh)
     cfg = setup.mpc_config(v)
+    if "time_limit" not in setup.mpc:
+        # OSQP's wall-clock limit would make a run depend on the machine's load; in
+        # simulated time there is no deadline (max_iter still bounds every solve)
+        cfg = replace(cfg, time_limit=0.0)
     pid = setup.make_pid()
     gains = pid.gains
     trk = MpcTracker(params, gains, cfg)
@@ -437,7 +442,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
             n += 1
             break
 
-    from bike_model.metrics import evaluate_run
+    from bike_model.metrics import cross_track, evaluate_run, reached_goal
 
     fell = bool(plant.fallen)
     path = truth[:n, :2]
@@ -446,11 +451,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     sim_time = len(bike_xy) * MPC_TS
     wall = time.perf_counter() - wall0
     m = evaluate_run(bxy, rxy, traj, MPC_TS, fell, sim_time, wall)
-    full = evaluate_run(path, rxy, traj, MPC_TS, fell, sim_time, wall)
+    # Hausdorff and cross-track over the 100 Hz path, not the 10 Hz samples
     m.hausdorff_m = _hausdorff_ridden(path, traj)
-    m.cross_track_rms_m = full.cross_track_rms_m
-    m.cross_track_max_m = full.cross_track_max_m
-    m.completed = bool(goal and not fell and (m.completed or full.completed))
+    m.cross_track_rms_m, m.cross_track_max_m = cross_track(path, traj)
+    m.completed = bool(goal and not fell and (m.completed or reached_goal(path, traj)))
     err = {}
     if est_err:
         ea = np.array(est_err)
