@@ -174,6 +174,7 @@ def test_salvage_after_sigkill(scenario):
         if t in scenario["published"]:
             assert n <= scenario["published"][t]
     last = summary.statistics.message_end_time / 1e9
+    print(f"salvage: last recovered message {scenario['kill_time'] - last:.3f} s before the kill")
     assert last >= scenario["kill_time"] - 1.5, (
         f"recovered up to {last:.3f}, killed at {scenario['kill_time']:.3f}")
     info = subprocess.run([str(bike), "bag", "info", str(out)], capture_output=True,
