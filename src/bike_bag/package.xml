@@ -14,7 +14,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>bike_common</exec_depend>
   <exec_depend>bike_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

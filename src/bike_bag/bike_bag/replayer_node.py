@@ -18,9 +18,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bike_bag import qos as bagqos
-from bike_bag.bagfile import MESSAGE_ENCODING, SCHEMA_ENCODING, BagError, check_file, open_reader
-from bike_bag.schedule import Schedule, play, window
+# bike_bag.bagfile / qos / schedule import mcap and yaml: imported in the functions, so that
+# `bike --help` (which calls add_arguments) stays fast.
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,10 +46,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 class Plan:
     path: Path
     topics: dict[str, tuple[str, object, dict]]  # topic -> (type name, class, qos dict)
-    schedule: Schedule
+    schedule: object  # bike_bag.schedule.Schedule
 
 
 def _message_class(type_name: str, topic: str):
+    from bike_bag.bagfile import BagError
+
     parts = type_name.split("/")
     if len(parts) != 3 or parts[1] != "msg":
         raise BagError(f"{topic}: schema name {type_name!r} is not pkg/msg/Type")
@@ -63,6 +64,16 @@ def _message_class(type_name: str, topic: str):
 
 def prepare(args: argparse.Namespace) -> Plan:
     """Check the file and the options; everything that can fail before ROS starts."""
+    from bike_bag import qos as bagqos
+    from bike_bag.bagfile import (
+        MESSAGE_ENCODING,
+        SCHEMA_ENCODING,
+        BagError,
+        check_file,
+        open_reader,
+    )
+    from bike_bag.schedule import Schedule, window
+
     path = Path(args.file)
     check_file(path)
     with open(path, "rb") as f:
@@ -109,6 +120,8 @@ def prepare(args: argparse.Namespace) -> Plan:
 def _messages(plan: Plan):
     from mcap.reader import make_reader
 
+    from bike_bag.bagfile import BagError
+
     w = plan.schedule.window
     with open(plan.path, "rb") as f:
         reader = make_reader(f)
@@ -135,6 +148,9 @@ def _qos(d: dict):
 
 
 def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
+    from bike_bag.bagfile import BagError
+    from bike_bag.schedule import play
+
     try:
         plan = prepare(args)
     except BagError as exc:
