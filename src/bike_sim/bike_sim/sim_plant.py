@@ -76,6 +76,7 @@ class SimPlant:
         self._gnss_period = 1.0 / self.cfg.gnss_rate_hz
         self._next_imu = 0.0
         self._next_gnss = 0.0
+        self._sampled_start = False
 
     # ---------------------------------------------------------------- inputs
     @property
@@ -114,16 +115,22 @@ class SimPlant:
         self.plant.distance = dist
 
     def advance_to(self, t_end: float) -> list[SensorEvent]:
-        """Integrate up to ``t_end`` (whole steps) and return the sensor samples on the way."""
+        """Integrate up to ``t_end`` (whole steps) and return the sensor samples on the way,
+        including one due exactly at the time reached (the first call also returns t = 0)."""
         events: list[SensorEvent] = []
         dt = self.cfg.dt
-        while self.plant.t + 0.5 * dt <= t_end:
+        if not self._sampled_start:
+            self._sampled_start = True
             self._sample(events)
+        while self.plant.t + 0.5 * dt <= t_end:
             self._maybe_release()
             if self.held:
                 self._hold_step()
             else:  # once fallen, Plant freezes the state and only advances time
                 self.plant.step(self.steer_rate_cmd, self.speed_cmd)
+            # sample at the new time right away: a sample due at t_end is handed out by this
+            # call, not held back until the next one (that would add a whole tick of latency)
+            self._sample(events)
         return events
 
     def _sample(self, events: list[SensorEvent]) -> None:

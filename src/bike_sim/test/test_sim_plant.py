@@ -37,8 +37,10 @@ def test_release_on_first_steer_command_then_unstable_without_control():
 def test_sensor_rates_and_event_times():
     sim = SimPlant(config=SimPlantConfig(seed=3, imu_rate_hz=100, gnss_rate_hz=10), v0=4.0)
     ev = sim.advance_to(2.0)
-    assert _count(ev, "imu") == 200 and _count(ev, "joints") == 200
-    assert _count(ev, "gnss") == 20
+    # samples at t = 0, 0.01, ..., 2.0 inclusive: the one due at the time reached is returned
+    assert _count(ev, "imu") == 201 and _count(ev, "joints") == 201
+    assert _count(ev, "gnss") == 21
+    assert ev[-1].t == sim.t
     t_imu = np.array([e.t for e in ev if e.kind == "imu"])
     assert np.allclose(np.diff(t_imu), 0.01, atol=1e-9)
 
