@@ -15,7 +15,7 @@ import os
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-for pkg in ("bike_common", "bike_balance"):
+for pkg in ("bike_common", "bike_model", "bike_balance"):
     sys.path.insert(0, os.path.join(HERE, "..", "src", pkg))
 
 from bike_balance.bench import main  # noqa: E402

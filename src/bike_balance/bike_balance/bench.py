@@ -29,7 +29,8 @@ import json
 import tempfile
 from pathlib import Path
 
-__all__ = ["GOAL_JITTER_P99_MS", "GOAL_RATIO_P99", "handle", "main", "run_bench"]
+__all__ = ["GOAL_JITTER_P99_MS", "GOAL_RATIO_P99", "delay_sensitivity", "handle", "main",
+           "run_bench"]
 
 GOAL_RATIO_P99 = 1.3
 GOAL_JITTER_P99_MS = 1.0
@@ -79,6 +80,47 @@ def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event
     return out
 
 
+def delay_sensitivity(delays_ms=(0, 2, 5, 8, 10, 12, 15, 20), v_kmh: float = 14.0,
+                      seed: int = 1, duration: float = 8.0) -> dict:
+    """How much loop delay the Table II loop tolerates (in-process, no ROS).
+
+    :class:`~bike_balance.pid.BalancePid` (defaults) at 100 Hz on the true lean and steer of
+    :class:`bike_model.plant.Plant` (1 kHz, Sec. V-A disturbance of ``PaperNoise(seed)``);
+    each command reaches the plant ``d`` ms after its sample (``d = 0``: at the sample, as
+    in :func:`bike_balance.closed_loop.run_balance`). Lean step 0 -> 5 deg at 2 s. Returns
+    ``{d: max |phi - 5 deg| over the last 2 s, in deg}`` (``"fall"`` if it fell).
+    """
+    import math
+
+    from bike_model.noise import PaperNoise
+    from bike_model.plant import DELTA, PHI, Plant, upright_state
+
+    from .pid import BalancePid
+
+    out = {}
+    v = v_kmh / 3.6
+    for d in delays_ms:
+        pid, plant = BalancePid(), Plant(dt=1e-3, disturbance=PaperNoise(seed))
+        plant.reset(upright_state(v))
+        u, pending, worst = 0.0, [], 0.0
+        for k in range(int(round(duration / 1e-3))):
+            t = k * 1e-3
+            if k % 10 == 0:
+                s = plant.state
+                ref = math.radians(5.0) if t >= 2.0 else 0.0
+                pending.append((k + d, pid.update(ref, s[PHI], s[DELTA], 0.01)))
+            while pending and pending[0][0] <= k:
+                u = pending.pop(0)[1]
+            plant.step(u, v)
+            if plant.fallen:
+                worst = "fall"
+                break
+            if t >= duration - 2.0:
+                worst = max(worst, abs(math.degrees(plant.state[PHI]) - 5.0))
+        out[int(d)] = worst if worst == "fall" else round(worst, 2)
+    return out
+
+
 def _print_table(res: dict) -> None:
     print(f"balance_node ({res['trigger']} trigger) vs minimal relay, {res['duration_s']:g} s "
           f"at 100 Hz, round trip state -> command (ms)")
@@ -95,6 +137,9 @@ def _print_table(res: dict) -> None:
 
 def handle(args) -> int:
     """Handler of ``bike bench balance`` (and ``bench/bench_balance_node.py``)."""
+    if getattr(args, "delay_table", False):
+        print(json.dumps({"max_abs_lean_error_deg_by_delay_ms": delay_sensitivity()}))
+        return 0
     res = run_bench(duration=args.duration, warmup=args.warmup, trigger=args.trigger)
     if args.json:
         print(json.dumps(res))
@@ -109,6 +154,9 @@ def add_arguments(p) -> None:
     p.add_argument("--warmup", type=float, default=2.0, help="seconds sent first, not counted")
     p.add_argument("--trigger", choices=("event", "timer"), default="event",
                    help="balance_node timing design (event: default)")
+    p.add_argument("--delay-table", action="store_true",
+                   help="instead: the in-process loop-delay sensitivity of Table II at 14 km/h "
+                   "(no ROS; see delay_sensitivity)")
     p.add_argument("--json", action="store_true",
                    help='print one JSON object {"latency_p50_ms","latency_p99_ms",'
                    '"relay_p50_ms","relay_p99_ms","jitter_p99_ms",...}')

@@ -117,6 +117,9 @@ def driver_main(argv=None) -> int:
     ap.add_argument("--connect-timeout", type=float, default=30.0)
     ap.add_argument("--no-relay", action="store_true", help="drive only the balance node")
     args, ros_args = ap.parse_known_args(argv)
+    # The sender thread must get the GIL at its deadline: the default 5 ms switch interval
+    # would let the executor thread keep it for up to 5 ms (measured as send jitter).
+    sys.setswitchinterval(1e-4)
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = Node("balance_bench_driver")
     clock = node.get_clock()
