@@ -12,9 +12,7 @@ import os
 import pytest
 
 from bike_common.procs import ProcessGroup
-from bike_common.rosenv import dds_env, install_dir, pick_domain_id
-
-_used_domains: set[int] = set()
+from bike_common.rosenv import dds_env, install_dir, pick_domain_id, release_domain_id
 
 
 def _require_workspace() -> None:
@@ -24,13 +22,11 @@ def _require_workspace() -> None:
 
 
 @pytest.fixture
-def ros_env() -> dict[str, str]:
+def ros_env():
     _require_workspace()
-    domain = pick_domain_id()
-    while domain in _used_domains:
-        domain = pick_domain_id()
-    _used_domains.add(domain)
-    return dds_env(domain)
+    domain = pick_domain_id()  # reserved machine-wide for this test
+    yield dds_env(domain)
+    release_domain_id(domain)
 
 
 @pytest.fixture

@@ -37,14 +37,43 @@ def install_dir() -> Path:
     return repo_root() / "ros2_ws" / "install"
 
 
-def pick_domain_id(rng: random.Random | None = None) -> int:
-    """A domain id for one test or run, in [100, MAX_DOMAIN_ID], different for each call.
+_held_domains: dict[int, object] = {}
 
-    Uses the process id and fresh randomness so that two test sessions on the machine pick
-    different ids with high probability (the interactive default of env.sh is 42, outside).
+
+def pick_domain_id(rng: random.Random | None = None) -> int:
+    """A domain id for one test or run, in [100, MAX_DOMAIN_ID], reserved machine-wide.
+
+    Each id is reserved by an exclusive ``flock`` on ``$TMPDIR/bike-ros-domain-<id>.lock``
+    held by this process until it exits (or :func:`release_domain_id`), so parallel test
+    sessions and runs on one machine never share a domain. The interactive default of env.sh
+    (42) is outside the range.
     """
+    import fcntl
+    import tempfile
+
     rng = rng or random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little"))
-    return rng.randint(100, MAX_DOMAIN_ID)
+    ids = list(range(100, MAX_DOMAIN_ID + 1))
+    rng.shuffle(ids)
+    lock_dir = Path(tempfile.gettempdir())
+    for domain in ids:
+        if domain in _held_domains:
+            continue
+        fh = open(lock_dir / f"bike-ros-domain-{domain}.lock", "a")  # noqa: SIM115 - held
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _held_domains[domain] = fh
+        return domain
+    raise RuntimeError("no free ROS_DOMAIN_ID in 100..232: too many runs on this machine")
+
+
+def release_domain_id(domain: int) -> None:
+    """Give a reserved domain id back (it is released at process exit anyway)."""
+    fh = _held_domains.pop(domain, None)
+    if fh is not None:
+        fh.close()
 
 
 def dds_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:

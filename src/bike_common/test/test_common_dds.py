@@ -2,12 +2,16 @@
 sockets stay on loopback."""
 
 import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from bike_common.netcheck import bound_addresses, non_local
-from bike_common.rosenv import executable
+from bike_common.rosenv import executable, pick_domain_id, release_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -64,3 +68,18 @@ def test_sockets_bound_only_to_loopback_or_wildcard(ros_env, procs):
 def test_netcheck_flags_an_external_bind():
     assert non_local([("udp", "10.1.2.3", 7400), ("udp", "127.0.0.1", 7410),
                       ("udp", "0.0.0.0", 7411), ("udp6", "::1", 1)]) == [("udp", "10.1.2.3", 7400)]
+
+
+
+def test_domain_ids_are_reserved_machine_wide():
+    mine = {pick_domain_id() for _ in range(5)}
+    assert len(mine) == 5 and all(100 <= d <= 232 for d in mine)
+    code = ("import json; from bike_common.rosenv import pick_domain_id; "
+            "print(json.dumps([pick_domain_id() for _ in range(20)]))")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=env)
+    other = set(json.loads(out.stdout))
+    assert not (mine & other), "another process got a domain id this one holds"
+    for d in mine:
+        release_domain_id(d)
