@@ -6,8 +6,6 @@ import argparse
 import csv
 import json
 
-import pytest
-
 from bike_sim import cli as sim_cli
 from bike_sim.experiment import run_sweep, sweep_specs
 
@@ -74,7 +72,6 @@ def test_bad_config_exits_2(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and err.startswith("error:")
 
 
-@pytest.mark.slow
 def test_improved_completes_every_seed_at_20_kmh():
     specs = sweep_specs(["improved"], ["short"], [20.0], seeds=10, gokart_seeds=0)
     rows = run_sweep(specs, jobs=2, progress=False)
