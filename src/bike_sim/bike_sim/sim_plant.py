@@ -134,21 +134,33 @@ class SimPlant:
         return events
 
     def _sample(self, events: list[SensorEvent]) -> None:
+        """Samples due now, IMU last: the estimator publishes its state on the IMU sample, so
+        the encoder and GNSS samples of the same instant should reach it first."""
         t = self.plant.t
-        if t + 1e-9 >= self._next_imu:
+        imu_due = t + 1e-9 >= self._next_imu
+        gnss_due = t + 1e-9 >= self._next_gnss
+        if not (imu_due or gnss_due):
+            return
+        state = self.plant.state
+        if imu_due:
             self._next_imu += self._imu_period
-            state = self.plant.state
-            vdot = 0.0 if self.held else self.plant.v_dot
-            events.append(SensorEvent(t, "imu", self.sensors.imu(state, vdot)))
             events.append(SensorEvent(t, "joints", {
                 "steer": self.sensors.steer_encoder(state),
                 "steer_rate": float(state[7]),
                 "wheel_angle": _wrap(self.sensors.wheel_angle(self.plant.distance)),
                 "wheel_rate": self.sensors.wheel_speed(state) / self.sensors.wheel_radius_m,
             }))
-        if t + 1e-9 >= self._next_gnss:
+        if imu_due:
+            vdot = 0.0 if self.held else self.plant.v_dot
+            imu = SensorEvent(t, "imu", self.sensors.imu(state, vdot))
+        if gnss_due:
             self._next_gnss += self._gnss_period
-            events.append(SensorEvent(t, "gnss", self.sensors.gnss(self.plant.state)))
+            gnss = SensorEvent(t, "gnss", self.sensors.gnss(state))
+        # noise is drawn IMU first (as before), events are handed out GNSS before IMU
+        if gnss_due:
+            events.append(gnss)
+        if imu_due:
+            events.append(imu)
 
 
 def _wrap(a: float) -> float:
