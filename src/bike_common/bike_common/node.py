@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -120,7 +121,13 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     """
     defaults = defaults or {}
     values = {}
+    overrides = getattr(node, "_parameter_overrides", None)  # rclpy keeps --ros-args -p here
     for spec in specs:
+        if (isinstance(overrides, dict) and isinstance(spec.default, float)
+                and spec.name in overrides
+                and overrides[spec.name].type_ == Parameter.Type.INTEGER):
+            # `-p speed_kmh:=14` arrives as an integer: accept it for a float parameter
+            overrides[spec.name] = Parameter(spec.name, value=float(overrides[spec.name].value))
         default = defaults.get(spec.name, spec.default)
         if isinstance(spec.default, float) and isinstance(default, int):
             default = float(default)

@@ -35,6 +35,8 @@ class NodeSpec:
         for k, v in self.params.items():
             if isinstance(v, bool):
                 v = "true" if v else "false"
+            elif isinstance(v, float):
+                v = repr(v)  # always with a decimal point, so ROS types it as a double
             args += ["-p", f"{k}:={v}"]
         return args
 
