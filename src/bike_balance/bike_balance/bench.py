@@ -37,8 +37,11 @@ GOAL_JITTER_P99_MS = 1.0
 
 
 def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event",
-              log_dir: Path | None = None) -> dict:
-    """Run the benchmark once and return the flat result dict (see the module docstring)."""
+              log_dir: Path | None = None, node_params: dict | None = None) -> dict:
+    """Run the benchmark once and return the flat result dict (see the module docstring).
+
+    ``node_params``: more ``balance_node`` parameters (name -> value), e.g. for experiments.
+    """
     from bike_common.procs import ProcessGroup
     from bike_common.rosenv import dds_env, executable, pick_domain_id
 
@@ -46,8 +49,10 @@ def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event
     with tempfile.TemporaryDirectory(prefix="bench_balance_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         with ProcessGroup(log_dir=logs, env=env) as group:
+            extra = [a for k, v in (node_params or {}).items() for a in ("-p", f"{k}:={v}")]
             bal = group.start("balance_node", [executable("bike_balance", "balance_node"),
-                                               "--ros-args", "-p", f"trigger:={trigger}"])
+                                               "--ros-args", "-p", f"trigger:={trigger}",
+                                               *extra])
             relay = group.start("balance_relay", [
                 executable("bike_balance", "balance_relay"), "--ros-args",
                 "-p", "state_topic:=/bench/relay/state", "-p", "cmd_topic:=/bench/relay/cmd"])
