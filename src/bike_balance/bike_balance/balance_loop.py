@@ -21,6 +21,16 @@ pytest:
   that, or before the first one, it ramps to zero at ``setpoint_ramp_rate`` rad/s
   (``STATE_NO_TRACKING``, ``stale_tracking`` counts those samples).
 
+Latency compensation (``latency_compensation``, on by default): the lean fed to the PID is the
+state's lean predicted to the instant the command takes effect at the actuator,
+``phi + phi_dot * (age + actuation_delay_s)``, where ``age`` is a smoothed (EMA) estimate of how
+old states are when they arrive (node clock minus stamp) and ``actuation_delay_s`` the expected
+time from publishing the command to the motor acting on it; the horizon is capped at
+``max_compensation_s``. Measured in the in-process loop at 14 km/h with 2 ms mean jitter
+(steer-angle RMS): 6 ms transport delay gives 11.3 deg without and 1.5 deg with it; 9 ms gives
+16.4 deg against 2.3 deg (docs/balance.md). The smoothing keeps the per-message jitter of the
+age out of the derivative.
+
 With ``trigger="timer"`` the PID sample runs in :meth:`tick` on the newest unused state
 instead of in :meth:`on_state` (the periodic design, kept for the benchmark comparison).
 """
@@ -79,6 +89,10 @@ class LoopConfig:
     max_lean_setpoint: float = math.pi / 6
     steer_protection: bool = True
     trigger: str = "event"
+    latency_compensation: bool = True
+    actuation_delay_s: float = 0.003
+    max_compensation_s: float = 0.03
+    age_smoothing: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("Ts", "state_timeout_s", "tracking_timeout_s", "setpoint_ramp_rate"):
@@ -87,6 +101,12 @@ class LoopConfig:
                 raise BalanceInputError(f"{name} must be finite and > 0, got {v!r}")
         if not (math.isfinite(self.max_lean_setpoint) and self.max_lean_setpoint >= 0):
             raise BalanceInputError("max_lean_setpoint must be finite and >= 0")
+        for name in ("actuation_delay_s", "max_compensation_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 0.2):
+                raise BalanceInputError(f"{name} must be in [0, 0.2] s, got {v!r}")
+        if not 0.0 < self.age_smoothing <= 1.0:
+            raise BalanceInputError("age_smoothing must be in (0, 1]")
         if self.trigger not in TRIGGERS:
             raise BalanceInputError(f"trigger must be one of {TRIGGERS}, got {self.trigger!r}")
 
@@ -98,6 +118,7 @@ class StateSample:
     stamp_ns: int
     phi: float
     delta: float
+    phi_dot: float = 0.0
 
 
 @dataclass
@@ -161,6 +182,8 @@ class BalanceLoop:
         self._last_cmd_ns: int | None = None
         self._track_lean = 0.0
         self._track_stamp: int | None = None
+        self.age_s: float | None = None            # smoothed age of used states at arrival
+        self.compensation_s = 0.0                   # prediction horizon of the last sample
 
     # ------------------------------------------------------------------ configuration
     def configure(self, pid: BalancePid | None = None, config: LoopConfig | None = None) -> None:
@@ -204,6 +227,12 @@ class BalanceLoop:
         if self._last is not None and sample.stamp_ns <= self._last.stamp_ns:
             self.rejected_order += 1
             return False
+        if not math.isfinite(sample.phi_dot):
+            self.rejected_nan += 1
+            return False
+        age = max(0.0, (now_ns - sample.stamp_ns) * 1e-9)
+        a = self.cfg.age_smoothing
+        self.age_s = age if self.age_s is None else (1.0 - a) * self.age_s + a * age
         self._last = sample
         self._pending = sample
         self.states_used += 1
@@ -268,8 +297,13 @@ class BalanceLoop:
             sp = self.setpoint
             sp = 0.0 if abs(sp) <= step else sp - math.copysign(step, sp)
             state = STATE_NO_TRACKING
+        phi = s.phi
+        if cfg.latency_compensation:
+            horizon = min(cfg.max_compensation_s, (self.age_s or 0.0) + cfg.actuation_delay_s)
+            self.compensation_s = horizon
+            phi = s.phi + s.phi_dot * horizon
         try:
-            u = self.pid.update(sp, s.phi, s.delta if cfg.steer_protection else None, dt)
+            u = self.pid.update(sp, phi, s.delta if cfg.steer_protection else None, dt)
         except BalanceInputError:  # overflow of a term: treat like a non-finite state
             self.rejected_nan += 1
             return None

@@ -95,6 +95,11 @@ PARAMS = (
               "(Table III)", 0.0, math.pi / 3),
     ParamSpec("trigger", "event", "when the PID runs: event (in the state callback) or timer "
               "(at rate_hz on the newest state)"),
+    ParamSpec("latency_compensation", True, "feed the PID the lean predicted to the actuation "
+              "instant: phi + phi_dot * (smoothed state age + actuation_delay_s)"),
+    ParamSpec("actuation_delay_s", 0.003, "expected command publish -> motor delay [s]",
+              0.0, 0.2),
+    ParamSpec("max_compensation_s", 0.03, "cap of the prediction horizon [s]", 0.0, 0.2),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate [Hz]", 0.1, 10.0),
 )
 PARAM_NAMES = frozenset(s.name for s in PARAMS)
@@ -135,7 +140,10 @@ def build(p: dict) -> tuple[BalancePid, LoopConfig]:
                      tracking_timeout_s=p["tracking_timeout_s"],
                      setpoint_ramp_rate=p["setpoint_ramp_rate"],
                      max_lean_setpoint=p["max_lean_setpoint"],
-                     steer_protection=p["steer_protection"], trigger=p["trigger"])
+                     steer_protection=p["steer_protection"], trigger=p["trigger"],
+                     latency_compensation=p["latency_compensation"],
+                     actuation_delay_s=p["actuation_delay_s"],
+                     max_compensation_s=p["max_compensation_s"])
     return pid, cfg
 
 
@@ -188,7 +196,8 @@ class BalanceNode(Node):
     def on_state(self, msg: BikeState) -> None:
         t0 = time.perf_counter()
         st = msg.header.stamp
-        sample = StateSample(st.sec * 1_000_000_000 + st.nanosec, msg.phi, msg.delta)
+        sample = StateSample(st.sec * 1_000_000_000 + st.nanosec, msg.phi, msg.delta,
+                             msg.phi_dot)
         finite = (_isfinite(msg.phi_dot) and _isfinite(msg.delta_dot) and _isfinite(msg.v)
                   and _isfinite(msg.x) and _isfinite(msg.y) and _isfinite(msg.psi)
                   and _isfinite(msg.v_dot))
