@@ -28,3 +28,7 @@ balance_node:
     # timing
     trigger: event                  # event: answer each state at once; timer: at rate_hz
     diagnostics_rate_hz: 1.0        # Hz
+    # latency compensation: PID fed phi + phi_dot * (smoothed state age + actuation_delay_s)
+    latency_compensation: true
+    actuation_delay_s: 0.003        # s: command publish -> steer motor acting on it
+    max_compensation_s: 0.03        # s: cap of the prediction horizon

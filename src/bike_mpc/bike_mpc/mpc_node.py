@@ -368,6 +368,10 @@ class MpcNode(Node):
         st = MpcState(x=s.x, y=s.y, psi=s.psi, phi=s.phi, phi_dot=s.phi_dot, delta=s.delta,
                       delta_dot=s.delta_dot, e1=e1, e2=e2, v=s.v)
         res = self.trk.step(st, t)
+        if "interrupted" in str(res.solver_status):
+            # OSQP catches SIGINT while it solves and reports "interrupted": the Ctrl-C or
+            # SIGINT meant for this node would be lost, so shut down as rclpy would have
+            raise KeyboardInterrupt
 
         v_cmd, phi_ref = res.v_cmd, res.phi_ref
         if not (math.isfinite(v_cmd) and math.isfinite(phi_ref)):  # the core never does this
