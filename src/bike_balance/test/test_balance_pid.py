@@ -339,11 +339,14 @@ def test_tustin_sampled_loop_unstable_at_20kmh():
 
 def test_core_never_imports_rclpy():
     code = ("import sys; import bike_balance, bike_balance.pid, bike_balance.pso, "
-            "bike_balance.tuning, bike_balance.cli, bike_balance.closed_loop; "
+            "bike_balance.tuning, bike_balance.cli, bike_balance.closed_loop, "
+            "bike_balance.balance_loop; "
             "sys.exit('rclpy' in sys.modules)")
     env_path = [str(PKG), str(PKG.parent / "bike_model")]
     res = subprocess.run([sys.executable, "-c", code], env={"PYTHONPATH": ":".join(env_path)},
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     for f in (PKG / "bike_balance").glob("*.py"):
+        if f.name.endswith("_node.py"):  # the thin ROS wrappers
+            continue
         assert "import rclpy" not in f.read_text() and "from rclpy" not in f.read_text()
