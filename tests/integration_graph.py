@@ -28,9 +28,11 @@ from pathlib import Path
 from bike_common import topics
 from bike_sim.graph import RunConfig, evaluate, run_graph
 
-#: Bounds for the short track at 14 km/h (the paper reports MSE of a few cm^2 to dm^2 there;
-#: these leave room for the estimator in the loop).
-BOUNDS = {"mse_max_m2": 0.25, "hausdorff_max_m": 1.5}
+#: Bounds for the short track at 14 km/h. In one process with exact timing the same design
+#: gives MSE ~5e-4 m^2 and Hausdorff ~0.07 m (docs/simulation.md); the graph adds the estimator
+#: and ~7 ms of DDS hops between sensor and motor and measured MSE 0.0066 m^2, Hausdorff
+#: 0.47 m. The bounds leave room for a slower machine.
+BOUNDS = {"mse_max_m2": 0.05, "hausdorff_max_m": 1.0}
 RATES = {topics.IMU: 100.0, topics.JOINT_STATES: 100.0, topics.GNSS: 10.0,
          topics.STATE: 100.0, topics.STEER_RATE_CMD: 100.0, topics.TRACKING_CMD: 10.0,
          topics.MPC_STATUS: 10.0, topics.BALANCE_STATUS: 100.0}
@@ -74,11 +76,13 @@ def main(argv=None) -> int:
     ap.add_argument("--plant", choices=("sim", "can"), default="sim")
     ap.add_argument("--out", default=None)
     ap.add_argument("--timeout", type=float, default=None)
+    ap.add_argument("--mpc-config", default="improved")
     args = ap.parse_args(argv)
     out = Path(args.out) if args.out else Path("runs") / f"integration-{int(time.time())}"
     t0 = time.monotonic()
     result = run_graph(RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                                  out_dir=out, plant=args.plant, timeout_s=args.timeout,
+                                 mpc_config=args.mpc_config,
                                  progress=lambda line: print(line, file=sys.stderr)))
     wall = time.monotonic() - t0
     failures = []

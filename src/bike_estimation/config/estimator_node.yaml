@@ -25,8 +25,13 @@ estimator_node:
     q_pos: 1.0e-4
     q_bias: 1.0e-8
     # gating and late messages
-    gate_probability_imu: 0.99999
-    gate_probability_steer: 0.99999
+    # IMU and steering encoder are not gated in the node (1.0 = gate off): with the DDS hops
+    # in the loop the steering moves faster than the process model predicts (commands reach
+    # the motor ~5 ms after the sensor stamp they answer), and gating these precise sensors
+    # then locked the filter out of the truth (steer estimate stuck at 0 while the bike
+    # steered 15 deg; measured in bike run, docs/estimation.md). GNSS keeps its gate.
+    gate_probability_imu: 1.0
+    gate_probability_steer: 1.0
     gate_probability_wheel: 0.99999
     gate_probability_gnss: 0.9999
     gate_max_consecutive: 20

@@ -7,7 +7,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["mse_eq24", "hausdorff", "cross_track", "reached_goal", "RunMetrics", "evaluate_run"]
+__all__ = ["mse_eq24", "hausdorff", "hausdorff_ridden", "cross_track", "reached_goal",
+           "RunMetrics", "evaluate_run"]
 
 
 def _xy(a, name):
@@ -55,6 +56,26 @@ def hausdorff(a_xy, b_xy):
     a = _xy(a_xy, "a_xy")
     b = _xy(b_xy, "b_xy")
     return float(max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0]))
+
+
+def hausdorff_ridden(path, traj) -> float:
+    """Eq. 25 between the ridden path and the part of the track up to where the bike ended
+    (the goal counts within ``goal_radius``, so the last metre of the track is not ridden;
+    after a fall, the track up to the fall)::
+
+        d_H(A, B) = max(sup_a inf_b |a - b|, sup_b inf_a |a - b|)
+    """
+    path = _xy(path, "path")
+    _, s_end, _ = traj.project(path[-1:])
+    s_end = float(np.asarray(s_end).ravel()[0])
+    if traj.closed and len(path) > 10:
+        # a completed lap ends near s = 0 (or just below the length)
+        _, s_mid, _ = traj.project(path[len(path) // 2:len(path) // 2 + 1])
+        if s_end < 0.25 * traj.length and float(np.asarray(s_mid).ravel()[0]) > s_end:
+            s_end = traj.length if np.hypot(*(path[-1] - traj.xy[0])) < 5.0 else s_end
+    keep = traj.s <= s_end + 1e-9
+    ref = traj.xy[keep] if keep.sum() >= 2 else traj.xy[:2]
+    return float(hausdorff(path, ref))
 
 
 def cross_track(path_xy, traj):

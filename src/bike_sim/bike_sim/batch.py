@@ -442,7 +442,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
             n += 1
             break
 
-    from bike_model.metrics import cross_track, evaluate_run, reached_goal
+    from bike_model.metrics import cross_track, evaluate_run, hausdorff_ridden, reached_goal
 
     fell = bool(plant.fallen)
     path = truth[:n, :2]
@@ -452,7 +452,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     wall = time.perf_counter() - wall0
     m = evaluate_run(bxy, rxy, traj, MPC_TS, fell, sim_time, wall)
     # Hausdorff and cross-track over the 100 Hz path, not the 10 Hz samples
-    m.hausdorff_m = _hausdorff_ridden(path, traj)
+    m.hausdorff_m = hausdorff_ridden(path, traj)
     m.cross_track_rms_m, m.cross_track_max_m = cross_track(path, traj)
     m.completed = bool(goal and not fell and (m.completed or reached_goal(path, traj)))
     err = {}
@@ -466,27 +466,6 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
                      phi_ref=phi_refs[:n], v_cmd=v_cmds[:n], mpc_t=np.array(mpc_t),
                      ref_xy=rxy, mpc_status=statuses, est_error_rms=err,
                      mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan)
-
-
-def _hausdorff_ridden(path: np.ndarray, traj) -> float:
-    """Eq. 25 between the ridden path and the part of the track up to where the bike ended
-    (the goal counts within ``goal_radius``, so the last metre of the track is not ridden;
-    after a fall, the track up to the fall)::
-
-        d_H(A, B) = max(sup_a inf_b |a - b|, sup_b inf_a |a - b|)
-    """
-    from bike_model.metrics import hausdorff
-
-    _, s_end, _ = traj.project(path[-1:])
-    s_end = float(np.asarray(s_end).ravel()[0])
-    if traj.closed and len(path) > 10:
-        # a completed lap ends near s = 0 (or just below the length)
-        _, s_mid, _ = traj.project(path[len(path) // 2:len(path) // 2 + 1])
-        if s_end < 0.25 * traj.length and float(np.asarray(s_mid).ravel()[0]) > s_end:
-            s_end = traj.length if np.hypot(*(path[-1] - traj.xy[0])) < 5.0 else s_end
-    keep = traj.s <= s_end + 1e-9
-    ref = traj.xy[keep] if keep.sum() >= 2 else traj.xy[:2]
-    return float(hausdorff(path, ref))
 
 
 # ---------------------------------------------------------------------------------------

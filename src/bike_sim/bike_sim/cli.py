@@ -21,7 +21,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 2
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
-                    timeout_s=args.timeout)
+                    mpc_config=args.mpc_config, timeout_s=args.timeout)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -127,6 +127,9 @@ def register(subparsers) -> None:
     p.add_argument("--params", default=None, help="bike parameter YAML (default Table I)")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up after this many seconds of riding")
+    p.add_argument("--mpc-config", default="improved",
+                   help="MPC configuration: paper (Table III, Eq. 17 model), improved "
+                   "(docs/improvements.md; default) or a bike_mpc YAML file")
     p.set_defaults(func=_cmd_run)
 
     p = subparsers.add_parser(

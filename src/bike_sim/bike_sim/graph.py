@@ -62,6 +62,7 @@ class RunConfig:
     out_dir: Path | None = None
     plant: str = "sim"            # sim | can
     params_file: str = ""
+    mpc_config: str = "improved"  # paper | improved | a bike_mpc core YAML file
     timeout_s: float | None = None
     match_timeout_s: float = 30.0
     progress: Callable[[str], None] | None = print
@@ -88,7 +89,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
-        NodeSpec("mpc_node", "bike_mpc", "mpc_node", {"speed_kmh": cfg.speed_kmh, **common}),
+        NodeSpec("mpc_node", "bike_mpc", "mpc_node",
+                 {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config)}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node", {}),
     ]
@@ -99,6 +101,21 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     for s in specs:
         s.params.update(cfg.node_params.get(s.name, {}))
     return specs
+
+
+def _mpc_config_param(name: str) -> dict:
+    """``mpc_config`` parameter of mpc_node: ``paper`` is the core default (Table III as in
+    mpc.yaml), ``improved`` the installed mpc_improved.yaml (docs/improvements.md)."""
+    if name in ("", "paper"):
+        return {}
+    if name == "improved":
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory("bike_mpc")) / "config" / "mpc_improved.yaml"
+        return {"mpc_config": str(path)}
+    if not Path(name).is_file():
+        raise RuntimeError(f"MPC configuration {name!r}: not paper, improved or a file")
+    return {"mpc_config": str(Path(name).resolve())}
 
 
 class _Monitor:

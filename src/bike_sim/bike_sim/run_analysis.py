@@ -13,7 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from bike_common import topics
-from bike_model.metrics import RunMetrics, evaluate_run
+from bike_model.metrics import (
+    RunMetrics,
+    cross_track,
+    evaluate_run,
+    hausdorff_ridden,
+    reached_goal,
+)
 from bike_model.track import Trajectory
 
 MPC_TS = 0.1
@@ -107,7 +113,7 @@ def metrics(run: RunData, traj: Trajectory, wall_time_s: float = math.nan) -> Ru
     pos_t, pos = (run.truth_t, run.truth) if len(run.truth_t) else (run.state_t, run.state)
     if len(run.mpc_t) < 2 or len(pos_t) < 2:
         raise ValueError("the run has no MPC cycles or no bike positions: nothing to evaluate")
-    active = run.mpc_status != 4  # STATUS_NO_PATH
+    active = np.isin(run.mpc_status, (0, 1, 2, 3))  # cycles that commanded (not NO_PATH/STATE)
     goal = np.nonzero(run.mpc_status == STATUS_GOAL)[0]
     end = goal[0] + 1 if len(goal) else len(run.mpc_t)
     sel = np.nonzero(active[:end])[0]
@@ -115,19 +121,21 @@ def metrics(run: RunData, traj: Trajectory, wall_time_s: float = math.nan) -> Ru
     bike_xy = np.column_stack([np.interp(t, pos_t, pos[:, 0]), np.interp(t, pos_t, pos[:, 1])])
     rx, ry, _, _ = traj.interpolate(run.mpc_progress[sel])
     ref_xy = np.column_stack([rx, ry])
-    ridden = pos[(pos_t >= t[0]) & (pos_t <= t[-1]), :2]
+    # the ridden path from the start (the launcher rolls the bike along the track's first
+    # metres before the MPC commands) to the end of the MPC's active interval
+    ridden = pos[pos_t <= t[-1], :2]
     fell = bool(run.truth_fallen or (len(pos) and np.abs(pos[:, 4]).max() > math.pi / 4))
     return _evaluate(bike_xy, ref_xy, ridden, traj, fell, float(t[-1] - t[0]), wall_time_s)
 
 
 def _evaluate(bike_xy, ref_xy, ridden, traj, fell, sim_time_s, wall_time_s) -> RunMetrics:
+    """As ``bike sim``: Eq. 24 on the 10 Hz MPC samples; Hausdorff (against the track up to
+    where the bike ended) and cross-track over the full-rate path."""
     m = evaluate_run(bike_xy, ref_xy, traj, MPC_TS, fell, sim_time_s, wall_time_s)
-    if len(ridden) > 1:  # Hausdorff and cross-track over the full-rate path, not 10 Hz samples
-        full = evaluate_run(ridden, ref_xy, traj, MPC_TS, fell, sim_time_s, wall_time_s)
-        m.hausdorff_m = full.hausdorff_m
-        m.cross_track_rms_m = full.cross_track_rms_m
-        m.cross_track_max_m = full.cross_track_max_m
-        m.completed = full.completed or m.completed
+    if len(ridden) > 1:
+        m.hausdorff_m = hausdorff_ridden(ridden, traj)
+        m.cross_track_rms_m, m.cross_track_max_m = cross_track(ridden, traj)
+        m.completed = bool(not fell and (m.completed or reached_goal(ridden, traj)))
     return m
 
 

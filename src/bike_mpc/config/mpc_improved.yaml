@@ -1,0 +1,9 @@
+# bike_mpc core configuration "improved" (docs/improvements.md): everything else as mpc.yaml.
+# The graph (`bike run`) uses it by default: with the estimator and the DDS hops in the loop
+# the inner loop is slower still, and Eq. 17's model (derivative on the error) drives the
+# paper's MPC into a lean-setpoint limit cycle already at 14 km/h.
+mpc:
+  pid_model: measured_derivative   # the balance PID as bike_balance runs it (D on the lean)
+  pid_setpoint_weight_p: 1.0       # = balance_node setpoint_weight_p
+  pid_setpoint_weight_d: 0.0       # = balance_node setpoint_weight_d
+  Q: [10, 40, 20, 3, 0]            # weights on [psi, x, y, phi, delta]
