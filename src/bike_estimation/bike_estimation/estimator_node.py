@@ -241,9 +241,12 @@ class EstimatorNode(Node):
 
         self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
-        self.create_subscription(Imu, topics.IMU, self.on_imu, SENSOR_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
-        self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
+        self.filter_failures = 0
+        self.create_subscription(Imu, topics.IMU, self._guarded(self.on_imu), SENSOR_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._guarded(self.on_joints),
+                                 SENSOR_QOS)
+        self.create_subscription(NavSatFix, topics.GNSS, self._guarded(self.on_gnss),
+                                 SENSOR_QOS)
         if p["use_commands"]:
             self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD,
                                      self.on_steer_cmd, CONTROL_QOS)
@@ -297,11 +300,31 @@ class EstimatorNode(Node):
             return None
         return t   # behind: the core drops it and counts dropped_late
 
+    def _guarded(self, callback):
+        """A sensor callback that never takes the node down: a numerical failure of the
+        filter (non-finite covariance, singular innovation) is counted, logged and answered
+        by re-initialising the filter (valid=false until it is initialised again)."""
+        def run(msg):
+            try:
+                callback(msg)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                self._filter_failed(f"{type(exc).__name__}: {exc}")
+        return run
+
+    def _filter_failed(self, why: str) -> None:
+        self.filter_failures += 1
+        self.get_logger().error(f"filter failure ({why}): re-initialising the filter",
+                                throttle_duration_sec=1.0)
+        self._reset_filter(self._t0_ns)
+
     def _restart(self, ns: int) -> None:
         self.restarts += 1
         self.get_logger().warn(
             f"sensor stamps moved out of the filter window for {self._jump_n} consecutive "
             "messages: restarting the filter on the new time base")
+        self._reset_filter(ns)
+
+    def _reset_filter(self, ns) -> None:
         self.est.reset()
         self._t0_ns = ns
         self._jump_n = 0
@@ -450,6 +473,9 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------------ initialisation
     def _after_measurement(self) -> None:
+        if not (np.all(np.isfinite(self.est.x)) and np.all(np.isfinite(self.est.P))):
+            self._filter_failed("state or covariance not finite")
+            return
         if self.initialised or self.est.t is None:
             return
         if not {"gnss", "wheel", "steer"} <= self._seen_since_reset:
@@ -577,6 +603,7 @@ class EstimatorNode(Node):
         values["initialised"] = self.initialised
         values["heading_source"] = self.heading_source or "none"
         values["restarts"] = self.restarts
+        values["filter_failures"] = self.filter_failures
         values["reruns"] = self.est.n_reruns
         if self._last_imu_wall is None:
             return WARN, "waiting for IMU", values
@@ -594,6 +621,7 @@ class EstimatorNode(Node):
         level, message, values = self._status()
         summary = {"message": message, "published": self.published,
                    "published_stale": self.published_stale, "restarts": self.restarts,
+                   "filter_failures": self.filter_failures,
                    "stats": self.est.stats_dict(),
                    "node": {k: {"received": c.received, "malformed": c.malformed,
                                 "rejected_stamp": c.rejected_stamp}

@@ -25,16 +25,17 @@ estimator_node:
     q_pos: 1.0e-4
     q_bias: 1.0e-8
     # gating and late messages
-    # IMU and steering encoder are not gated in the node (1.0 = gate off): with the DDS hops
-    # in the loop the steering moves faster than the process model predicts (commands reach
-    # the motor ~5 ms after the sensor stamp they answer), and gating these precise sensors
-    # then locked the filter out of the truth (steer estimate stuck at 0 while the bike
-    # steered 15 deg; measured in bike run, docs/estimation.md). GNSS keeps its gate.
-    gate_probability_imu: 1.0
-    gate_probability_steer: 1.0
+    gate_probability_imu: 0.99999
+    gate_probability_steer: 0.99999
     gate_probability_wheel: 0.99999
     gate_probability_gnss: 0.9999
-    gate_max_consecutive: 20
+    # After this many consecutive gate rejections of one sensor the next one is fused anyway.
+    # 2 (not the core's 20): with the DDS hops in the loop the steering can move faster than
+    # the process model predicts (commands reach the motor ~5 ms after the stamp they answer);
+    # 20 rejections = 200 ms with the steer estimate stuck while the bike steered 15 deg, and
+    # the balance loop fell (measured in bike run, docs/estimation.md). Outliers such as a
+    # 20 m GNSS jump are single samples and are still rejected.
+    gate_max_consecutive: 2
     history_window_s: 0.5
     max_future_s: 0.5
     restart_after: 50

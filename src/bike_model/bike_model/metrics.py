@@ -59,9 +59,10 @@ def hausdorff(a_xy, b_xy):
 
 
 def hausdorff_ridden(path, traj) -> float:
-    """Eq. 25 between the ridden path and the part of the track up to where the bike ended
-    (the goal counts within ``goal_radius``, so the last metre of the track is not ridden;
-    after a fall, the track up to the fall)::
+    """Eq. 25 between the ridden path and the part of the track it covers: from where the
+    path begins (a recording that starts after the bike started rolling) to where the bike
+    ended (the goal counts within ``goal_radius``, so the last metre of the track is not
+    ridden; after a fall, the track up to the fall)::
 
         d_H(A, B) = max(sup_a inf_b |a - b|, sup_b inf_a |a - b|)
     """
@@ -73,7 +74,11 @@ def hausdorff_ridden(path, traj) -> float:
         _, s_mid, _ = traj.project(path[len(path) // 2:len(path) // 2 + 1])
         if s_end < 0.25 * traj.length and float(np.asarray(s_mid).ravel()[0]) > s_end:
             s_end = traj.length if np.hypot(*(path[-1] - traj.xy[0])) < 5.0 else s_end
-    keep = traj.s <= s_end + 1e-9
+    _, s_start, _ = traj.project(path[:1])
+    s_start = float(np.asarray(s_start).ravel()[0])
+    if s_start > s_end or (traj.closed and s_start > 0.5 * traj.length):
+        s_start = 0.0  # a lap across the start line: keep the track from 0
+    keep = (traj.s <= s_end + 1e-9) & (traj.s >= s_start - 1e-9)
     ref = traj.xy[keep] if keep.sum() >= 2 else traj.xy[:2]
     return float(hausdorff(path, ref))
 

@@ -69,3 +69,17 @@ def test_evaluate_run_and_dict():
     assert set(d) >= {"completed", "fell", "mse", "hausdorff_m", "cross_track_rms_m",
                       "sim_time_s", "wall_time_s"}
     assert not evaluate_run(bike, ref, t, 0.1, True, 1.0).completed
+
+
+def test_hausdorff_ridden_covers_only_the_ridden_part_of_the_track():
+    from bike_model.metrics import hausdorff_ridden
+    from bike_model.track import Trajectory
+
+    traj = Trajectory.from_points(np.column_stack([np.linspace(0, 100, 11), np.zeros(11)]))
+    # ridden from x = 10 to x = 60 at 0.2 m lateral offset: the unridden ends do not count
+    path = np.column_stack([np.linspace(10, 60, 501), np.full(501, 0.2)])
+    assert hausdorff_ridden(path, traj) == pytest.approx(0.2, abs=0.11)
+    # whereas Eq. 25 against the whole track is dominated by the 40 m not ridden
+    from bike_model.metrics import hausdorff
+
+    assert hausdorff(path, traj.xy) > 39.0
