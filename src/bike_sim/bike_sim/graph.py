@@ -217,8 +217,9 @@ def run_graph(cfg: RunConfig) -> RunResult:
         if cfg.plant == "can":
             from bike_can_bridge.plant import start_can_plant
 
+            # the virtual ECU simulates the Table I bike (its firmware has no parameter file)
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
-                            seed=cfg.seed, params_file=cfg.params_file)
+                            seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")})
         _say(cfg, f"started {len(group.procs)} processes (ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}); waiting for every subscription to match")
         t_match = time.monotonic() + cfg.match_timeout_s
