@@ -216,3 +216,62 @@ def write_metrics(path: str | Path, m: RunMetrics, extra: dict | None = None) ->
         d.update(extra)
     Path(path).write_text(json.dumps(d, indent=2) + "\n")
     return d
+
+
+# ---------------------------------------------------------------- replay comparison, summaries
+
+def read_states(mcap_path: str | Path, topic: str = topics.STATE,
+                valid_only: bool = True) -> dict[int, np.ndarray]:
+    """BikeState messages of ``topic`` by header stamp [ns] -> [x, y, psi, v, phi, phi_dot,
+    delta, delta_dot] (the first message of a stamp; with ``valid_only`` only valid ones)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict[int, np.ndarray] = {}
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, _c, _msg, m in reader.iter_decoded_messages(topics=[topic]):
+            if valid_only and not m.valid:
+                continue
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            out.setdefault(ns, np.array([m.x, m.y, m.psi, m.v, m.phi, m.phi_dot, m.delta,
+                                         m.delta_dot], float))
+    return out
+
+
+def compare_states(reference: dict[int, np.ndarray], other: dict[int, np.ndarray]) -> dict:
+    """Match two state streams by stamp: matched fraction of ``reference`` and the
+    median / p95 / max differences of lean [deg], position [m], heading [deg], speed [m/s]."""
+    common = sorted(set(reference) & set(other))
+    out = {"reference": len(reference), "other": len(other), "matched": len(common),
+           "matched_fraction": len(common) / len(reference) if reference else 0.0}
+    if not common:
+        return out
+    a = np.array([reference[k] for k in common])
+    b = np.array([other[k] for k in common])
+    dpsi = np.degrees(np.abs(np.angle(np.exp(1j * (a[:, 2] - b[:, 2])))))
+    diffs = {"phi_deg": np.degrees(np.abs(a[:, 4] - b[:, 4])),
+             "pos_m": np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]),
+             "psi_deg": dpsi, "v_mps": np.abs(a[:, 3] - b[:, 3])}
+    for name, d in diffs.items():
+        out[f"{name}_median"] = float(np.median(d))
+        out[f"{name}_p95"] = float(np.percentile(d, 95))
+        out[f"{name}_max"] = float(d.max())
+    return out
+
+
+def node_summary(log_path: str | Path, name: str) -> dict | None:
+    """The JSON of the last ``<name> summary {...}`` line a node printed at exit, or None."""
+    path = Path(log_path)
+    if not path.exists():
+        return None
+    found = None
+    key = f"{name} summary "
+    for line in path.read_text(errors="replace").splitlines():
+        i = line.find(key)
+        if i >= 0:
+            try:
+                found = json.loads(line[i + len(key):])
+            except ValueError:
+                continue
+    return found

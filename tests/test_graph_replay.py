@@ -1,0 +1,90 @@
+"""Replay a recorded graph run's sensor topics into a fresh estimator and compare its states.
+
+1. ``bike run --timeout 8``: the whole graph (sim plant, estimator, balance, MPC, path
+   publisher, recorder) rides the first ~8 s of the short track at 14 km/h into run.mcap.
+2. A fresh ``estimator_node`` and a second recorder (``/bike/state`` only) are started; the
+   bike_bag replayer publishes ONLY the estimator's inputs from run.mcap (sensors, the latched
+   reference path and the two command topics) with the original timing and the original
+   serialized messages, so their header stamps are the recorded ones.
+3. The estimator stamps each state with the IMU stamp it was computed at, so the recorded
+   and the replayed /bike/state are matched by stamp and compared.
+
+Why the match is not exact: the filter is deterministic, but what it fuses before each IMU
+sample depends on arrival order and timing, which the replay reproduces only approximately:
+a steer-rate command or joint state that arrived just before an IMU sample in the live run can
+arrive just after it in the replay (the replayer schedules by log time, on another loaded
+process), best-effort sensor samples can be lost or late, and the first states (before the
+filter is initialised from GNSS, wheel, steer and the path heading) can initialise at a
+different sample. Measured (see BOUNDS) the differences are small but not zero.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bike_common import topics
+from bike_common.rosenv import executable
+from bike_sim.run_analysis import compare_states, read_states
+
+#: Topics the estimator subscribes to (docs: estimator_node.py); nothing else is replayed.
+REPLAYED = [topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.REFERENCE_PATH,
+            topics.STEER_RATE_CMD, topics.TRACKING_CMD]
+#: Measured on this machine (2 shared cores, 3 runs): matched 99.0-99.6 % of the recorded
+#: valid states; lean difference median 0.000-0.003 deg (p95 0.02-0.05 deg); position median
+#: 0.1-2 mm. The bounds leave an order of magnitude for a loaded machine (late or lost
+#: best-effort samples change what the filter has fused at a stamp).
+BOUNDS = {"matched_fraction_min": 0.90, "phi_median_deg": 0.2, "phi_p95_deg": 1.0,
+          "pos_median_m": 0.1, "pos_p95_m": 0.5}
+RIDE_S = 8.0
+
+
+def record_run(out_dir, env, ride_s: float = RIDE_S):
+    """The graph for ``ride_s`` seconds of riding (``bike run --timeout``); the MCAP path."""
+    proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "run", "--track", "short",
+                           "--speed-kmh", "14", "--seed", "1", "--timeout", str(ride_s),
+                           "--out", str(out_dir)],
+                          capture_output=True, text=True, timeout=180, env=env)
+    mcap = out_dir / "run.mcap"
+    # ending by timeout (not at the goal) makes `bike run` exit 1; the recording is complete
+    assert mcap.exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "stopped (timeout)" in proc.stdout + proc.stderr, proc.stdout[-2000:] + \
+        proc.stderr[-3000:]
+    return mcap
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
+    t0 = time.monotonic()
+    recorded_mcap = record_run(tmp_path / "run", ros_env)
+    recorded = read_states(recorded_mcap)
+    assert len(recorded) > 0.8 * 100 * RIDE_S, f"only {len(recorded)} valid states recorded"
+
+    replay_mcap = tmp_path / "replay.mcap"
+    recorder = procs.start("recorder", [executable("bike_bag", "recorder"), "--ros-args",
+                                        "-p", f"output:={replay_mcap}",
+                                        "-p", "topics_regex:=^/bike/state$"], env=ros_env)
+    estimator = procs.start("estimator_node",
+                            [executable("bike_estimation", "estimator_node")], env=ros_env)
+    time.sleep(2.0)  # the recorder's graph poll finds /bike/state once the estimator is up
+    play = subprocess.run([executable("bike_bag", "replayer"), str(recorded_mcap),
+                           "--topics", *REPLAYED, "--wait-subscribers", "20", "--delay", "1.0"],
+                          capture_output=True, text=True, timeout=120, env=ros_env)
+    assert play.returncode == 0, play.stdout + play.stderr
+    time.sleep(0.5)
+    assert estimator.alive(), estimator.log_text()[-3000:]
+    assert estimator.stop() == 0, estimator.log_text()[-3000:]
+    assert recorder.stop() == 0, recorder.log_text()[-3000:]
+
+    replayed = read_states(replay_mcap)
+    c = compare_states(recorded, replayed)
+    print(f"replay comparison ({time.monotonic() - t0:.0f} s): {c}")
+    assert c["matched_fraction"] >= BOUNDS["matched_fraction_min"], c
+    assert c["phi_deg_median"] < BOUNDS["phi_median_deg"], c
+    assert c["phi_deg_p95"] < BOUNDS["phi_p95_deg"], c
+    assert c["pos_m_median"] < BOUNDS["pos_median_m"], c
+    assert c["pos_m_p95"] < BOUNDS["pos_p95_m"], c
