@@ -1,0 +1,81 @@
+"""A graph recording read back by outside tools: the ``mcap`` reader with the
+``mcap-ros2-support`` DecoderFactory, as Foxglove / rosbag2 tooling would read it.
+
+The checks of /work/shared/tools/check_mcap.py, written out here so the test does not depend on
+that path (CI may not have /work/shared): header profile ``ros2``, every schema ``ros2msg``,
+every channel ``cdr``, every message decodes, the control and sensor topics at their rates
+(+-15 %). Also: the summary's statistics agree with the messages read, schema names are
+``pkg/msg/Type`` and each channel carries ``offered_qos_profiles``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import pytest
+
+#: topic -> nominal rate [Hz] (check_mcap.py's list)
+RATES = {"/bike/imu": 100, "/bike/state": 100, "/bike/cmd/steer_rate": 100,
+         "/bike/tracking_cmd": 10, "/bike/joint_states": 100}
+RATE_TOLERANCE = 0.15
+
+
+def check_recording(path) -> dict:
+    """The conformance checks; returns the counts (raises AssertionError on a failure)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    count, first, last = Counter(), {}, {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        assert header.profile == "ros2", f"profile {header.profile!r}"
+        summary = reader.get_summary()
+        assert summary is not None, "no summary section"
+        for schema in summary.schemas.values():
+            assert schema.encoding == "ros2msg", f"{schema.name}: {schema.encoding}"
+            assert schema.name.count("/msg/") == 1, f"schema name {schema.name!r}"
+        for ch in summary.channels.values():
+            assert ch.message_encoding == "cdr", f"{ch.topic}: {ch.message_encoding}"
+            assert "offered_qos_profiles" in ch.metadata, f"{ch.topic}: no QoS metadata"
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr", \
+                f"{channel.topic} encoded {schema.encoding}/{channel.message_encoding}"
+            assert decoded is not None, f"{channel.topic}: message did not decode"
+            t = channel.topic
+            count[t] += 1
+            first.setdefault(t, message.log_time)
+            last[t] = message.log_time
+    stats = summary.statistics
+    assert stats is not None and stats.message_count == sum(count.values()), \
+        (stats, sum(count.values()))
+    bad = []
+    for t, hz in RATES.items():
+        if count[t] < 10:
+            bad.append(f"{t} missing ({count[t]} messages)")
+            continue
+        rate = (count[t] - 1) / ((last[t] - first[t]) / 1e9)
+        if abs(rate - hz) / hz > RATE_TOLERANCE:
+            bad.append(f"{t} at {rate:.1f} Hz, want {hz}")
+    assert not bad, "; ".join(bad)
+    return dict(count)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
+    t0 = time.monotonic()
+    out = tmp_path / "run"
+    # the whole graph for 6 s of riding; ending by timeout makes `bike run` exit 1
+    proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "run", "--track", "short",
+                           "--speed-kmh", "14", "--timeout", "6", "--out", str(out)],
+                          capture_output=True, text=True, timeout=180, env=ros_env)
+    mcap = out / "run.mcap"
+    assert mcap.exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
+    counts = check_recording(mcap)
+    print(f"{sum(counts.values())} messages on {len(counts)} topics decode "
+          f"({time.monotonic() - t0:.0f} s)")
+    assert counts.get("/bike/reference_path", 0) >= 1  # latched, published before the ride
