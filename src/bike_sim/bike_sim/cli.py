@@ -174,3 +174,59 @@ def register(subparsers) -> None:
         q.add_argument("--estimator", choices=("on", "off"), default="off")
         q.add_argument("--no-progress", action="store_true", help="no progress bar")
         q.set_defaults(func=_cmd_experiment)
+
+
+def add_bench_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``bike bench graph`` and ``bench/bench_graph.py``."""
+    p.add_argument("--runs", type=int, default=3, help="graph runs (medians over them)")
+    p.add_argument("--track", default="short", help="built-in track name or a track file")
+    p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
+    p.add_argument("--seed", type=int, default=0, help="plant seed of the first run (+1 each)")
+    p.add_argument("--out", default=None, help="output directory (default runs/bench-graph-*)")
+    p.add_argument("--timeout", type=float, default=None, help="ride at most this long [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _cmd_bench_graph(args: argparse.Namespace) -> int:
+    from bike_sim.run_analysis import bench_graph
+
+    progress = None if args.json else (lambda line: print(line, file=sys.stderr))
+    try:
+        rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
+                          args.timeout, progress)
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(rep, default=str))
+    else:
+        med = rep["median"]
+        print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h, {len(rep['runs'])} runs "
+              f"(medians): balance period p50 {med.get('balance_period_p50_ms', 0):.2f} ms, "
+              f"p99 {med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "
+              f"{med.get('balance_jitter_p99_ms', 0):.2f} ms; plant latency p50 "
+              f"{med.get('plant_latency_p50_ms', 0):.2f} ms, p99 "
+              f"{med.get('plant_latency_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
+              f"{med.get('mpc_missed_cycles_max')}; goals met {rep['goals_met']}")
+    return 0
+
+
+def register_bench(bench_subparsers) -> None:
+    """Add ``graph`` to ``bike bench``."""
+    p = bench_subparsers.add_parser(
+        "graph", help="the node graph (sim plant): balance period jitter, sensor-to-actuator "
+        "latency at the plant, MPC missed cycles, metrics",
+        description="Runs the whole graph (bike run) --runs times and reports, from each "
+        "MCAP and the plant's exit summary, the balance command period p50/p99 and jitter "
+        "p99, the actuation latency at the plant p50/p99, MPC missed cycles (gaps > 150 ms) "
+        "and the metrics, with medians and the goals (jitter p99 < 2 ms, latency p99 < 5 ms, "
+        "no MPC cycle missed).")
+    add_bench_arguments(p)
+    p.set_defaults(func=_cmd_bench_graph)
+
+
+def bench_main(argv: list[str] | None = None) -> int:
+    """``bench/bench_graph.py``: the same as ``bike bench graph``."""
+    ap = argparse.ArgumentParser(prog="bench_graph.py", description="node graph benchmark")
+    add_bench_arguments(ap)
+    return _cmd_bench_graph(ap.parse_args(argv))

@@ -275,3 +275,126 @@ def node_summary(log_path: str | Path, name: str) -> dict | None:
             except ValueError:
                 continue
     return found
+
+
+# ---------------------------------------------------------------- graph benchmark
+
+#: Goals of the graph benchmark (issue 8).
+BENCH_GOALS = {"balance_jitter_p99_ms": 2.0, "plant_latency_p99_ms": 5.0,
+               "mpc_missed_cycles": 0}
+BALANCE_PERIOD_S = 0.01
+MPC_MISSED_GAP_S = 0.15
+
+
+def _pct(a, q) -> float:
+    return float(np.percentile(a, q)) if len(a) else math.nan
+
+
+def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> dict:
+    """Timing figures of one graph run, from its MCAP and the nodes' exit summaries.
+
+    - balance command period: from the header stamps of /bike/cmd/steer_rate (the balance
+      node's publish times: the node's own period) and from the recorder's receive times
+      (what a subscriber sees); jitter = |period - 10 ms|;
+    - sensor-to-actuator latency at the plant: plant_node's own summary (command arrival minus
+      the IMU stamp the command answers; the plant drops the first 10), and the same at the
+      recorder (``timing``: receive time minus state_stamp);
+    - MPC missed cycles: gaps > 150 ms between /bike/tracking_cmd receive times.
+    """
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    steer_stamp, steer_log, steer_lat, track_log = [], [], [], []
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, ch, msg, m in reader.iter_decoded_messages(
+                topics=[topics.STEER_RATE_CMD, topics.TRACKING_CMD]):
+            if ch.topic == topics.STEER_RATE_CMD:
+                steer_stamp.append(_t(m.header.stamp))
+                steer_log.append(msg.log_time * 1e-9)
+                st = _t(m.state_stamp)
+                if st > 0:
+                    steer_lat.append(msg.log_time * 1e-9 - st)
+            else:
+                track_log.append(msg.log_time * 1e-9)
+    out: dict = {"steer_commands": len(steer_stamp), "tracking_commands": len(track_log)}
+    for name, times in (("balance", np.sort(steer_stamp)), ("balance_rx", np.asarray(steer_log))):
+        period = np.diff(times) * 1e3
+        jitter = np.abs(period - BALANCE_PERIOD_S * 1e3)
+        out[f"{name}_period_p50_ms"] = _pct(period, 50)
+        out[f"{name}_period_p99_ms"] = _pct(period, 99)
+        out[f"{name}_period_max_ms"] = float(period.max()) if len(period) else math.nan
+        out[f"{name}_jitter_p99_ms"] = _pct(jitter, 99)
+    lat = np.asarray(steer_lat) * 1e3
+    out["recorder_latency_p50_ms"] = _pct(lat, 50)
+    out["recorder_latency_p99_ms"] = _pct(lat, 99)
+    gaps = np.diff(track_log)
+    out["mpc_period_max_ms"] = float(gaps.max() * 1e3) if len(gaps) else math.nan
+    out["mpc_missed_cycles"] = int(np.sum(gaps > MPC_MISSED_GAP_S)) if len(gaps) else -1
+    plant = node_summary(Path(log_dir) / "plant.log", "plant_node") if log_dir else None
+    pl = (plant or {}).get("actuation_latency", {})
+    out["plant_latency_n"] = pl.get("n", 0)
+    out["plant_latency_p50_ms"] = pl.get("p50_ms", math.nan)
+    out["plant_latency_p99_ms"] = pl.get("p99_ms", math.nan)
+    out["plant_latency_max_ms"] = pl.get("max_ms", math.nan)
+    return out
+
+
+def bench_goals(fig: dict) -> dict:
+    """Which of :data:`BENCH_GOALS` a run (or the medians) met."""
+    g = BENCH_GOALS
+    return {"balance_jitter_p99_under_2ms": bool(fig["balance_jitter_p99_ms"]
+                                                  < g["balance_jitter_p99_ms"]),
+            "plant_latency_p99_under_5ms": bool(fig["plant_latency_p99_ms"]
+                                                 < g["plant_latency_p99_ms"]),
+            "mpc_never_missed": bool(fig["mpc_missed_cycles"] == g["mpc_missed_cycles"])}
+
+
+def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
+                out_dir: str | Path | None = None, timeout_s: float | None = None,
+                progress=None) -> dict:
+    """Run the graph ``runs`` times (sim plant) and report the timing figures and metrics of
+    each run, their medians and whether the medians meet :data:`BENCH_GOALS`."""
+    import time
+    from datetime import datetime
+
+    from bike_sim.graph import RunConfig, evaluate, run_graph
+
+    base = Path(out_dir) if out_dir else (
+        Path("runs") / f"bench-graph-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    per_run = []
+    for i in range(runs):
+        t0 = time.monotonic()
+        res = run_graph(RunConfig(track=track, speed_kmh=speed_kmh, seed=seed + i,
+                                  out_dir=base / f"run{i}", timeout_s=timeout_s,
+                                  progress=progress))
+        wall = time.monotonic() - t0
+        row = {"run": i, "reason": res.reason, "exit_codes": res.exit_codes,
+               "out_dir": str(res.out_dir)}
+        if res.mcap.exists():
+            try:
+                m = evaluate(res, track, wall, plot=False)
+                row["metrics"] = {k: m[k] for k in ("completed", "fell", "mse", "hausdorff_m",
+                                                    "cross_track_rms_m", "sim_time_s",
+                                                    "wall_time_s")}
+            except ValueError as exc:
+                row["metrics"] = {"error": str(exc)}
+            row.update(bench_figures(res.mcap, res.out_dir / "logs"))
+        per_run.append(row)
+    keys = [k for k, v in per_run[0].items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "run"]
+    med = {}
+    for k in keys:
+        vals = [r[k] for r in per_run if isinstance(r.get(k), (int, float))]
+        med[k] = float(np.nanmedian(vals)) if vals else math.nan
+    for k in ("mse", "hausdorff_m", "cross_track_rms_m"):
+        vals = [r["metrics"][k] for r in per_run if k in r.get("metrics", {})]
+        if vals:
+            med[k] = float(np.median(vals))
+    med["mpc_missed_cycles_max"] = max((r.get("mpc_missed_cycles", -1) for r in per_run),
+                                       default=-1)
+    goals = bench_goals({**med, "mpc_missed_cycles": med["mpc_missed_cycles_max"]}) \
+        if "balance_jitter_p99_ms" in med else {}
+    return {"track": track, "speed_kmh": speed_kmh, "runs": per_run, "median": med,
+            "goals": BENCH_GOALS, "goals_met": goals,
+            "completed_all": all(r.get("metrics", {}).get("completed") for r in per_run)}
