@@ -161,6 +161,7 @@ class BridgeCore(can.Listener):
         self.rx = RxValidator(self.codec, counter_reset_gap_s=self.cfg.counter_reset_gap_s)
         self.counters = dict.fromkeys(COUNTER_KEYS, 0)
         self.samples: list = []
+        self.rx_ages: list[float] = []
         self.lock = threading.RLock()
         self.bus: can.BusABC | None = None
         self.notifier: can.Notifier | None = None
@@ -270,7 +271,8 @@ class BridgeCore(can.Listener):
     def _send(self, name: str, signals: dict) -> bool:
         if self.bus is None:
             return False
-        msg = self.codec.encode(name, signals)
+        # stamped with the send time (kept by sender-stamped buses, protocol.open_bus)
+        msg = self.codec.encode(name, signals, timestamp=time.time())
         err = safe_send(self.bus, msg)
         if err is None:
             self.counters["tx_frames"] += 1
@@ -425,6 +427,8 @@ class BridgeCore(can.Listener):
         of ``rx_decoded``, ``rx_error_frames`` or a reject counter."""
         with self.lock:
             self.counters["rx_total"] += 1
+            if msg.arbitration_id == 0x191 and msg.timestamp:  # IMU_ACCEL: frame age at rx
+                self.rx_ages.append(time.time() - msg.timestamp)
             try:
                 res = self.rx.check(msg)
             except Exception:  # noqa: BLE001 - defensive: count, never raise

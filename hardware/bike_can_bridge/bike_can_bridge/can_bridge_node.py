@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 import can
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
 from bike_can_bridge.canlog import open_writer
-from bike_can_bridge.protocol import Codec, load_dbc
+from bike_can_bridge.protocol import Codec, delay_summary, load_dbc, open_bus
 from bike_common import topics
 from bike_common.node import (
     CONTROL_QOS,
@@ -90,6 +91,8 @@ class CanBridgeNode(LifecycleNode):
         self.core: BridgeCore | None = None
         self.log_writer = None
         self.last_latency = 0.0
+        self.latencies: list[float] = []    # steer command arrival - state stamp [s]
+        self.sample_ages: list[float] = []  # IMU publish time - sample stamp [s]
         self.pub_imu = self.create_lifecycle_publisher(Imu, topics.IMU, SENSOR_QOS)
         self.pub_joints = self.create_lifecycle_publisher(JointState, topics.JOINT_STATES,
                                                           SENSOR_QOS)
@@ -118,8 +121,7 @@ class CanBridgeNode(LifecycleNode):
     def on_configure(self, state) -> TransitionCallbackReturn:
         p = self.p
         try:
-            self.bus = can.Bus(interface=p["interface"], channel=p["channel"],
-                               bitrate=p["bitrate"])
+            self.bus = open_bus(p["interface"], p["channel"], p["bitrate"])
         except Exception as exc:  # noqa: BLE001 - any backend error fails the transition
             self.get_logger().error(f"cannot open CAN bus {p['interface']} {p['channel']}: "
                                     f"{exc}")
@@ -162,7 +164,11 @@ class CanBridgeNode(LifecycleNode):
     def _stop_streaming(self) -> None:
         if self.core is not None and self.core.active:
             self.core.stop_streaming(send_disable=True)
-            print("can_bridge_node summary " + json.dumps(self.core.status()), flush=True)
+            summary = self.core.status()
+            summary["actuation_latency"] = delay_summary(self.latencies)
+            summary["imu_sample_age_at_publish"] = delay_summary(self.sample_ages)
+            summary["imu_frame_age_at_rx"] = delay_summary(self.core.rx_ages)
+            print("can_bridge_node summary " + json.dumps(summary), flush=True)
         if self.log_writer is not None:
             self.log_writer.stop()
             self.log_writer = None
@@ -184,6 +190,7 @@ class CanBridgeNode(LifecycleNode):
     def publish_imu(self, s) -> None:
         self.pub_imu.publish(msgconv.imu_msg(self._stamp(s.stamp), s.gyro, s.accel,
                                              self.gyro_var, self.accel_var))
+        self.sample_ages.append(time.time() - s.stamp)
 
     def publish_joints(self, s) -> None:
         self.pub_joints.publish(msgconv.joint_msg(self._stamp(s.stamp), s.steer, s.steer_rate,
@@ -215,6 +222,7 @@ class CanBridgeNode(LifecycleNode):
         if stamp_to_ns(msg.state_stamp) > 0:
             now = self.get_clock().now().nanoseconds
             self.last_latency = (now - stamp_to_ns(msg.state_stamp)) * 1e-9
+            self.latencies.append(self.last_latency)
 
     def on_tracking(self, msg: TrackingCommand) -> None:
         if self.core is not None:

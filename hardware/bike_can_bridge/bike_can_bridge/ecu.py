@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import can
 
-from .protocol import TX_NAMES, Codec, RxValidator, safe_send
+from .protocol import TX_NAMES, Codec, RxValidator, delay_summary, open_bus, safe_send
 
 __all__ = ["EcuConfig", "VirtualEcu", "main"]
 
@@ -44,7 +44,7 @@ class EcuConfig:
     steer_cmd_timeout_s: float = 0.1
     bridge_timeout_s: float = 0.2
     status_period_s: float = 0.02
-    loop_period_s: float = 0.001
+    loop_period_s: float = 0.005   # longest sleep of the loop (it wakes when a frame is due)
 
 
 def _clip(codec: Codec, name: str, signal_name: str, value: float) -> float:
@@ -76,6 +76,9 @@ class VirtualEcu:
         self.verbose = verbose
         self.rx = RxValidator(self.codec, accept=(*TX_NAMES, "ESTOP"))
         self.t0 = clock()
+        # wall time (time.time(), the ROS clock) of plant time 0: sensor frames carry the wall
+        # time of their sample (see _send_event)
+        self.wall_t0 = time.time()
         self.lock = threading.RLock()
         self.counters = dict.fromkeys((
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
@@ -97,6 +100,11 @@ class VirtualEcu:
         self._group_counter = {"imu": 0, "joints": 0, "gnss": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        #: STEER_CMD transport delay [s]: receive time minus the frame's timestamp (the bridge's
+        #: send time on a bus that preserves sender timestamps, see protocol.open_bus)
+        self.cmd_delays: list[float] = []
+        #: IMU sample: send time minus sample time [s] (how late this loop puts it out)
+        self.send_lags: list[float] = []
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -132,8 +140,14 @@ class VirtualEcu:
                 return
             self.counters["rx_ok"] += 1
             v = res.values
+            if res.name in ("STEER_CMD", "DRIVE_CMD", "ESTOP"):
+                # integrate up to the arrival with the previous command first (zero-order hold
+                # from the arrival on, like the sim plant node), sending what fell due
+                self._advance(now)
             if res.name == "STEER_CMD":
                 self.counters["steer_cmds"] += 1
+                if msg.timestamp and msg.timestamp > 1e9:  # a wall-clock sender stamp
+                    self.cmd_delays.append(time.time() - msg.timestamp)
                 enabled = v["SteerEnable"] == "ENABLED"
                 rate = float(v["SteerRateCmd"])
                 self.last_steer_t = now
@@ -181,8 +195,10 @@ class VirtualEcu:
         self.sim.command(speed=0.0)
 
     # ------------------------------------------------------------------ transmit
-    def _send(self, name: str, signals: dict, counter: int | None = None) -> None:
-        msg = self.codec.encode(name, signals, counter=counter)
+    def _send(self, name: str, signals: dict, counter: int | None = None,
+              timestamp: float | None = None) -> None:
+        msg = self.codec.encode(name, signals, counter=counter,
+                                timestamp=time.time() if timestamp is None else timestamp)
         if safe_send(self.bus, msg) is None:
             self.counters["tx_frames"] += 1
         else:
@@ -195,34 +211,44 @@ class VirtualEcu:
         return c
 
     def _send_event(self, ev) -> None:
+        """The frames of one sensor sample, back to back, every one stamped with the wall time
+        of the sample (``wall_t0 + ev.t``): the instant a real-time sensor puts it on the wire.
+        On a bus that keeps sender timestamps (python-can-remote / virtual opened with
+        ``preserve_timestamps``, protocol.open_bus) the bridge's sample stamp is then the
+        measurement time, as with the sim plant node, instead of the time this process got
+        round to sending (scheduling jitter of a Python loop on a loaded machine, up to tens of
+        ms, which the estimator and the balance PID would see as sample-interval jitter)."""
+        ts = self.wall_t0 + ev.t
         if ev.kind == "imu":
+            self.send_lags.append(time.time() - ts)
             c = self._group_counter["imu"] = (self._group_counter["imu"] + 1) & 0x0F
             g, a = ev.data.gyro, ev.data.accel
             self._send("IMU_GYRO", {f"Gyro{ax}": self._sat("IMU_GYRO", f"Gyro{ax}", g[i])
-                                    for i, ax in enumerate("XYZ")}, counter=c)
+                                    for i, ax in enumerate("XYZ")}, counter=c, timestamp=ts)
             self._send("IMU_ACCEL", {f"Accel{ax}": self._sat("IMU_ACCEL", f"Accel{ax}", a[i])
-                                     for i, ax in enumerate("XYZ")}, counter=c)
+                                     for i, ax in enumerate("XYZ")}, counter=c, timestamp=ts)
         elif ev.kind == "joints":
             c = self._group_counter["joints"] = (self._group_counter["joints"] + 1) & 0x0F
             d = ev.data
             self._send("STEER_ENC", {
                 "SteerAngle": self._sat("STEER_ENC", "SteerAngle", d["steer"]),
-                "SteerRate": self._sat("STEER_ENC", "SteerRate", d["steer_rate"])}, counter=c)
+                "SteerRate": self._sat("STEER_ENC", "SteerRate", d["steer_rate"])},
+                counter=c, timestamp=ts)
             self._send("WHEEL_SPEED", {
                 "WheelRate": self._sat("WHEEL_SPEED", "WheelRate", d["wheel_rate"]),
                 "WheelAngle": self._sat("WHEEL_SPEED", "WheelAngle", d["wheel_angle"])},
-                counter=c)
+                counter=c, timestamp=ts)
         elif ev.kind == "gnss":
             c = self._group_counter["gnss"] = (self._group_counter["gnss"] + 1) & 0x0F
             f = ev.data
-            self._send("GNSS_LAT", {"Latitude": f.lat, "FixStatus": "FIX"}, counter=c)
-            self._send("GNSS_LON", {"Longitude": f.lon}, counter=c)
+            self._send("GNSS_LAT", {"Latitude": f.lat, "FixStatus": "FIX"}, counter=c, timestamp=ts)
+            self._send("GNSS_LON", {"Longitude": f.lon}, counter=c, timestamp=ts)
             self._send("GNSS_ACC", {
                 "HorizontalAccuracy": self._sat("GNSS_ACC", "HorizontalAccuracy",
                                                 math.sqrt(f.cov_enu[0, 0])),
                 "VerticalAccuracy": self._sat("GNSS_ACC", "VerticalAccuracy",
                                               math.sqrt(f.cov_enu[2, 2])),
-                "Altitude": self._sat("GNSS_ACC", "Altitude", f.alt)}, counter=c)
+                "Altitude": self._sat("GNSS_ACC", "Altitude", f.alt)}, counter=c, timestamp=ts)
 
     def driver_state(self) -> str:
         if self.estop:
@@ -254,6 +280,10 @@ class VirtualEcu:
                 self._safe_outputs()
 
     # ------------------------------------------------------------------ time
+    def _advance(self, now: float) -> None:
+        for ev in self.sim.advance_to(now - self.t0):
+            self._send_event(ev)
+
     def step(self, now: float | None = None) -> None:
         """Advance the plant to ``now`` (plant time ``now - t0``), apply the protections and
         send every frame that fell due."""
@@ -270,34 +300,45 @@ class VirtualEcu:
                 self.counters["bridge_timeouts"] += 1
                 self._say("bridge heartbeat lost: steer 0, drive stop")
                 self._safe_outputs()
-            for ev in self.sim.advance_to(now - self.t0):
-                self._send_event(ev)
-            if self.heartbeat_enabled and now - self.t0 >= self._next_status:
-                self._next_status = now - self.t0 + self.cfg.status_period_s
+            self._advance(now)
+            if self.heartbeat_enabled and now - self.t0 >= self._next_status - 1e-6:
+                nxt = self._next_status + self.cfg.status_period_s
+                if nxt <= now - self.t0:  # far behind (machine load): resynchronise
+                    nxt = now - self.t0 + self.cfg.status_period_s
+                self._next_status = nxt
                 self.send_status()
 
+    def next_due(self) -> float:
+        """Clock time of the next thing to send: the next sensor sample (IMU/encoders at
+        100 Hz, GNSS at 10 Hz) or the next DRIVER_STATUS."""
+        sim = self.sim
+        t = min(sim._next_imu, sim._next_gnss) if sim._sampled_start else 0.0
+        if self.heartbeat_enabled:
+            t = min(t, self._next_status)
+        return self.t0 + t
+
     def run(self, duration: float | None = None) -> None:
-        """Real-time loop at ``loop_period_s`` until :meth:`stop` (or ``duration`` s)."""
+        """Real-time loop until :meth:`stop` (or ``duration`` s).
+
+        Event driven: it sleeps in ``bus.recv`` until the next sample or status frame is due
+        (:meth:`next_due`, at most ``loop_period_s``), so a sample goes out at its instant and
+        not up to a loop period later, and a received command is applied at once
+        (:meth:`handle` integrates the plant up to the arrival first, as the sim plant node
+        does). The plant itself is integrated at its own fixed step (1 kHz) in
+        :meth:`step`, however long the sleep was."""
         end = None if duration is None else self.clock() + duration
-        period = self.cfg.loop_period_s
-        nxt = self.clock()
         while not self._stop.is_set() and (end is None or self.clock() < end):
-            nxt += period
-            while True:  # receive until the next step is due (commands act at once)
-                timeout = nxt - self.clock()
-                try:
-                    msg = self.bus.recv(timeout=max(0.0, timeout))
-                except can.CanError as exc:
-                    self._say(f"recv failed: {exc}")
-                    time.sleep(period)
-                    msg = None
-                if msg is not None:
-                    self.handle(msg)
-                if msg is None or self.clock() >= nxt:
-                    break
-            self.step()
-            if self.clock() - nxt > 0.1:  # far behind (machine load): resynchronise
-                nxt = self.clock()
+            due = min(self.next_due(), self.clock() + self.cfg.loop_period_s)
+            try:
+                msg = self.bus.recv(timeout=max(0.0, due - self.clock()))
+            except can.CanError as exc:
+                self._say(f"recv failed: {exc}")
+                time.sleep(self.cfg.loop_period_s)
+                msg = None
+            if msg is not None:
+                self.handle(msg)
+            if msg is None or self.clock() >= due:
+                self.step()
 
     def start_thread(self) -> threading.Thread:
         self._stop.clear()
@@ -317,7 +358,9 @@ class VirtualEcu:
                 "held": bool(self.sim.held), "x": round(float(s[0]), 3),
                 "y": round(float(s[1]), 3), "v": round(float(s[3]), 3),
                 "delta": round(float(s[6]), 4), "estop": self.estop,
-                "first_steer": self.first_steer, "rejects": self.rejects, **self.counters}
+                "first_steer": self.first_steer, "rejects": self.rejects,
+                "steer_cmd_transport": delay_summary(self.cmd_delays),
+                "imu_send_lag": delay_summary(self.send_lags), **self.counters}
 
     def _say(self, text: str) -> None:
         if self.verbose:
@@ -328,7 +371,7 @@ class VirtualEcu:
 def run_from_args(args: argparse.Namespace) -> int:
     from bike_model.units import kmh_to_ms
 
-    bus = can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
+    bus = open_bus(args.interface, args.channel, args.bitrate)
     sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
                               seed=args.seed, disturbance=not args.no_disturbance,
                               min_hold_s=args.min_hold)
@@ -346,7 +389,10 @@ def run_from_args(args: argparse.Namespace) -> int:
         ecu.run(duration=args.duration)
     finally:
         print("virtual_ecu summary " + json.dumps(ecu.summary()), flush=True)
-        bus.shutdown()
+        try:
+            bus.shutdown()
+        except (OSError, can.CanError) as exc:  # the server went first (graph teardown)
+            print(f"virtual_ecu: bus shutdown: {exc!r}", flush=True)
     return 0
 
 

@@ -30,6 +30,7 @@ import cantools
 __all__ = [
     "crc8_j1850", "dbc_path", "load_dbc", "Codec", "RxValidator", "RxResult", "ErrorInfo",
     "interpret_error_frame", "RX_REJECT_REASONS", "TX_NAMES", "RX_NAMES", "safe_send",
+    "open_bus", "delay_summary",
 ]
 
 #: Frames the bridge sends (the driver receives them) and frames the bridge receives.
@@ -346,3 +347,38 @@ def safe_send(bus: can.BusABC, msg: can.Message) -> str | None:
     except (can.CanError, OSError, ValueError):
         return "tx_error"
     return None
+
+
+# ----------------------------------------------------------------------------- bus, timing
+#: Interfaces whose bus is simulated in software: their frames are timestamped by the sender
+#: (``preserve_timestamps``) instead of at the software bus's send call.
+SENDER_STAMPED = ("remote", "virtual")
+
+
+def open_bus(interface: str, channel: str, bitrate: int = 500000) -> can.BusABC:
+    """``can.Bus`` for the bridge and the virtual ECU.
+
+    On ``remote`` (python-can-remote: the server opens a python-can ``virtual`` bus per client
+    with the client's options) and ``virtual`` the bus keeps the timestamp the sender put on
+    the frame (``preserve_timestamps=True``). Both senders stamp with the wall clock
+    (``time.time()``): the virtual ECU with the time of the sensor sample, the bridge with its
+    send time. Otherwise the software bus would stamp a frame when the server's thread got
+    round to forwarding it, after the sender's and the server's scheduling delays (a real bus
+    has the frame on the wire at the sample instant and the kernel stamps it within
+    microseconds). SocketCAN keeps its kernel receive timestamps.
+    """
+    kwargs = {"preserve_timestamps": True} if interface in SENDER_STAMPED else {}
+    return can.Bus(interface=interface, channel=channel, bitrate=bitrate, **kwargs)
+
+
+def delay_summary(delays_s, skip: int = 10) -> dict:
+    """``{"n", "p50_ms", "p99_ms", "max_ms"}`` of delays in seconds (the first ``skip``
+    dropped: start-up)."""
+    d = sorted(float(x) * 1e3 for x in list(delays_s)[skip:])
+    if not d:
+        return {"n": 0}
+
+    def pct(q: float) -> float:
+        return round(d[min(len(d) - 1, int(round(q * (len(d) - 1))))], 3)
+
+    return {"n": len(d), "p50_ms": pct(0.5), "p99_ms": pct(0.99), "max_ms": round(d[-1], 3)}
