@@ -28,10 +28,25 @@ def remote_url(port: int, host: str = "127.0.0.1") -> str:
     return f"ws://{host}:{port}/"
 
 
+#: ``python -m can_remote`` that exits at once (code 0) on SIGINT / SIGTERM. The server's own
+#: KeyboardInterrupt handling does not always get out of ``serve_forever`` (seen at the end of
+#: graph rides: no "Closing server", SIGKILLed 10 s later, exit -9); the bus it serves is a
+#: loopback test bus with nothing to flush.
+_SERVER_BOOT = (
+    "import os, runpy, signal\n"
+    "def _bye(signum, frame):\n"
+    "    os._exit(0)\n"
+    "signal.signal(signal.SIGINT, _bye)\n"
+    "signal.signal(signal.SIGTERM, _bye)\n"
+    "runpy.run_module('can_remote', run_name='__main__', alter_sys=True)\n"
+)
+
+
 def server_argv(port: int, channel: str = "bike", host: str = "127.0.0.1") -> list[str]:
-    """``python -m can_remote`` serving python-can's ``virtual`` bus ``channel`` on
-    ``host:port`` (every client gets its own virtual Bus on that channel in the server)."""
-    return [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", host,
+    """``python -m can_remote`` (with a prompt exit on SIGINT/SIGTERM) serving python-can's
+    ``virtual`` bus ``channel`` on ``host:port`` (every client gets its own virtual Bus on that
+    channel in the server)."""
+    return [sys.executable, "-c", _SERVER_BOOT, "-i", "virtual", "-c", channel, "-H", host,
             "-p", str(port)]
 
 

@@ -82,6 +82,14 @@ class RunResult:
     counts: dict = field(default_factory=dict)
 
 
+#: balance_node on the CAN path. The sensor leg (ECU -> server -> bridge) is inside the state
+#: age the loop compensates for (the frames carry their sample time), but the command leg after
+#: the bridge (bridge -> python-can-remote server -> ECU, measured p50 ~1 ms: the ECU's
+#: ``steer_cmd_transport``) comes on top of the sim's balance -> plant hop that the default
+#: 3 ms stands for.
+CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
+
+
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     """The graph, in start order (recorder first so it sees the latched path, plant last)."""
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
@@ -92,7 +100,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",
                  {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config)}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
-        NodeSpec("balance_node", "bike_balance", "balance_node", {}),
+        NodeSpec("balance_node", "bike_balance", "balance_node",
+                 dict(CAN_BALANCE_PARAMS) if cfg.plant == "can" else {}),
     ]
     if cfg.plant == "sim":
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
