@@ -33,12 +33,15 @@ from bike_sim.run_analysis import compare_states, read_states
 #: Topics the estimator subscribes to (docs: estimator_node.py); nothing else is replayed.
 REPLAYED = [topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.REFERENCE_PATH,
             topics.STEER_RATE_CMD, topics.TRACKING_CMD]
-#: Measured on this machine (2 shared cores, 3 runs): matched 99.0-99.6 % of the recorded
-#: valid states; lean difference median 0.000-0.003 deg (p95 0.02-0.05 deg); position median
-#: 0.1-2 mm. The bounds leave an order of magnitude for a loaded machine (late or lost
-#: best-effort samples change what the filter has fused at a stamp).
+#: Measured on this machine (2 shared cores, 3 runs of this test): 100 % of the recorded valid
+#: states matched; lean difference median 0.001-0.043 deg, p95 0.017-0.082 deg, max 0.03-0.67
+#: deg (the max right after the live filter initialised); position median 1.5-2.3 mm, p95
+#: 8-15 mm, max 25-40 mm. The bounds leave 4-40x margin for a loaded machine (late or lost
+#: best-effort samples change what the filter has fused at a stamp). The replayed estimator
+#: also has ~1.5 s more valid states at the start: in the live run the plant publishes before
+#: its subscription to the estimator is matched, so the live filter starts later.
 BOUNDS = {"matched_fraction_min": 0.90, "phi_median_deg": 0.2, "phi_p95_deg": 1.0,
-          "pos_median_m": 0.1, "pos_p95_m": 0.5}
+          "pos_median_m": 0.1, "pos_p95_m": 0.2}
 RIDE_S = 8.0
 
 
