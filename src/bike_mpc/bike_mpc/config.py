@@ -82,6 +82,13 @@ class MpcConfig:
         the latter is feasible.
     slack_l2 : float
         Small quadratic weight on the slack (keeps the problem strictly convex in ``s``).
+    bound_steps : int
+        Output bounds apply to the first ``bound_steps`` predicted outputs ``y_1..y_K`` only
+        (0, default: all ``Hp``). With the bike-frame model the far horizon of a long
+        prediction cannot meet the x-error bound on a curve (docs/mpc.md, Benchmark).
+    bound_tail : {"drop", "l2"}
+        Beyond ``bound_steps``: no output bounds (``"drop"``, default) or the same bounds
+        softened with the quadratic ``slack_l2`` penalty only, no L1 (``"l2"``).
     reference_mode : {"time", "nearest"}
         ``"time"`` (the paper): reference index ``k = round((t - t0) / Ts)``. ``"nearest"``:
         nearest reference point to the bike plus ``nearest_lookahead`` points.
@@ -136,6 +143,8 @@ class MpcConfig:
     output_bounds_on: str = "error"
     slack_l1: tuple = (1.0e3,) * 5
     slack_l2: float = 1.0
+    bound_steps: int = 0
+    bound_tail: str = "drop"
     reference_mode: str = "time"
     reference_offset: int = 1
     nearest_lookahead: int = 1
@@ -209,11 +218,11 @@ class MpcConfig:
 # ---------------------------------------------------------------------------------------
 _VECTOR_LEN = {"Q": 5, "R": 2, "S": 2, "du_min": 2, "du_max": 2, "y_min": 5, "y_max": 5,
                "slack_l1": 5}
-_INTS = ("Hp", "Hu", "reference_offset", "nearest_lookahead", "search_window", "max_failures",
+_INTS = ("Hp", "Hu", "bound_steps", "reference_offset", "nearest_lookahead", "search_window", "max_failures",
          "max_iter", "check_termination", "scaling")
 _BOOLS = ("soft_outputs", "polish", "warm_start", "adaptive_rho", "accept_inaccurate")
 _STRS = {"output_bounds_on": _BOUND_MODES, "reference_mode": _REFERENCE_MODES,
-         "frame_rotation": _ROTATIONS, "pid_model": ("eq17", "measured_derivative")}
+         "frame_rotation": _ROTATIONS, "bound_tail": ("drop", "l2"), "pid_model": ("eq17", "measured_derivative")}
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
@@ -296,6 +305,7 @@ def _validate(c: MpcConfig) -> None:
     need(0 < c.alpha < 2, "alpha", "must be in (0, 2)")
     need(c.Hp >= 1, "Hp", "must be >= 1")
     need(1 <= c.Hu <= c.Hp, "Hu", f"must be in [1, Hp={c.Hp}]")
+    need(0 <= c.bound_steps <= c.Hp, "bound_steps", f"must be in [0, Hp={c.Hp}] (0: all)")
     for key in ("reference_offset", "nearest_lookahead", "scaling"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
     for key in ("search_window", "max_failures", "max_iter", "check_termination"):

@@ -48,6 +48,7 @@ solution with ``s = 0``; when it is infeasible the soft problem still has a solu
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -62,11 +63,16 @@ __all__ = ["MpcQp", "QpSolution", "QpLayout", "prediction_matrices"]
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INF = np.inf
+_OSQP_INF = 1e30  # OSQP_INFTY
 
 
 @dataclass(frozen=True)
 class QpLayout:
-    """Sizes and offsets of the (condensed) decision vector and the constraint row blocks."""
+    """Sizes and offsets of the (condensed) decision vector and the constraint row blocks.
+
+    ``K`` is the number of predicted outputs ``y_1..y_K`` with bound rows (``N`` unless
+    ``bound_steps`` limits them with ``bound_tail="drop"``).
+    """
 
     N: int
     M: int
@@ -74,6 +80,11 @@ class QpLayout:
     nu: int
     ny: int
     soft: bool
+    K: int = -1
+
+    def __post_init__(self):
+        if self.K < 0:
+            object.__setattr__(self, "K", self.N)
 
     @property
     def nU(self) -> int:  # noqa: N802 - matches the docs
@@ -84,8 +95,13 @@ class QpLayout:
         return self.N * self.ny
 
     @property
+    def nB(self) -> int:  # noqa: N802
+        """Bounded output rows (``K ny``)."""
+        return self.K * self.ny
+
+    @property
     def nS(self) -> int:  # noqa: N802
-        return self.nY if self.soft else 0
+        return self.nB if self.soft else 0
 
     @property
     def n(self) -> int:
@@ -107,11 +123,11 @@ class QpLayout:
     @property
     def r_yhi(self) -> int:
         """Upper output rows (equal to ``r_ylo`` for hard bounds: one two-sided block)."""
-        return self.r_ylo + (self.nY if self.soft else 0)
+        return self.r_ylo + (self.nB if self.soft else 0)
 
     @property
     def m(self) -> int:
-        return self.r_yhi + self.nY + self.nS
+        return self.r_yhi + self.nB + self.nS
 
 
 def prediction_matrices(A, B, N: int, M: int):
@@ -134,7 +150,6 @@ def prediction_matrices(A, B, N: int, M: int):
     return Phi.reshape(-1, nx), Gam.reshape(-1, M * nu)
 
 
-@dataclass
 class QpSolution:
     """One QP solve.
 
@@ -149,31 +164,68 @@ class QpSolution:
         OSQP's status code (``osqp.SolverStatus``).
     iterations : int
     solve_time_s : float
-        Wall time of ``OSQP.solve`` (perf_counter).
+        Wall time of the OSQP solve call (perf_counter; the C solver only).
     cost : float
         Value of Eq. 23's objective (with the slack penalty), constants included.
-    X : ndarray, shape (Hp+1, 9)
-        Predicted states.
     U : ndarray, shape (Hu, 2)
-        Optimal inputs ``u_0..u_{Hu-1}``.
+        Optimal inputs ``u_0..u_{Hu-1}`` (projected onto the hard input and move bounds).
+    X : ndarray, shape (Hp+1, 9)
+        Predicted states (computed on first access).
     slack : ndarray, shape (Hp, 5)
-        Output-bound slacks (zeros for hard bounds).
+        Output-bound slacks (zeros for hard bounds and for unbounded steps).
+    slack_max : float
+        Largest slack (0 without slacks).
     dual_max : float
         Largest ``|multiplier|`` of the output-bound rows. With soft bounds it stays below
         ``slack_l1`` while no bound is violated (the penalty is then exact) and equals it on
         a violated bound.
     """
 
-    ok: bool
-    status: str
-    status_val: int
-    iterations: int
-    solve_time_s: float
-    cost: float
-    X: np.ndarray
-    U: np.ndarray
-    slack: np.ndarray
-    dual_max: float = float("nan")
+    __slots__ = ("ok", "status", "status_val", "iterations", "solve_time_s", "cost", "U",
+                 "_qp", "_w", "_z", "_y", "_X")
+
+    def __init__(self, ok, status, status_val, iterations, solve_time_s, cost, U, qp, w, z,
+                 y):
+        self.ok, self.status, self.status_val = ok, status, status_val
+        self.iterations, self.solve_time_s, self.cost, self.U = (iterations, solve_time_s,
+                                                                 cost, U)
+        self._qp, self._w, self._z, self._y, self._X = qp, w, z, y, None
+
+    @property
+    def X(self) -> np.ndarray:  # noqa: N802
+        if self._X is None:
+            L = self._qp.layout
+            x0 = self._w[:L.nx]
+            self._X = (self._qp.Phi @ x0 + self._qp.Gam @ self.U.ravel()).reshape(
+                L.N + 1, L.nx)
+        return self._X
+
+    @property
+    def slack(self) -> np.ndarray:
+        L = self._qp.layout
+        out = np.zeros((L.N, L.ny))
+        if L.soft:
+            out[:L.K] = self._z[L.nU:].reshape(L.K, L.ny)
+        return out
+
+    @property
+    def slack_max(self) -> float:
+        L = self._qp.layout
+        return float(self._z[L.nU:].max()) if L.soft and L.nS else 0.0
+
+    @property
+    def dual_max(self) -> float:
+        L = self._qp.layout
+        y = self._y
+        if not self.ok or y is None or len(y) != L.m or L.nB == 0:
+            return float("nan")
+        return float(np.abs(y[L.r_ylo:L.r_yhi + L.nB]).max())
+
+    def predicted_xy(self, x: float = 0.0, y: float = 0.0, psi: float = 0.0) -> np.ndarray:
+        """Predicted positions, shape (Hp+1, 2), in the map frame of a bike at pose
+        ``(x, y, psi)`` (default: the bike frame), without computing the full ``X``."""
+        c, s = math.cos(psi), math.sin(psi)
+        return (self._qp._Wxy @ self._w).reshape(-1, 3) @ np.array(((c, s), (-s, c), (x, y)))
 
 
 class MpcQp:
@@ -207,20 +259,35 @@ class MpcQp:
         self.model = (A, B, C)
         self.A, self.B, self.C = A, B, C
         self.config = config
-        self.layout = L = QpLayout(config.Hp, config.Hu, nx, nu, ny, config.soft_outputs)
-        N, M, nU, nY, nS = L.N, L.M, L.nU, L.nY, L.nS
+        N, M = config.Hp, config.Hu
+        K = config.bound_steps or N          # steps with output bounds (0: all)
+        tail_l2 = config.bound_tail == "l2" and K < N
+        self._tail_l2 = tail_l2
+        self.layout = L = QpLayout(N, M, nx, nu, ny, config.soft_outputs,
+                                   N if tail_l2 else K)
+        nU, nY, nB, nS = L.nU, L.nY, L.nB, L.nS
 
         # ---------------- prediction: X = Phi x0 + Gam U, Y = Py x0 + G U ----------------
         self.Phi, self.Gam = prediction_matrices(A, B, N, M)
         Cb = np.kron(np.eye(N), C)
         self.Py = Cb @ self.Phi[nx:]          # (N ny, nx)
         self.G = Cb @ self.Gam[nx:]           # (N ny, M nu)
+        # rows of the predicted bike-frame position x, y (states 1, 2) for predicted_xy
+        # as one affine map of w = [x0, U, 1]: rows [x_k, y_k, 1], k = 0..N
+        xy_rows = (np.arange(N + 1)[:, None] * nx + np.array([1, 2])).ravel()
+        nU_ = M * nu
+        W = np.zeros((N + 1, 3, nx + nU_ + 1))
+        W[:, :2, :nx] = self.Phi[xy_rows].reshape(N + 1, 2, nx)
+        W[:, :2, nx:nx + nU_] = self.Gam[xy_rows].reshape(N + 1, 2, nU_)
+        W[:, 2, -1] = 1.0
+        self._Wxy = W.reshape(3 * (N + 1), nx + nU_ + 1)
         Qb = np.tile(np.asarray(config.Q, float), N)
         self._Qb = Qb
         self._Qdiag = np.asarray(config.Q, float)
         R = np.diag(config.R)
         S = np.diag(config.S)
         self._S = S
+        self._Sd = tuple(float(v) for v in config.S)
         self._u_ref = config.u_ref
         self._const_R = M * float(self._u_ref @ R @ self._u_ref)
 
@@ -236,7 +303,7 @@ class MpcQp:
 
         # ---------------- A (built once) ----------------
         Z = lambda r, c: sp.csc_matrix((r, c))  # noqa: E731
-        Gs = sp.csc_matrix(self.G)
+        Gs = sp.csc_matrix(self.G[:nB])
         rows = [sp.hstack([sp.eye(nU), Z(nU, nS)]), sp.hstack([sp.csc_matrix(Dm), Z(nU, nS)])]
         if L.soft:
             rows.append(sp.hstack([Gs, sp.eye(nS)]))
@@ -255,42 +322,59 @@ class MpcQp:
         q = np.zeros(L.n)
         q[:nU] = np.tile(-2.0 * (R @ self._u_ref), M)
         if L.soft:
-            q[nU:] = np.tile(np.asarray(config.slack_l1, float), N)
+            w1 = np.tile(np.asarray(config.slack_l1, float), L.K)
+            if tail_l2:
+                w1[config.bound_steps * ny:] = 0.0   # L2-only penalty beyond bound_steps
+            q[nU:] = w1
         self._q0U = q[:nU].copy()
+        # OSQP's infinity (the Python wrapper clamps to it; the extension is called directly)
+        big = _OSQP_INF
         lo = np.zeros(L.m)
         hi = np.zeros(L.m)
         lo[:nU] = np.tile(config.u_min, M)
         hi[:nU] = np.tile(config.u_max, M)
         lo[nU:2 * nU] = np.tile(config.du_min, M)
         hi[nU:2 * nU] = np.tile(config.du_max, M)
-        self._ymin = np.tile(np.asarray(config.y_min, float), N)
-        self._ymax = np.tile(np.asarray(config.y_max, float), N)
+        self._ymin = np.maximum(np.tile(np.asarray(config.y_min, float), L.K), -big)
+        self._ymax = np.minimum(np.tile(np.asarray(config.y_max, float), L.K), big)
         if L.soft:
-            hi[L.r_ylo:L.r_ylo + nY] = _INF
-            lo[L.r_yhi:L.r_yhi + nY] = -_INF
-            lo[L.r_yhi + nY:] = 0.0
-            hi[L.r_yhi + nY:] = _INF
+            hi[L.r_ylo:L.r_ylo + nB] = big
+            lo[L.r_yhi:L.r_yhi + nB] = -big
+            lo[L.r_yhi + nB:] = 0.0
+            hi[L.r_yhi + nB:] = big
+        self._du = tuple(float(v) for v in (*config.du_min, *config.du_max))
+        self._ub = tuple(float(v) for v in (*config.u_min, *config.u_max))
         self._du_min = np.asarray(config.du_min, float)
         self._du_max = np.asarray(config.du_max, float)
         self._u_min = config.u_min
         self._u_max = config.u_max
         self._error_bounds = config.output_bounds_on == "error"
-        # row slices rewritten each step
-        self._s_lo = slice(L.r_ylo, L.r_ylo + nY)
-        self._s_hi = slice(L.r_yhi, L.r_yhi + nY)
-        self._s_rate0 = slice(nU, nU + nu)
-        self._held_rows = np.arange(L.r_yhi + 1, L.r_yhi + nY, ny)  # upper x-error rows
-        # working copies, rewritten in place each step
+        self._accept_inaccurate = bool(config.accept_inaccurate)
+        # views rewritten in place each step
         self.q = q
         self.l = lo
         self.u = hi
-        self._x0 = np.zeros(nx)
+        self._qU = q[:nU]
+        self._lo_y = lo[L.r_ylo:L.r_ylo + nB]
+        self._hi_y = hi[L.r_yhi:L.r_yhi + nB]
+        self._held_rows = np.arange(L.r_yhi + 1, L.r_yhi + nB, ny)  # upper x-error rows
+        self._e1 = np.zeros(nY + 1)
+        self._e1[nY] = 1.0
+        self._e = self._e1[:nY]
+        self._qGt1 = np.hstack([self._qGt, self._q0U[:, None]])
+        self._w = np.zeros(nx + nU + 1)           # [x0, U, 1]
+        self._w[-1] = 1.0
+        self._x0 = self._w[:nx]
         self._u_prev = self._u_ref.copy()
+        self._up = (float(self._u_ref[0]), float(self._u_ref[1]))
         self._const = 0.0
 
         self.solver = osqp.OSQP()
-        self.solver.setup(self.P, self.q, self.Acon, np.maximum(self.l, -1e30),
-                          np.minimum(self.u, 1e30), **config.osqp_settings())
+        self.solver.setup(self.P, self.q, self.Acon, np.maximum(self.l, -big),
+                          np.minimum(self.u, big), **config.osqp_settings())
+        # the compiled solver behind the Python wrapper: its solve() builds a namespace of
+        # the info fields and its update() clamps copies of l, u every call (~25 us a step)
+        self._ext = getattr(self.solver, "_solver", None)
 
     # -----------------------------------------------------------------------------------
     def clip_u_prev(self, u_prev) -> np.ndarray:
@@ -306,7 +390,7 @@ class MpcQp:
             Current model state ``x_hat``.
         r : ndarray, shape (Hp, ny)
             Output references ``r_1..r_Hp``.
-        u_prev : ndarray, shape (nu,)
+        u_prev : array_like, shape (nu,)
             Input applied in the previous sample (``u_{-1}``); clipped to the input bounds.
         held : ndarray of bool, shape (Hp,), optional
             Rows whose reference is the held final point of an open track. With
@@ -315,29 +399,42 @@ class MpcQp:
             cannot stop (``v >= v_min``) would otherwise violate it for certain.
         """
         L = self.layout
-        nU = L.nU
-        u_prev = np.minimum(np.maximum(u_prev, self._u_min), self._u_max)
-        self._u_prev = u_prev
+        ub = self._ub
+        du = self._du
+        up0 = min(max(float(u_prev[0]), ub[0]), ub[2])
+        up1 = min(max(float(u_prev[1]), ub[1]), ub[3])
+        self._up = (up0, up1)
+        self._u_prev = np.array(self._up)
         x0 = self._x0
         x0[:] = x0_in
-        rf = r.reshape(-1)
-        free = self.Py @ x0                       # free response Py x0
-        e = free - rf                             # Py x0 - r
+        e = self._e
+        np.matmul(self.Py, x0, out=e)             # free response Py x0
+        if not self._error_bounds:
+            free_b = e[:L.nB].copy()
+        e -= r.reshape(-1)                        # Py x0 - r
         q, lo, hi = self.q, self.l, self.u
-        qU = self._qGt @ e
-        qU += self._q0U
-        qU[:L.nu] += self._qS @ u_prev
-        q[:nU] = qU
-        lo[self._s_rate0] = self._du_min + u_prev
-        hi[self._s_rate0] = self._du_max + u_prev
-        off = e if self._error_bounds else free   # bounds on y - r (or y) minus free part
-        lo[self._s_lo] = self._ymin - off
-        hi[self._s_hi] = self._ymax - off
-        if held is not None and self._error_bounds:
-            hi[self._held_rows[held]] = _INF
+        np.matmul(self._qGt1, self._e1, out=self._qU)  # 2 G' Qb e + q0_U (e1 = [e; 1])
+        Sd = self._Sd
+        q[0] -= 2.0 * Sd[0] * up0
+        q[1] -= 2.0 * Sd[1] * up1
+        nU = L.nU
+        lo[nU] = du[0] + up0
+        lo[nU + 1] = du[1] + up1
+        hi[nU] = du[2] + up0
+        hi[nU + 1] = du[3] + up1
+        if L.nB:
+            off = e[:L.nB] if self._error_bounds else free_b  # bounds on y - r (or y)
+            np.subtract(self._ymin, off, out=self._lo_y)
+            np.subtract(self._ymax, off, out=self._hi_y)
+            if held is not None and self._error_bounds:
+                hi[self._held_rows[held[:L.K]]] = _OSQP_INF
         # objective constant: |Py x0 - r|_Q^2 + |u_prev|_S^2 + M |u_r|_R^2
-        self._const = float(e @ (self._Qb * e) + u_prev @ self._S @ u_prev) + self._const_R
-        self.solver.update(q=q, l=lo, u=hi)
+        self._const = (float(e @ (self._Qb * e)) + Sd[0] * up0 * up0 + Sd[1] * up1 * up1
+                       + self._const_R)
+        if self._ext is not None:
+            self._ext.update_data_vec(q=q, l=lo, u=hi)
+        else:  # pragma: no cover - another osqp wrapper layout
+            self.solver.update(q=q, l=lo, u=hi)
 
     def solve(self) -> QpSolution:
         """Solve (warm-started) and check the status.
@@ -348,42 +445,54 @@ class MpcQp:
             ``ok`` is False for any status other than solved (or solved inaccurate when
             ``accept_inaccurate``), or a non-finite solution.
         """
-        t0 = time.perf_counter()
-        res = self.solver.solve(raise_error=False)
-        dt = time.perf_counter() - t0
-        info = res.info
+        ext = self._ext
+        if ext is not None:
+            t0 = time.perf_counter()
+            ext.solve()
+            dt = time.perf_counter() - t0
+            info = ext.info
+            sol = ext.solution
+            z, y = sol.x, sol.y
+        else:  # pragma: no cover
+            t0 = time.perf_counter()
+            res = self.solver.solve(raise_error=False)
+            dt = time.perf_counter() - t0
+            info, z, y = res.info, res.x, res.y
         sv = int(info.status_val)
-        ok = sv == _SOLVED or (sv == _SOLVED_INACCURATE and self.config.accept_inaccurate)
+        ok = sv == _SOLVED or (sv == _SOLVED_INACCURATE and self._accept_inaccurate)
         L = self.layout
-        z = res.x
         if z is None or len(z) != L.n:
             z = np.full(L.n, np.nan)
         # ADMM meets the hard input and move rows to within its tolerance: project the plan
         # onto them (sequentially, u_j onto the input box and the move box around u_{j-1};
-        # both contain u_{j-1}), a change within the primal residual
-        U = z[:L.nU].reshape(L.M, L.nu).copy()
+        # both contain u_{j-1}), a change within the primal residual. Plain floats: 2 Hu
+        # numbers, cheaper than numpy calls.
+        zl = z[:L.nU].tolist()
         if ok:
-            np.clip(U, self._u_min, self._u_max, out=U)
-            du = np.diff(U, axis=0, prepend=self._u_prev[None, :])
-            if (du < self._du_min).any() or (du > self._du_max).any():
-                prev = self._u_prev
-                for j in range(L.M):
-                    U[j] = np.minimum(np.maximum(U[j], np.maximum(self._u_min,
-                                                                  prev + self._du_min)),
-                                      np.minimum(self._u_max, prev + self._du_max))
-                    prev = U[j]
-        Uf = U.ravel()
-        X = (self.Phi @ self._x0 + self.Gam @ Uf).reshape(L.N + 1, L.nx)
-        slack = z[L.nU:].reshape(L.N, L.ny) if L.soft else np.zeros((L.N, L.ny))
-        if ok and not (np.isfinite(U).all() and np.isfinite(X).all()):
-            ok = False
+            ub, du = self._ub, self._du
+            p0, p1 = self._up
+            for j in range(0, L.nU, 2):
+                a = zl[j]
+                lo0 = p0 + du[0]
+                hi0 = p0 + du[2]
+                p0 = min(max(a, ub[0] if ub[0] > lo0 else lo0), ub[2] if ub[2] < hi0 else hi0)
+                a = zl[j + 1]
+                lo1 = p1 + du[1]
+                hi1 = p1 + du[3]
+                p1 = min(max(a, ub[1] if ub[1] > lo1 else lo1), ub[3] if ub[3] < hi1 else hi1)
+                zl[j], zl[j + 1] = p0, p1
+            if not all(map(math.isfinite, zl)):
+                ok = False
+        w = self._w.copy()                      # [x0, U, 1] of this solution
+        nx = L.nx
+        w[nx:nx + L.nU] = zl
+        U = w[nx:nx + L.nU].reshape(L.M, L.nu)
         cost = float(info.obj_val) + self._const if ok else float("nan")
-        y = res.y
-        dual_max = (float(np.abs(y[L.r_ylo:L.r_yhi + L.nY]).max())
-                    if ok and y is not None and len(y) == L.m else float("nan"))
-        return QpSolution(ok=ok, status=str(info.status), status_val=sv,
-                          iterations=int(info.iter), solve_time_s=dt, cost=cost,
-                          X=X, U=U, slack=slack, dual_max=dual_max)
+        if ok and not math.isfinite(cost):
+            ok = False
+            cost = float("nan")
+        return QpSolution(ok, str(info.status), sv, int(info.iter), dt, cost, U, self,
+                          w, z, y)
 
     def objective(self, X, U, slack, r, u_prev) -> float:
         """Eq. 23's objective evaluated directly (for tests): see the module docstring."""

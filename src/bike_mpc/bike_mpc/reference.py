@@ -155,6 +155,8 @@ class ReferenceExtractor:
         self.Hp = config.Hp
         self._j = np.arange(config.Hp)
         self._win = np.arange(-config.search_window, config.search_window + 1)
+        self._no_held = np.zeros(config.Hp, dtype=bool)
+        self._no_held.flags.writeable = False
         # last index of the run (unwrapped); None: endless
         if self.closed:
             self.end_index = self.laps * self.M if self.laps > 0 else None
@@ -191,6 +193,17 @@ class ReferenceExtractor:
         if around is None:
             d2 = (self.points[:, 1] - x) ** 2 + (self.points[:, 2] - y) ** 2
             return int(np.argmin(d2))
+        W = self.config.search_window
+        lo = max(around - W, 0)
+        hi = around + W + 1
+        if self.end_index is not None:
+            hi = min(hi, self.end_index + 1)
+        if lo >= hi:
+            return int(around)
+        if not self.closed or (lo // self.M == (hi - 1) // self.M):
+            i0 = lo % self.M if self.closed else lo
+            d = self.points[i0:i0 + hi - lo, 1:] - (x, y)
+            return lo + int(np.argmin(np.einsum("ij,ij->i", d, d)))
         idx = around + self._win
         if self.end_index is not None:
             idx = idx[(idx >= 0) & (idx <= self.end_index)]
@@ -217,6 +230,19 @@ class ReferenceExtractor:
         self.last_index = k if cfg.reference_mode == "time" else max(k - cfg.nearest_lookahead, 0)
         return k
 
+    def _window_rows(self, k: int) -> np.ndarray:
+        """Map-frame rows ``k .. k+Hp-1``: a view of ``points`` when the window neither
+        reaches past the end of the run nor crosses the seam of a closed track."""
+        M, Hp = self.M, self.Hp
+        end = self.end_index
+        if k >= 0 and (end is None or k + Hp - 1 <= end):
+            if not self.closed:
+                return self.points[k:k + Hp]
+            lap, i = divmod(k, M)
+            if i + Hp <= M and lap == 0:
+                return self.points[i:i + Hp]
+        return self._rows(k + self._j)
+
     def extract(self, t: float, x: float, y: float, psi: float) -> Reference:
         """Reference of this sample: points ``k .. k+Hp-1`` in the bike frame (Eq. 22).
 
@@ -225,16 +251,26 @@ class ReferenceExtractor:
         Reference
         """
         k = self.index(t, x, y)
-        idx = k + self._j
-        rows = self._rows(idx)
-        w = eq22_bike_frame(rows, x, y, psi, self.config.frame_rotation)
+        rows = self._window_rows(k)
         r = np.zeros((self.Hp, 5))
-        r[:, :3] = w
-        if self.end_index is None:
-            held = np.zeros(self.Hp, dtype=bool)
+        if self.config.frame_rotation == "bike":
+            # Eq. 22 in the bike frame: [dx, dy] = R(-psi) [x_r - x, y_r - y]
+            c, s = math.cos(psi), math.sin(psi)
+            d0 = float(rows[0, 0]) - psi
+            shift = (math.pi - ((math.pi - d0) % _TWO_PI)) - d0 - psi
+            np.add(rows[:, 0], shift, out=r[:, 0])
+            np.matmul(rows[:, 1:] - (x, y), np.array(((c, -s), (s, c))), out=r[:, 1:3])
         else:
-            held = idx > self.end_index
-        at_end = bool(self.end_index is not None and idx[-1] >= self.end_index)
+            r[:, :3] = eq22_bike_frame(rows, x, y, psi, self.config.frame_rotation)
+        end = self.end_index
+        last = k + self.Hp - 1
+        if end is None:
+            held = self._no_held
+        elif last > end:
+            held = (k + self._j) > end
+        else:
+            held = self._no_held
+        at_end = end is not None and last >= end
         self.at_end = at_end
         return Reference(r=r, points=rows, index=k, at_end=at_end, held=held)
 
@@ -278,8 +314,15 @@ class ReferenceExtractor:
             Arc length of the nearest point, m (laps included).
         """
         i = self.nearest(x, y, around)
-        p = self._rows(np.array([i]))[0]
-        c, s = math.cos(p[0]), math.sin(p[0])
-        cross = -s * (p[1] - x) + c * (p[2] - y)
-        head = float(wrap_angle(p[0] - psi))
-        return float(cross), head, i * self.spacing
+        j = min(max(i, 0), self.end_index) if self.end_index is not None else max(i, 0)
+        if self.closed:
+            lap, jj = divmod(j, self.M)
+            p_psi, px, py = self.points[jj].tolist()
+            p_psi += lap * self._lap_dpsi
+        else:
+            p_psi, px, py = self.points[j].tolist()
+        c, s = math.cos(p_psi), math.sin(p_psi)
+        cross = -s * (px - x) + c * (py - y)
+        d = p_psi - psi
+        head = math.pi - ((math.pi - d) % _TWO_PI)
+        return cross, head, i * self.spacing

@@ -348,7 +348,12 @@ class MpcTracker:
             st = as_mpc_state(state_estimate)
         except TypeError:
             st = None
-        if st is None or not st.is_finite() or not math.isfinite(t):
+        # a finite sum means every term is finite (cheap common case); else check exactly
+        if st is None or not (math.isfinite(st.x + st.y + st.psi + st.phi + st.phi_dot + st.delta
+                                            + st.delta_dot + t)
+                              and (st.e1 is None or math.isfinite(st.e1))
+                              and (st.e2 is None or math.isfinite(st.e2))
+                              or st.is_finite() and math.isfinite(t)):
             self.rejected_states += 1
             return self._fallback("no_state", "", t_start)
         self._t_last = float(t)
@@ -374,7 +379,7 @@ class MpcTracker:
         x0[5], x0[6], x0[7], x0[8] = st.delta_dot, st.phi_dot, st.phi, st.delta
 
         qp = self._qp
-        qp.update(x0, ref.r, self._u_prev, ref.held)
+        qp.update(x0, ref.r, self._u_prev, ref.held if ref.at_end else None)
         sol = qp.solve()
         cross, head, prog = self.reference.tracking_errors(st.x, st.y, st.psi, ref.index)
         if not sol.ok:
@@ -384,29 +389,24 @@ class MpcTracker:
             res.ref_index = ref.index
             return res
 
+        # MpcQp.solve projects the plan onto the hard input bounds and the move bounds
+        # around the (clipped) last command, sequentially from u_0: U[0] is the applied input
         U = sol.U
-        # ADMM meets the (hard) input and move bounds to within eps: project the applied
-        # input onto them exactly
-        u0 = self._limit(U[0])
-        self._plan = U.copy()
-        self._plan[0] = u0
+        u0 = U[0]
+        self._plan = U
         self._fails = 0
-        self._u_prev = u0.copy()
-        # predicted positions, bike frame -> map frame
-        c, s = math.cos(st.psi), math.sin(st.psi)
-        X = sol.X
-        pxy = np.empty((X.shape[0], 2))
-        pxy[:, 0] = st.x + c * X[:, 1] - s * X[:, 2]
-        pxy[:, 1] = st.y + s * X[:, 1] + c * X[:, 2]
+        self._u_prev = u0
+        pxy = sol.predicted_xy(st.x, st.y, st.psi)  # bike frame -> map frame
         self._pred_xy = pxy
+        v0, p0 = u0.tolist()
         return MpcResult(
-            v_cmd=float(u0[0]), phi_ref=float(u0[1]), status="solved",
+            v_cmd=v0, phi_ref=p0, status="solved",
             solver_status=sol.status, iterations=sol.iterations,
             solve_time_s=sol.solve_time_s, cycle_time_s=time.perf_counter() - t_start,
             cost=sol.cost, cross_track_m=cross, heading_err_rad=head, progress_m=prog,
             predicted_xy=pxy, reference_xy=ref.points[:, 1:], goal_reached=False,
             fallback_count=0, rejected_states=self.rejected_states, ref_index=ref.index,
-            slack_max=float(sol.slack.max()) if sol.slack.size else 0.0, u_plan=self._plan)
+            slack_max=sol.slack_max, u_plan=U)
 
     # ---------------------------------------------------------------- helpers
     def _limit(self, u) -> np.ndarray:
