@@ -331,7 +331,11 @@ class VirtualEcu:
             due = min(self.next_due(), self.clock() + self.cfg.loop_period_s)
             try:
                 msg = self.bus.recv(timeout=max(0.0, due - self.clock()))
-            except can.CanError as exc:
+            except Exception as exc:
+                if self._stop.is_set():  # asked to stop, the bus went first (graph teardown)
+                    break
+                if not isinstance(exc, can.CanError):
+                    raise
                 self._say(f"recv failed: {exc}")
                 time.sleep(self.cfg.loop_period_s)
                 msg = None

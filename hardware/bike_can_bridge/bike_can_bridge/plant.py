@@ -7,6 +7,7 @@ every client connects to ``ws://127.0.0.1:PORT/``. Never udp_multicast.
 
 from __future__ import annotations
 
+import shutil
 import socket
 import sys
 import time
@@ -14,6 +15,22 @@ from dataclasses import dataclass
 
 __all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_server",
            "start_can_plant", "ecu_argv", "bridge_argv", "remote_url"]
+
+
+#: Niceness of the processes that emulate hardware (the python-can-remote server = the wire, the
+#: virtual ECU = the bike's microcontrollers). On the bike they do not share the computer's CPU;
+#: here, on a loaded machine, a waiting ECU or server adds scheduling delay to every frame in
+#: both directions (measured p99 of the IMU frame age at the bridge 18 ms at nice 0, 9.5 ms at
+#: -10). Without the privilege ``nice`` says so and runs them at the normal priority. The
+#: bridge (the bike's real software) keeps the normal priority, like every graph node.
+EMULATION_NICE = -10
+
+
+def _niced(argv: list[str], nice: int | None = EMULATION_NICE) -> list[str]:
+    exe = shutil.which("nice")
+    if not nice or exe is None:
+        return list(argv)
+    return [exe, "-n", str(nice), *argv]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -75,7 +92,7 @@ def start_server(procs, env: dict | None = None, port: int | None = None,
     last = None
     for _ in range(attempts):
         p = port or free_port()
-        proc = procs.start(name, server_argv(p, channel), env=env)
+        proc = procs.start(name, _niced(server_argv(p, channel)), env=env)
         if wait_for_port(p, proc=proc):
             return proc, p
         proc.stop(timeout=2.0)
@@ -141,6 +158,7 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
                                 name=prefix + "can_server")
     url = remote_url(port)
     ecu = procs.start(prefix + "virtual_ecu",
-                      ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s), env=env)
+                      _niced(ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s)),
+                      env=env)
     bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params), env=env)
     return CanPlant(server, ecu, bridge, port, url)
