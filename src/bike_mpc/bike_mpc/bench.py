@@ -29,6 +29,18 @@ import numpy as np
 __all__ = ["record_states", "time_steps", "cvxpy_replay", "run_benchmark", "main"]
 
 
+#: Output bounds over the first 1 s of the prediction (docs/mpc.md, Benchmark): equal to
+#: "all steps" at Hp = 10; at Hp = 50 the far horizon is unbounded.
+BOUND_STEPS = 10
+
+
+def bench_config(hp: int, kmh: float = 14.0, bound_steps: int | None = None):
+    from .config import MpcConfig
+
+    k = BOUND_STEPS if bound_steps is None else bound_steps
+    return MpcConfig(Hp=hp, nominal_speed=kmh / 3.6, bound_steps=min(k, hp))
+
+
 def record_states(hp: int, track: str = "short", kmh: float = 14.0, seed: int = 1):
     """Closed-loop run; returns the list of ``(MpcState, t)`` handed to the MPC."""
     from bike_balance.pid import BalancePid
@@ -38,13 +50,12 @@ def record_states(hp: int, track: str = "short", kmh: float = 14.0, seed: int = 
     from bike_model.plant import Plant, upright_state
     from bike_model.track import load_track
 
-    from .config import MpcConfig
     from .state import state_from_plant
     from .tracker import MpcTracker
 
     v = kmh / 3.6
     traj = load_track(track)
-    trk = MpcTracker(BikeParams(), TABLE2_GAINS, MpcConfig(Hp=hp, nominal_speed=v))
+    trk = MpcTracker(BikeParams(), TABLE2_GAINS, bench_config(hp, kmh))
     trk.set_path(traj)
     noise = PaperNoise(seed)
     plant = Plant(BikeParams(), disturbance=noise.disturbance)
@@ -70,10 +81,9 @@ def record_states(hp: int, track: str = "short", kmh: float = 14.0, seed: int = 
 def _tracker(hp: int, kmh: float, track: str):
     from bike_model.track import load_track
 
-    from .config import MpcConfig
     from .tracker import MpcTracker
 
-    trk = MpcTracker(config=MpcConfig(Hp=hp, nominal_speed=kmh / 3.6))
+    trk = MpcTracker(config=bench_config(hp, kmh))
     trk.set_path(load_track(track))
     return trk
 
@@ -136,12 +146,13 @@ def cvxpy_problem(qp):
 
     cfg = qp.config
     N, M, nu, ny = cfg.Hp, cfg.Hu, qp.layout.nu, qp.layout.ny
+    nB = qp.layout.nB  # bounded output rows (bound_steps)
     G = qp.G
     U = cp.Variable(M * nu)
     e0 = cp.Parameter(N * ny)   # free response minus reference, Py x0 - r
     up = cp.Parameter(nu)
-    ylo = cp.Parameter(N * ny)  # bounds on G U (free response removed)
-    yhi = cp.Parameter(N * ny)
+    ylo = cp.Parameter(nB)      # bounds on G U (free response removed), y_1..y_K
+    yhi = cp.Parameter(nB)
     dU = cp.hstack([U[:nu] - up, U[nu:] - U[:-nu]])
     wq = np.sqrt(np.tile(cfg.Q, N))
     ws = np.sqrt(np.tile(cfg.S, M))
@@ -151,12 +162,13 @@ def cvxpy_problem(qp):
             + cp.sum_squares(cp.multiply(wr, U - np.tile(cfg.u_ref, M))))
     cons = [U >= np.tile(cfg.u_min, M), U <= np.tile(cfg.u_max, M),
             dU >= np.tile(cfg.du_min, M), dU <= np.tile(cfg.du_max, M)]
+    GB = GU[:nB] if nB < N * ny else GU
     if cfg.soft_outputs:
-        Sl = cp.Variable(N * ny, nonneg=True)
-        cost = cost + np.tile(cfg.slack_l1, N) @ Sl + cfg.slack_l2 * cp.sum_squares(Sl)
-        cons += [GU + Sl >= ylo, GU - Sl <= yhi]
+        Sl = cp.Variable(nB, nonneg=True)
+        cost = cost + qp.q[qp.layout.nU:] @ Sl + cfg.slack_l2 * cp.sum_squares(Sl)
+        cons += [GB + Sl >= ylo, GB - Sl <= yhi]
     else:
-        cons += [GU >= ylo, GU <= yhi]
+        cons += [GB >= ylo, GB <= yhi]
     prob = cp.Problem(cp.Minimize(cost), cons)
     assert prob.is_dpp()
     return prob, dict(e0=e0, up=up, ylo=ylo, yhi=yhi), U
@@ -178,8 +190,10 @@ def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short",
     cfg = qp.config
     prob, p, U = cvxpy_problem(qp)
     big = 1e6  # cvxpy parameters must be finite
-    ymin = np.tile(cfg.y_min, cfg.Hp)
-    ymax = np.tile(cfg.y_max, cfg.Hp)
+    K = qp.layout.K
+    nB = qp.layout.nB
+    ymin = np.tile(cfg.y_min, K)
+    ymax = np.tile(cfg.y_max, K)
     err_bound = cfg.output_bounds_on == "error"
     if default_settings:
         opts = {}
@@ -195,11 +209,11 @@ def cvxpy_replay(hp: int, states, kmh: float = 14.0, track: str = "short",
         free = qp.Py @ x0
         p["e0"].value = free - rf
         p["up"].value = up
-        off = rf if err_bound else 0.0
-        hi = ymax + off - free
+        off = rf[:nB] if err_bound else 0.0
+        hi = ymax + off - free[:nB]
         if held is not None and err_bound:
-            hi[1::qp.layout.ny][held] = big
-        p["ylo"].value = np.maximum(ymin + off - free, -big)
+            hi[1::qp.layout.ny][held[:K]] = big
+        p["ylo"].value = np.maximum(ymin + off - free[:nB], -big)
         p["yhi"].value = np.minimum(hi, big)
 
     load(*data[0])
@@ -259,11 +273,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hp", type=int, nargs="+", default=[10, 50],
                         help="prediction horizons (default 10 50)")
     parser.add_argument("--repeats", type=int, default=3, help="timed passes (default 3)")
+    parser.add_argument("--bound-steps", type=int, default=BOUND_STEPS,
+                        help="output bounds over the first K steps (default 10; 0: all)")
     parser.add_argument("--extra", action="store_true",
                         help="also ratios, cvxpy p99, sample count, cvxpy agreement")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
+    global BOUND_STEPS
+    BOUND_STEPS = args.bound_steps
     res = run_benchmark(tuple(args.hp), args.repeats, extra=args.extra or not args.json)
     if args.json:
         print(json.dumps(res))

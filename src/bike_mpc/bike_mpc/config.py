@@ -218,11 +218,13 @@ class MpcConfig:
 # ---------------------------------------------------------------------------------------
 _VECTOR_LEN = {"Q": 5, "R": 2, "S": 2, "du_min": 2, "du_max": 2, "y_min": 5, "y_max": 5,
                "slack_l1": 5}
-_INTS = ("Hp", "Hu", "bound_steps", "reference_offset", "nearest_lookahead", "search_window", "max_failures",
+_INTS = ("Hp", "Hu", "bound_steps", "reference_offset", "nearest_lookahead", "search_window",
+         "max_failures",
          "max_iter", "check_termination", "scaling")
 _BOOLS = ("soft_outputs", "polish", "warm_start", "adaptive_rho", "accept_inaccurate")
 _STRS = {"output_bounds_on": _BOUND_MODES, "reference_mode": _REFERENCE_MODES,
-         "frame_rotation": _ROTATIONS, "bound_tail": ("drop", "l2"), "pid_model": ("eq17", "measured_derivative")}
+         "frame_rotation": _ROTATIONS, "bound_tail": ("drop", "l2"),
+         "pid_model": ("eq17", "measured_derivative")}
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}

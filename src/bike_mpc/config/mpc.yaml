@@ -24,6 +24,8 @@ mpc:
                             # violated by any forward motion: the bike slows to v_min)
   slack_l1: 1000.0          # exact-penalty weight (> output-bound multipliers, ~100 seen)
   slack_l2: 1.0             # small quadratic weight on the slack
+  bound_steps: 0            # output bounds on y_1..y_K only (0: all Hp; 10 = 1 s for Hp 50)
+  bound_tail: drop          # beyond K: "drop" the bounds, or "l2" (soft, quadratic only)
   # --- reference extraction ---
   reference_mode: time      # "time" (paper) or "nearest" (nearest point + lookahead)
   reference_offset: 1       # time mode: index = round((t - t0)/Ts) + offset

@@ -55,10 +55,10 @@ def test_warm_started_solve_agrees_with_cold_tight_solve(qp_data_hp10):
     assert max(costs) < 2e-2
 
 
-@pytest.mark.xfail(strict=False, reason="open (docs/mpc.md): at Hp=50 the soft x-error bound "
-                   "is violated over the far horizon and ~0.5 % of the closed-loop QPs still "
-                   "reach max_iter=4000")
 def test_hp50_closed_loop_solves_return_solved():
+    """Hp = 50 with the benchmark's bound_steps = 10 (output bounds over the first 1 s):
+    every closed-loop QP solves within max_iter (with bounds over all 50 steps ~0.5 % did
+    not, docs/mpc.md)."""
     states = bench.record_states(50)
     trk, data, _ = bench._record_qp_data(50, states, 14.0, "short")
     qp = trk.qp

@@ -231,3 +231,32 @@ def test_bad_model_shapes_are_rejected(model):
         MpcQp(A[:8, :8], B, C, MpcConfig())
     with pytest.raises(ValueError):
         MpcQp(A, B, C, MpcConfig(), state_scale=np.zeros(9))
+
+
+def test_bound_steps_limit_the_output_bounds_to_the_first_k_steps(model):
+    """bound_steps=K: bound rows and slacks only for y_1..y_K ("drop"), or L2-only slacks
+    beyond K ("l2"); K = Hp (or 0) is the full problem."""
+    from bike_mpc.config import MpcConfigError
+
+    A, B, C = model
+    r = np.zeros((10, 5))
+    r[:, 1] = 0.2  # the reference stops 0.2 m ahead: x-error bound violated from step ~1
+    up = np.array([V, 0.0])
+    sols = {}
+    for key, kw in {"all": {}, "k10": dict(bound_steps=10), "k3": dict(bound_steps=3),
+                    "l2": dict(bound_steps=3, bound_tail="l2")}.items():
+        qp = MpcQp(A, B, C, MpcConfig(**TIGHT, **kw), SCALE)
+        qp.update(np.zeros(9), r, up)
+        sols[key] = (qp, qp.solve())
+        assert sols[key][1].ok
+    np.testing.assert_allclose(sols["k10"][1].U, sols["all"][1].U, atol=1e-6)
+    qp3, s3 = sols["k3"]
+    assert qp3.layout.nS == 15 and qp3.layout.m == 2 * 8 + 3 * 15
+    assert s3.slack.shape == (10, 5) and np.abs(s3.slack[3:]).max() == 0.0
+    assert s3.slack[:3, 1].max() > 0.0
+    # a relaxation: the far-horizon violations are no longer paid for
+    assert s3.cost < sols["all"][1].cost - 1.0
+    qpl, sl = sols["l2"]
+    assert qpl.layout.nS == 50 and sl.slack[3:, 1].max() > 0.0  # soft beyond K, L2 only
+    with pytest.raises(MpcConfigError, match="bound_steps"):
+        MpcConfig(bound_steps=11)
