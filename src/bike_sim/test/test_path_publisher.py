@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from bike_model.track import load_track
-from bike_sim.path_publisher import reference_rows
+
+pytestmark = pytest.mark.ros  # path_publisher imports the built messages
+
+
+def reference_rows(*args):
+    from bike_sim.path_publisher import reference_rows as rows
+
+    return rows(*args)
 
 
 def test_open_track_rows_are_time_indexed_reference_points():
