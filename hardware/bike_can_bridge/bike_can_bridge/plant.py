@@ -7,6 +7,7 @@ every client connects to ``ws://127.0.0.1:PORT/``. Never udp_multicast.
 
 from __future__ import annotations
 
+import os
 import shutil
 import socket
 import sys
@@ -14,7 +15,7 @@ import time
 from dataclasses import dataclass
 
 __all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_server",
-           "start_can_plant", "ecu_argv", "bridge_argv", "remote_url"]
+           "start_can_plant", "ecu_options", "ecu_argv", "bridge_argv", "remote_url"]
 
 
 #: Niceness of the processes that emulate hardware (the python-can-remote server = the wire, the
@@ -24,6 +25,12 @@ __all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_serve
 #: -10). Without the privilege ``nice`` says so and runs them at the normal priority. The
 #: bridge (the bike's real software) keeps the normal priority, like every graph node.
 EMULATION_NICE = -10
+
+
+#: Where start_can_plant runs the virtual ECU by default: True = as a thread of the
+#: python-can-remote server process (one websocket hop and process wake-up less each way),
+#: False = its own ``virtual_ecu`` process.
+ECU_IN_SERVER_DEFAULT = False
 
 
 def _niced(argv: list[str], nice: int | None = EMULATION_NICE) -> list[str]:
@@ -59,12 +66,20 @@ _SERVER_BOOT = (
 )
 
 
-def server_argv(port: int, channel: str = "bike", host: str = "127.0.0.1") -> list[str]:
-    """``python -m can_remote`` (with a prompt exit on SIGINT/SIGTERM) serving python-can's
+def server_argv(port: int, channel: str = "bike", host: str = "127.0.0.1",
+                ecu: list[str] | None = None) -> list[str]:
+    """The python-can-remote server (prompt exit on SIGINT/SIGTERM) serving python-can's
     ``virtual`` bus ``channel`` on ``host:port`` (every client gets its own virtual Bus on that
-    channel in the server)."""
-    return [sys.executable, "-c", _SERVER_BOOT, "-i", "virtual", "-c", channel, "-H", host,
-            "-p", str(port)]
+    channel in the server).
+
+    ``ecu=None``: plain ``python -m can_remote``. ``ecu=[options]``:
+    ``python -m bike_can_bridge.can_server ... --ecu options`` runs the virtual ECU as a thread
+    of the server on its in-process virtual bus (``options`` as :func:`ecu_options`)."""
+    if ecu is None:
+        return [sys.executable, "-c", _SERVER_BOOT, "-i", "virtual", "-c", channel, "-H",
+                host, "-p", str(port)]
+    return [sys.executable, "-m", "bike_can_bridge.can_server", "-c", channel, "-H", host,
+            "-p", str(port), "--ecu", *ecu]
 
 
 def wait_for_port(port: int, host: str = "127.0.0.1", timeout: float = 10.0,
@@ -84,15 +99,17 @@ def wait_for_port(port: int, host: str = "127.0.0.1", timeout: float = 10.0,
 
 
 def start_server(procs, env: dict | None = None, port: int | None = None,
-                 channel: str = "bike", name: str = "can_server", attempts: int = 3):
-    """Start the server in ``procs`` (a ProcessGroup) and wait until it listens.
+                 channel: str = "bike", name: str = "can_server", attempts: int = 3,
+                 ecu: list[str] | None = None):
+    """Start the server in ``procs`` (a ProcessGroup) and wait until it listens (``ecu``: the
+    in-server virtual ECU's options, see :func:`server_argv`).
 
     Returns ``(NodeProcess, port)``; retries on another port if the chosen one was taken.
     """
     last = None
     for _ in range(attempts):
         p = port or free_port()
-        proc = procs.start(name, _niced(server_argv(p, channel)), env=env)
+        proc = procs.start(name, _niced(server_argv(p, channel, ecu=ecu)), env=env)
         if wait_for_port(p, proc=proc):
             return proc, p
         proc.stop(timeout=2.0)
@@ -101,17 +118,26 @@ def start_server(procs, env: dict | None = None, port: int | None = None,
     raise RuntimeError(f"python-can-remote server did not start (last port {last})")
 
 
-def ecu_argv(url: str, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
-             disturbance: bool = True, min_hold_s: float = 1.0,
-             extra: list[str] | None = None) -> list[str]:
-    from bike_common.rosenv import executable
-
-    argv = [str(executable("bike_can_bridge", "virtual_ecu")), "--interface", "remote",
-            "--channel", url, "--track", track, "--speed-kmh", f"{speed_kmh:g}",
-            "--seed", str(seed), "--min-hold", f"{min_hold_s:g}"]
+def ecu_options(track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
+                disturbance: bool = True, min_hold_s: float = 1.0,
+                extra: list[str] | None = None) -> list[str]:
+    """The virtual ECU's plant options (no bus options)."""
+    argv = ["--track", track, "--speed-kmh", f"{speed_kmh:g}", "--seed", str(seed),
+            "--min-hold", f"{min_hold_s:g}"]
     if not disturbance:
         argv.append("--no-disturbance")
     return argv + list(extra or [])
+
+
+def ecu_argv(url: str, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
+             disturbance: bool = True, min_hold_s: float = 1.0,
+             extra: list[str] | None = None) -> list[str]:
+    """The ``virtual_ecu`` process on the server ``url``."""
+    from bike_common.rosenv import executable
+
+    return [str(executable("bike_can_bridge", "virtual_ecu")), "--interface", "remote",
+            "--channel", url, *ecu_options(track, speed_kmh, seed, disturbance, min_hold_s,
+                                           extra)]
 
 
 def bridge_argv(url: str, params: dict | None = None) -> list[str]:
@@ -131,10 +157,11 @@ class CanPlant:
     """The processes of the CAN plant side and the bus address."""
 
     server: object
-    ecu: object
+    ecu: object     #: the ECU process; the server itself when the ECU runs inside it
     bridge: object
     port: int
     url: str
+    ecu_in_server: bool = False
 
     def alive(self) -> bool:
         return self.server.alive() and self.ecu.alive() and self.bridge.alive()
@@ -143,7 +170,8 @@ class CanPlant:
 def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 14.0,
                     seed: int = 0, *, disturbance: bool = True, min_hold_s: float = 1.0,
                     bridge_params: dict | None = None, port: int | None = None,
-                    channel: str = "bike", prefix: str = "") -> CanPlant:
+                    channel: str = "bike", prefix: str = "",
+                    ecu_in_server: bool | None = None) -> CanPlant:
     """Start the CAN plant side in ``procs``: the python-can-remote server (127.0.0.1), the
     virtual ECU (plant + sensors + motor driver, started at ``track``'s start pose rolling at
     ``speed_kmh``, ``seed`` for disturbance and sensor noise) and ``can_bridge_node``
@@ -153,12 +181,31 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     and takes /bike/cmd/steer_rate and /bike/tracking_cmd. ``bridge_params`` adds ROS
     parameters (e.g. ``{"log_file": "run/can.log", "speed_max": 6.0}``). Every process is
     owned by ``procs`` (stopped and reaped with it). Returns a :class:`CanPlant`.
+
+    ``ecu_in_server`` (None: ``$BIKE_CAN_ECU`` = ``server`` / ``process``, default
+    :data:`ECU_IN_SERVER_DEFAULT`): the ECU runs as a thread of the server process on the
+    server's in-process virtual bus (``bike_can_bridge.can_server --ecu``; its log and
+    ``virtual_ecu summary`` are in the server's log, ``CanPlant.ecu`` is the server). Else
+    the ECU is its own ``virtual_ecu`` process, a websocket client of the server like the
+    bridge: one more websocket hop and process wake-up each way (measured on the shared
+    2-core machine, short track at 14 km/h: see hardware/README.md, "timing on the virtual
+    bus").
     """
+    if ecu_in_server is None:
+        mode = os.environ.get("BIKE_CAN_ECU", "").strip().lower()
+        if mode not in ("", "server", "process"):
+            raise ValueError(f"BIKE_CAN_ECU={mode!r}: want 'server' or 'process'")
+        ecu_in_server = ECU_IN_SERVER_DEFAULT if not mode else mode == "server"
+    opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s)
     server, port = start_server(procs, env, port=port, channel=channel,
-                                name=prefix + "can_server")
+                                name=prefix + "can_server",
+                                ecu=opts if ecu_in_server else None)
     url = remote_url(port)
-    ecu = procs.start(prefix + "virtual_ecu",
-                      _niced(ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s)),
-                      env=env)
+    if ecu_in_server:
+        ecu = server
+    else:
+        ecu = procs.start(prefix + "virtual_ecu",
+                          _niced(ecu_argv(url, track, speed_kmh, seed, disturbance,
+                                          min_hold_s)), env=env)
     bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params), env=env)
-    return CanPlant(server, ecu, bridge, port, url)
+    return CanPlant(server, ecu, bridge, port, url, ecu_in_server)

@@ -1,5 +1,6 @@
-"""The lifecycle node in its own process with the virtual ECU in another, over a
-python-can-remote server on 127.0.0.1 (three processes + a probe process)."""
+"""The lifecycle node in its own process with the virtual ECU over a python-can-remote server
+on 127.0.0.1: the ECU inside the server process (start_can_plant's default) or in a process of
+its own (two or three processes + a probe process)."""
 
 from __future__ import annotations
 
@@ -47,11 +48,15 @@ class Monitor:
 
 
 @pytest.mark.ros
-def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path):
+@pytest.mark.parametrize("ecu_in_server", [True, False], ids=["ecu_in_server", "ecu_process"])
+def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path, ecu_in_server):
     # the launch rig holds the bike for the whole test (an open-loop steer command would
     # make it fall, and the tilt bit would stop the drive before the watchdog does)
     plant = start_can_plant(procs, ros_env, "short", 14.0, 3, min_hold_s=60.0,
-                            bridge_params={"log_file": str(tmp_path / "bridge.log")})
+                            bridge_params={"log_file": str(tmp_path / "bridge.log")},
+                            ecu_in_server=ecu_in_server)
+    assert plant.ecu_in_server == ecu_in_server
+    assert len(procs.procs) == (2 if ecu_in_server else 3)
     # the server listens on loopback only
     tcp = [a for a in bound_addresses(plant.server.pid, ("tcp", "tcp6"))]
     assert tcp and all(ip in ("127.0.0.1", "::1") for _, ip, _ in tcp), tcp
@@ -111,6 +116,13 @@ def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path):
     assert summary["rx_decoded"] > 500 and summary["watchdog_trips"] >= 1
     assert summary["bad_checksum"] == 0 and summary["repeated_counter"] == 0
     assert (tmp_path / "bridge.log").stat().st_size > 10000
+    # ... and so does the ECU (in the server or its own process), exit code 0
+    assert plant.ecu.stop() == 0
+    ecu_log = plant.ecu.log_text()
+    assert "virtual_ecu summary" in ecu_log, ecu_log[-2000:]
+    ecu_summary = json.loads(ecu_log.split("virtual_ecu summary ", 1)[1].splitlines()[0])
+    assert ecu_summary["steer_enabled"] > 0 and ecu_summary["rx_rejected"] == 0
+    assert ecu_summary["steer_cmd_transport"]["n"] > 0
 
 
 @pytest.mark.ros
