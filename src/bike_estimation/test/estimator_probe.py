@@ -159,8 +159,12 @@ def main():
         win = [s for s in valid if t_valid + 0.5 <= s[0] <= time.monotonic() - 0.5]
         if len(win) > 1:
             out["rate_hz"] = (len(win) - 1) / (win[-1][0] - win[0][0])
-        stamps = [s[1] for s in states]
+        # the stamps of valid states (what the controllers use) strictly increase; a watchdog
+        # prediction (valid=false, published when the IMU is late by more than imu_timeout_s)
+        # runs on with the wall clock and may be stamped after the late sample that follows
+        stamps = [s[1] for s in valid]
         out["stamps_increasing"] = all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+        out["stale_published"] = len(states) - len(valid)
         err_pos, err_psi, err_phi = [], [], []
         for w, ns, _v, x, y, psi, phi in valid:
             if w < t_valid + SETTLE_S or ns not in truth:
