@@ -75,7 +75,12 @@ def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
                           capture_output=True, text=True, timeout=180, env=ros_env)
     mcap = out / "run.mcap"
     assert mcap.exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
-    counts = check_recording(mcap)
+    try:
+        counts = check_recording(mcap)
+    except AssertionError as exc:  # say how the ride went, and what the nodes logged
+        logs = "".join(f"\n--- {p.name}\n" + p.read_text(errors="replace")[-1500:]
+                       for p in sorted((out / "logs").glob("*.log")))
+        raise AssertionError(f"{exc}\nbike run:\n{proc.stderr[-2000:]}{logs}") from exc
     print(f"{sum(counts.values())} messages on {len(counts)} topics decode "
           f"({time.monotonic() - t0:.0f} s)")
     assert counts.get("/bike/reference_path", 0) >= 1  # latched, published before the ride
