@@ -30,9 +30,9 @@ EMULATION_NICE = -10
 #: Where start_can_plant runs the virtual ECU by default: True = as a thread of the
 #: python-can-remote server process (one websocket hop and process wake-up less each way),
 #: False = its own ``virtual_ecu`` process. In the server it measured better in the tails
-#: (graph rides, short track 14 km/h, seed 1, shared 2-core machine, 5 rides vs 3: ECU
-#: ``imu_send_lag`` p50 0.60-0.69 vs 0.73-0.95 ms, p99 5.0-5.8 ms in 4 of 5 vs 7.2-11.9 ms,
-#: ``steer_cmd_transport`` p99 5.5-8.9 vs 10.1-10.9 ms; p50 of the transport and of the
+#: (graph rides, short track 14 km/h, seed 1, shared 2-core machine, 8 rides vs 3: ECU
+#: ``imu_send_lag`` p50 0.56-0.70 vs 0.73-0.95 ms, median p99 5.8 vs 9.4 ms,
+#: ``steer_cmd_transport`` median p99 6.8 vs 10.6 ms; p50 of the transport and of the
 #: bridge's ``imu_frame_age_at_rx`` unchanged at ~1 ms / ~2.5-3.3 ms; hardware/README.md).
 ECU_IN_SERVER_DEFAULT = True
 
