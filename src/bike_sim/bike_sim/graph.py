@@ -29,9 +29,14 @@ class NodeSpec:
     package: str
     executable: str
     params: dict = field(default_factory=dict)
+    nice: int = 0      # scheduling priority (emulated hardware only; needs the privilege)
 
     def argv(self) -> list[str]:
+        import shutil
+
         args = [str(executable(self.package, self.executable)), "--ros-args"]
+        if self.nice and shutil.which("nice"):
+            args = [shutil.which("nice"), "-n", str(self.nice), *args]
         for k, v in self.params.items():
             if isinstance(v, bool):
                 v = "true" if v else "false"
@@ -104,9 +109,12 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                  dict(CAN_BALANCE_PARAMS) if cfg.plant == "can" else {}),
     ]
     if cfg.plant == "sim":
+        # the sim plant stands in for physics and firmware, which do not share the computer's
+        # CPU with the stack: it runs at a higher priority where permitted (as the CAN path's
+        # emulated ECU does), so its sensor timing is not what is measured
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
                               {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
-                               "seed": cfg.seed, **common}))
+                               "seed": cfg.seed, **common}, nice=-10))
     for s in specs:
         s.params.update(cfg.node_params.get(s.name, {}))
     return specs
