@@ -93,6 +93,11 @@ class RunResult:
 #: ``steer_cmd_transport``) comes on top of the sim's balance -> plant hop that the default
 #: 3 ms stands for.
 CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
+#: balance_node in ``bike run``: state timeout 100 ms instead of the node's 50 ms default. On 2
+#: shared cores the state stream stalls for 50-70 ms now and then, and the zero command after
+#: a timeout made the bike fall on a straight (measured in CI rehearsals); 100 ms is still far
+#: below the ~0.5 s the bike needs to fall.
+GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
@@ -106,7 +111,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                  {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config)}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node",
-                 dict(CAN_BALANCE_PARAMS) if cfg.plant == "can" else {}),
+                 {**GRAPH_BALANCE_PARAMS,
+                  **(CAN_BALANCE_PARAMS if cfg.plant == "can" else {})}),
     ]
     if cfg.plant == "sim":
         # the sim plant stands in for physics and firmware, which do not share the computer's
