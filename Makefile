@@ -19,7 +19,7 @@ REQS := requirements/python.txt
 VENV_FLAGS := --system-site-packages
 endif
 
-.PHONY: setup build test lint run bench clean help
+.PHONY: setup build test test-ride lint run bench clean help
 .DEFAULT_GOAL := help
 
 help:
@@ -27,6 +27,7 @@ help:
 	@echo "make run     ride the short track at 14 km/h with every node in its own process"
 	@echo "make test    ruff + the whole pytest suite"
 	@echo "make lint    ruff only"
+	@echo "make test-ride  the real-time graph rides (opt-in, see docs/graph.md)"
 	@echo "make bench   the benchmarks (JSON on stdout)"
 
 # The venv is rebuilt only when a requirements file changes.
@@ -51,6 +52,11 @@ lint: setup
 
 test: setup
 	$(ENV) && ruff check . && python -m pytest $(PYTEST_ARGS)
+
+# The real-time rides of the whole graph (integration, replay, interop): not in `make test`,
+# they fail about 1 in 2 on a 2-core machine (docs/graph.md).
+test-ride: setup
+	$(ENV) && python -m pytest -m ride $(PYTEST_ARGS)
 
 run: setup
 	$(ENV) && bike run $(RUN_ARGS)

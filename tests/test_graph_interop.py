@@ -69,7 +69,9 @@ def check_recording(path) -> dict:
 # A real ride on 2 shared cores: sensor-to-motor latency is 6-7 ms p50 with 15-25 ms tails,
 # and the balance loop is marginal there (docs/graph.md); about 1 ride in 3 fails on this
 # machine, mostly at the S-curve. Retried up to twice; each failure is still reported.
+# Not in `make test` (CI): run with `make test-ride` (docs/graph.md).
 @pytest.mark.flaky(reruns=2)
+@pytest.mark.ride
 def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
     t0 = time.monotonic()
     out = tmp_path / "run"

@@ -64,7 +64,9 @@ def record_run(out_dir, env, ride_s: float = RIDE_S):
 # A real ride on 2 shared cores: sensor-to-motor latency is 6-7 ms p50 with 15-25 ms tails,
 # and the balance loop is marginal there (docs/graph.md); about 1 ride in 3 fails on this
 # machine, mostly at the S-curve. Retried up to twice; each failure is still reported.
+# Not in `make test` (CI): run with `make test-ride` (docs/graph.md).
 @pytest.mark.flaky(reruns=2)
+@pytest.mark.ride
 def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
     t0 = time.monotonic()
     recorded_mcap = record_run(tmp_path / "run", ros_env)

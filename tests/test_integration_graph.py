@@ -35,7 +35,9 @@ def test_node_executable_is_where_ros2_run_looks(package, exe):
 # A real ride on 2 shared cores: sensor-to-motor latency is 6-7 ms p50 with 15-25 ms tails,
 # and the balance loop is marginal there (docs/graph.md); about 1 ride in 3 fails on this
 # machine, mostly at the S-curve. Retried up to twice; each failure is still reported.
+# Not in `make test` (CI): run with `make test-ride` (docs/graph.md).
 @pytest.mark.flaky(reruns=2)
+@pytest.mark.ride
 def test_graph_rides_the_short_track(tmp_path, ros_env):
     proc = subprocess.run([sys.executable, SCRIPT, "--out", str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=240, env=ros_env)

@@ -115,12 +115,11 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                   **(CAN_BALANCE_PARAMS if cfg.plant == "can" else {})}),
     ]
     if cfg.plant == "sim":
-        # the sim plant stands in for physics and firmware, which do not share the computer's
-        # CPU with the stack: it runs at a higher priority where permitted (as the CAN path's
-        # emulated ECU does), so its sensor timing is not what is measured
+        # (NodeSpec.nice can raise the plant's priority; tried at -10, the CI rehearsals got
+        # worse, so it runs at the normal priority)
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
                               {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
-                               "seed": cfg.seed, **common}, nice=-10))
+                               "seed": cfg.seed, **common}))
     for s in specs:
         s.params.update(cfg.node_params.get(s.name, {}))
     return specs
