@@ -29,14 +29,9 @@ class NodeSpec:
     package: str
     executable: str
     params: dict = field(default_factory=dict)
-    nice: int = 0      # scheduling priority (emulated hardware only; needs the privilege)
 
     def argv(self) -> list[str]:
-        import shutil
-
         args = [str(executable(self.package, self.executable)), "--ros-args"]
-        if self.nice and shutil.which("nice"):
-            args = [shutil.which("nice"), "-n", str(self.nice), *args]
         for k, v in self.params.items():
             if isinstance(v, bool):
                 v = "true" if v else "false"
@@ -115,8 +110,7 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                   **(CAN_BALANCE_PARAMS if cfg.plant == "can" else {})}),
     ]
     if cfg.plant == "sim":
-        # (NodeSpec.nice can raise the plant's priority; tried at -10, the CI rehearsals got
-        # worse, so it runs at the normal priority)
+        # (a plant at nice -10 was tried; the CI rehearsals got worse: normal priority)
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
                               {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
                                "seed": cfg.seed, **common}))
@@ -231,7 +225,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     reason = "interrupted"
     matched_after = math.nan
     try:
-        monitor = _Monitor_in(env)
+        monitor = _start_monitor(env)
         for spec in node_specs(cfg, mcap_path):
             group.start(spec.name, spec.argv())
             if spec.name == "recorder":
@@ -292,7 +286,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     return result
 
 
-def _Monitor_in(env: dict) -> _Monitor:
+def _start_monitor(env: dict) -> _Monitor:
     """The monitor joins the run's domain with the run's DDS settings."""
     import os
 

@@ -80,13 +80,3 @@ def path_msg(stamp_fn, points, frame_id: str = topics.MAP_FRAME, header_stamp=No
         path.poses.append(ps)
     return path
 
-
-def path_points(path: Path):
-    """Rows ``(t, psi, x, y)`` of a nav_msgs/Path (t from the pose stamps, psi from yaw)."""
-    rows = []
-    for ps in path.poses:
-        q = ps.pose.orientation
-        psi = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-        t = ps.header.stamp.sec + ps.header.stamp.nanosec * 1e-9
-        rows.append((t, psi, ps.pose.position.x, ps.pose.position.y))
-    return rows
