@@ -78,12 +78,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--timeout", type=float, default=None)
     ap.add_argument("--mpc-config", default="improved")
+    ap.add_argument("--no-realtime", action="store_true",
+                    help="normal scheduling for the control chain (default SCHED_FIFO)")
     args = ap.parse_args(argv)
     out = Path(args.out) if args.out else Path("runs") / f"integration-{int(time.time())}"
     t0 = time.monotonic()
     result = run_graph(RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                                  out_dir=out, plant=args.plant, timeout_s=args.timeout,
                                  mpc_config=args.mpc_config,
+                                 realtime=not args.no_realtime,
                                  progress=lambda line: print(line, file=sys.stderr)))
     wall = time.monotonic() - t0
     failures = []

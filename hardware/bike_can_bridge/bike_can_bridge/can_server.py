@@ -71,6 +71,14 @@ def make_ecu(channel: str, ecu_options: list[str]):
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from bike_common.realtime import RealtimeError, apply_realtime
+
+    try:
+        sched = apply_realtime()
+    except RealtimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"can_server: {sched}", flush=True)
     sys.setswitchinterval(args.switch_interval)
     logging.basicConfig(format="%(asctime)-15s %(message)s", level=logging.INFO)
     from can_remote.server import RemoteServer

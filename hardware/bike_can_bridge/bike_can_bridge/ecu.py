@@ -405,7 +405,15 @@ def main(argv: list[str] | None = None) -> None:
 
     p = argparse.ArgumentParser(prog="virtual_ecu", description=__doc__.splitlines()[0])
     ecu_arguments(p)
-    sys.exit(run_from_args(p.parse_args(argv)))
+    args = p.parse_args(argv)
+    from bike_common.realtime import RealtimeError, apply_realtime
+
+    try:
+        print(f"virtual_ecu: {apply_realtime()}", flush=True)
+    except RealtimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    sys.exit(run_from_args(args))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,6 @@ every client connects to ``ws://127.0.0.1:PORT/``. Never udp_multicast.
 from __future__ import annotations
 
 import os
-import shutil
 import socket
 import sys
 import time
@@ -18,13 +17,27 @@ __all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_serve
            "start_can_plant", "ecu_options", "ecu_argv", "bridge_argv", "remote_url"]
 
 
-#: Niceness of the processes that emulate hardware (the python-can-remote server = the wire, the
-#: virtual ECU = the bike's microcontrollers). On the bike they do not share the computer's CPU;
-#: here, on a loaded machine, a waiting ECU or server adds scheduling delay to every frame in
+#: SCHED_FIFO priorities (``$BIKE_RT_PRIORITY``, bike_common.realtime) of the CAN side when
+#: ``start_can_plant(realtime=True)``: the processes that emulate hardware (the python-can-remote
+#: server = the wire, the virtual ECU = the bike's microcontrollers) above the bridge, as the
+#: sim plant is above the graph's nodes (bike_sim.graph.RT_PRIORITIES). On the bike they do not
+#: share the computer's CPU; here a waiting ECU or server adds scheduling delay to every frame in
 #: both directions (measured p99 of the IMU frame age at the bridge 18 ms at nice 0, 9.5 ms at
-#: -10). Without the privilege ``nice`` says so and runs them at the normal priority. The
-#: bridge (the bike's real software) keeps the normal priority, like every graph node.
-EMULATION_NICE = -10
+#: nice -10, which this replaces). Refused without the privilege: normal scheduling, said on
+#: stderr.
+EMULATION_RT_PRIORITY = 30
+BRIDGE_RT_PRIORITY = 25
+
+
+def _rt_env(env: dict | None, prio: int | None) -> dict | None:
+    """``env`` (None: inherit) with ``$BIKE_RT_PRIORITY`` set to ``prio`` (None: removed)."""
+    from bike_common.realtime import RT_PRIORITY_ENV
+
+    out = dict(os.environ if env is None else env)
+    out.pop(RT_PRIORITY_ENV, None)
+    if prio is not None:
+        out[RT_PRIORITY_ENV] = str(prio)
+    return out
 
 
 #: Where start_can_plant runs the virtual ECU by default: True = as a thread of the
@@ -35,13 +48,6 @@ EMULATION_NICE = -10
 #: ``steer_cmd_transport`` median p99 6.8 vs 10.6 ms; p50 of the transport and of the
 #: bridge's ``imu_frame_age_at_rx`` unchanged at ~1 ms / ~2.5-3.3 ms; hardware/README.md).
 ECU_IN_SERVER_DEFAULT = True
-
-
-def _niced(argv: list[str], nice: int | None = EMULATION_NICE) -> list[str]:
-    exe = shutil.which("nice")
-    if not nice or exe is None:
-        return list(argv)
-    return [exe, "-n", str(nice), *argv]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -62,6 +68,8 @@ def remote_url(port: int, host: str = "127.0.0.1") -> str:
 #: loopback test bus with nothing to flush.
 _SERVER_BOOT = (
     "import os, runpy, signal\n"
+    "from bike_common.realtime import apply_realtime\n"
+    "apply_realtime()\n"
     "def _bye(signum, frame):\n"
     "    os._exit(0)\n"
     "signal.signal(signal.SIGINT, _bye)\n"
@@ -104,16 +112,18 @@ def wait_for_port(port: int, host: str = "127.0.0.1", timeout: float = 10.0,
 
 def start_server(procs, env: dict | None = None, port: int | None = None,
                  channel: str = "bike", name: str = "can_server", attempts: int = 3,
-                 ecu: list[str] | None = None):
+                 ecu: list[str] | None = None, rt_priority: int | None = None):
     """Start the server in ``procs`` (a ProcessGroup) and wait until it listens (``ecu``: the
-    in-server virtual ECU's options, see :func:`server_argv`).
+    in-server virtual ECU's options, see :func:`server_argv`; ``rt_priority``: its SCHED_FIFO
+    priority, None for normal scheduling).
 
     Returns ``(NodeProcess, port)``; retries on another port if the chosen one was taken.
     """
     last = None
     for _ in range(attempts):
         p = port or free_port()
-        proc = procs.start(name, _niced(server_argv(p, channel, ecu=ecu)), env=env)
+        proc = procs.start(name, server_argv(p, channel, ecu=ecu),
+                           env=_rt_env(env, rt_priority))
         if wait_for_port(p, proc=proc):
             return proc, p
         proc.stop(timeout=2.0)
@@ -175,7 +185,7 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
                     seed: int = 0, *, disturbance: bool = True, min_hold_s: float = 1.0,
                     bridge_params: dict | None = None, port: int | None = None,
                     channel: str = "bike", prefix: str = "",
-                    ecu_in_server: bool | None = None) -> CanPlant:
+                    ecu_in_server: bool | None = None, realtime: bool = True) -> CanPlant:
     """Start the CAN plant side in ``procs``: the python-can-remote server (127.0.0.1), the
     virtual ECU (plant + sensors + motor driver, started at ``track``'s start pose rolling at
     ``speed_kmh``, ``seed`` for disturbance and sensor noise) and ``can_bridge_node``
@@ -185,6 +195,9 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     and takes /bike/cmd/steer_rate and /bike/tracking_cmd. ``bridge_params`` adds ROS
     parameters (e.g. ``{"log_file": "run/can.log", "speed_max": 6.0}``). Every process is
     owned by ``procs`` (stopped and reaped with it). Returns a :class:`CanPlant`.
+
+    ``realtime``: server and ECU at SCHED_FIFO :data:`EMULATION_RT_PRIORITY`, the bridge at
+    :data:`BRIDGE_RT_PRIORITY` (where permitted); False: normal scheduling for all three.
 
     ``ecu_in_server`` (None: ``$BIKE_CAN_ECU`` = ``server`` / ``process``, default
     :data:`ECU_IN_SERVER_DEFAULT`): the ECU runs as a thread of the server process on the
@@ -203,13 +216,15 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s)
     server, port = start_server(procs, env, port=port, channel=channel,
                                 name=prefix + "can_server",
-                                ecu=opts if ecu_in_server else None)
+                                ecu=opts if ecu_in_server else None,
+                                rt_priority=EMULATION_RT_PRIORITY if realtime else None)
     url = remote_url(port)
     if ecu_in_server:
         ecu = server
     else:
         ecu = procs.start(prefix + "virtual_ecu",
-                          _niced(ecu_argv(url, track, speed_kmh, seed, disturbance,
-                                          min_hold_s)), env=env)
-    bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params), env=env)
+                          ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s),
+                          env=_rt_env(env, EMULATION_RT_PRIORITY if realtime else None))
+    bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params),
+                         env=_rt_env(env, BRIDGE_RT_PRIORITY if realtime else None))
     return CanPlant(server, ecu, bridge, port, url, ecu_in_server)

@@ -24,6 +24,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from bike_common.realtime import RealtimeError, apply_realtime
+
 # ---------------------------------------------------------------------------- QoS (design table)
 #: /bike/imu, /bike/joint_states, /bike/gnss: best effort, keep last 5.
 SENSOR_QOS = qos_profile_sensor_data
@@ -164,11 +166,18 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     Returns the process exit code: 0 on a clean stop, 2 when a parameter was refused, 1 on
     any other error during construction. Use as ``def main(args=None): sys.exit(run_node(...))``.
     """
+    try:
+        sched = apply_realtime()
+    except RealtimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     rclpy.init(args=args)
     node = None
     code = 0
     try:
         node = factory()
+        if sched != "normal scheduling":
+            node.get_logger().info(sched)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

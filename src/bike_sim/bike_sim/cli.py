@@ -21,7 +21,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 2
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
-                    mpc_config=args.mpc_config, timeout_s=args.timeout)
+                    mpc_config=args.mpc_config, timeout_s=args.timeout,
+                    realtime=not args.no_realtime)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -130,6 +131,9 @@ def register(subparsers) -> None:
     p.add_argument("--mpc-config", default="improved",
                    help="MPC configuration: paper (Table III, Eq. 17 model), improved "
                    "(docs/improvements.md; default) or a bike_mpc YAML file")
+    p.add_argument("--no-realtime", action="store_true",
+                   help="run the control chain with normal scheduling (default: plant, "
+                   "estimator, balance and MPC at SCHED_FIFO where permitted)")
     p.set_defaults(func=_cmd_run)
 
     p = subparsers.add_parser(
@@ -185,6 +189,9 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="output directory (default runs/bench-graph-*)")
     p.add_argument("--timeout", type=float, default=None, help="ride at most this long [s]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--scheduling", choices=("realtime", "normal", "both"), default="realtime",
+                   help="control chain at SCHED_FIFO (default, as bike run), normal, or both "
+                   "interleaved seed by seed (side by side)")
 
 
 def _cmd_bench_graph(args: argparse.Namespace) -> int:
@@ -193,21 +200,25 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
     progress = None if args.json else (lambda line: print(line, file=sys.stderr))
     try:
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
-                          args.timeout, progress)
+                          args.timeout, progress, scheduling=args.scheduling)
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(rep, default=str))
     else:
-        med = rep["median"]
-        print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h, {len(rep['runs'])} runs "
-              f"(medians): balance period p50 {med.get('balance_period_p50_ms', 0):.2f} ms, "
-              f"p99 {med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "
-              f"{med.get('balance_jitter_p99_ms', 0):.2f} ms; plant latency p50 "
-              f"{med.get('plant_latency_p50_ms', 0):.2f} ms, p99 "
-              f"{med.get('plant_latency_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
-              f"{med.get('mpc_missed_cycles_max')}; goals met {rep['goals_met']}")
+        sections = ({"": rep} if rep["scheduling"] != "both"
+                    else {m: rep[m] for m in ("realtime", "normal")})
+        for mode, sec in sections.items():
+            med = sec["median"]
+            print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h {mode or rep['scheduling']}, "
+                  f"{len(sec['runs'])} runs (medians): balance period p50 "
+                  f"{med.get('balance_period_p50_ms', 0):.2f} ms, p99 "
+                  f"{med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "
+                  f"{med.get('balance_jitter_p99_ms', 0):.2f} ms; plant latency p50 "
+                  f"{med.get('plant_latency_p50_ms', 0):.2f} ms, p99 "
+                  f"{med.get('plant_latency_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
+                  f"{med.get('mpc_missed_cycles_max')}; goals met {sec['goals_met']}")
     return 0
 
 

@@ -29,6 +29,7 @@ class NodeSpec:
     package: str
     executable: str
     params: dict = field(default_factory=dict)
+    rt_priority: int | None = None   # SCHED_FIFO priority with RunConfig.realtime
 
     def argv(self) -> list[str]:
         args = [str(executable(self.package, self.executable)), "--ros-args"]
@@ -67,6 +68,7 @@ class RunConfig:
     match_timeout_s: float = 30.0
     progress: Callable[[str], None] | None = print
     node_params: dict = field(default_factory=dict)   # name -> extra params
+    realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
 
 
 @dataclass
@@ -95,6 +97,16 @@ CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
 GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 
 
+#: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
+#: ``--no-realtime`` turns it off). The plant stands in for physics and firmware, so it comes
+#: first; the sensor -> estimator -> balance -> motor chain next; the MPC (10 Hz, 100 ms budget)
+#: below them. Recorder and path publisher keep normal scheduling. On 2 shared cores the chain
+#: otherwise waits behind every other runnable process (docs/graph.md, "Real-time scheduling").
+RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_node": 20}
+# (the CAN side: bike_can_bridge.plant.EMULATION_RT_PRIORITY 30 for server and ECU,
+# BRIDGE_RT_PRIORITY 25 for can_bridge_node)
+
+
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     """The graph, in start order (recorder first so it sees the latched path, plant last)."""
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
@@ -110,13 +122,24 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                   **(CAN_BALANCE_PARAMS if cfg.plant == "can" else {})}),
     ]
     if cfg.plant == "sim":
-        # (a plant at nice -10 was tried; the CI rehearsals got worse: normal priority)
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
                               {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
                                "seed": cfg.seed, **common}))
     for s in specs:
         s.params.update(cfg.node_params.get(s.name, {}))
+        if cfg.realtime:
+            s.rt_priority = RT_PRIORITIES.get(s.name)
     return specs
+
+
+def spec_env(spec: NodeSpec, env: dict) -> dict:
+    """The environment of one node process: the graph's, plus its SCHED_FIFO priority."""
+    from bike_common.realtime import RT_PRIORITY_ENV
+
+    out = {k: v for k, v in env.items() if k != RT_PRIORITY_ENV}
+    if spec.rt_priority is not None:
+        out[RT_PRIORITY_ENV] = str(spec.rt_priority)
+    return out
 
 
 def _mpc_config_param(name: str) -> dict:
@@ -227,7 +250,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     try:
         monitor = _start_monitor(env)
         for spec in node_specs(cfg, mcap_path):
-            group.start(spec.name, spec.argv())
+            group.start(spec.name, spec.argv(), env=spec_env(spec, env))
             if spec.name == "recorder":
                 monitor.spin(1.0)  # let the recorder come up before the latched path
         if cfg.plant == "can":
@@ -235,7 +258,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
 
             # the virtual ECU simulates the Table I bike (its firmware has no parameter file)
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
-                            seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")})
+                            seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")},
+                            realtime=cfg.realtime)
         _say(cfg, f"started {len(group.procs)} processes (ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}); waiting for every subscription to match")
         t_match = time.monotonic() + cfg.match_timeout_s

@@ -352,37 +352,63 @@ def bench_goals(fig: dict) -> dict:
 
 def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
                 out_dir: str | Path | None = None, timeout_s: float | None = None,
-                progress=None) -> dict:
+                progress=None, scheduling: str = "realtime") -> dict:
     """Run the graph ``runs`` times (sim plant) and report the timing figures and metrics of
-    each run, their medians and whether the medians meet :data:`BENCH_GOALS`."""
-    import time
+    each run, their medians and whether the medians meet :data:`BENCH_GOALS`.
+
+    ``scheduling``: ``realtime`` (the control chain at SCHED_FIFO, as ``bike run``), ``normal``,
+    or ``both``: each seed ridden once in each mode, interleaved, so the two are measured side
+    by side under the same machine load; then the report has one section per mode.
+    """
     from datetime import datetime
+
+    if scheduling not in ("realtime", "normal", "both"):
+        raise ValueError(f"scheduling must be realtime, normal or both, not {scheduling!r}")
+    base = Path(out_dir) if out_dir else (
+        Path("runs") / f"bench-graph-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    modes = ["realtime", "normal"] if scheduling == "both" else [scheduling]
+    per_mode: dict[str, list] = {m: [] for m in modes}
+    for i in range(runs):
+        for mode in modes:
+            sub = base / (f"run{i}" if len(modes) == 1 else f"{mode}-run{i}")
+            per_mode[mode].append(_bench_run(i, track, speed_kmh, seed + i, sub, timeout_s,
+                                             progress, mode == "realtime"))
+    sections = {m: _bench_summary(rows) for m, rows in per_mode.items()}
+    if len(modes) == 1:
+        return {"track": track, "speed_kmh": speed_kmh, "scheduling": modes[0],
+                **sections[modes[0]]}
+    return {"track": track, "speed_kmh": speed_kmh, "scheduling": "both", **sections}
+
+
+def _bench_run(i: int, track: str, speed_kmh: float, seed: int, out: Path,
+               timeout_s: float | None, progress, realtime: bool) -> dict:
+    import time
 
     from bike_sim.graph import RunConfig, evaluate, run_graph
 
-    base = Path(out_dir) if out_dir else (
-        Path("runs") / f"bench-graph-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    per_run = []
-    for i in range(runs):
-        t0 = time.monotonic()
-        res = run_graph(RunConfig(track=track, speed_kmh=speed_kmh, seed=seed + i,
-                                  out_dir=base / f"run{i}", timeout_s=timeout_s,
-                                  progress=progress))
-        wall = time.monotonic() - t0
-        row = {"run": i, "reason": res.reason, "exit_codes": res.exit_codes,
-               "out_dir": str(res.out_dir)}
-        if res.mcap.exists():
-            try:
-                m = evaluate(res, track, wall, plot=False)
-                row["metrics"] = {k: m[k] for k in ("completed", "fell", "mse", "hausdorff_m",
-                                                    "cross_track_rms_m", "sim_time_s",
-                                                    "wall_time_s")}
-            except ValueError as exc:
-                row["metrics"] = {"error": str(exc)}
-            row.update(bench_figures(res.mcap, res.out_dir / "logs"))
-        per_run.append(row)
+    t0 = time.monotonic()
+    res = run_graph(RunConfig(track=track, speed_kmh=speed_kmh, seed=seed, out_dir=out,
+                              timeout_s=timeout_s, progress=progress, realtime=realtime))
+    wall = time.monotonic() - t0
+    row = {"run": i, "seed": seed, "reason": res.reason, "exit_codes": res.exit_codes,
+           "out_dir": str(res.out_dir)}
+    if res.mcap.exists():
+        try:
+            m = evaluate(res, track, wall, plot=False)
+            row["metrics"] = {k: m[k] for k in ("completed", "fell", "mse", "hausdorff_m",
+                                                "cross_track_rms_m", "sim_time_s",
+                                                "wall_time_s")}
+        except ValueError as exc:
+            row["metrics"] = {"error": str(exc)}
+        row.update(bench_figures(res.mcap, res.out_dir / "logs"))
+    return row
+
+
+def _bench_summary(per_run: list[dict]) -> dict:
+    """Medians over the runs of one mode and the goals they meet."""
     keys = [k for k, v in per_run[0].items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "run"]
+            if isinstance(v, (int, float)) and not isinstance(v, bool)
+            and k not in ("run", "seed")]
     med = {}
     for k in keys:
         vals = [r[k] for r in per_run if isinstance(r.get(k), (int, float))]
@@ -395,6 +421,5 @@ def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, se
                                        default=-1)
     goals = bench_goals({**med, "mpc_missed_cycles": med["mpc_missed_cycles_max"]}) \
         if "balance_jitter_p99_ms" in med else {}
-    return {"track": track, "speed_kmh": speed_kmh, "runs": per_run, "median": med,
-            "goals": BENCH_GOALS, "goals_met": goals,
+    return {"runs": per_run, "median": med, "goals": BENCH_GOALS, "goals_met": goals,
             "completed_all": all(r.get("metrics", {}).get("completed") for r in per_run)}

@@ -1,0 +1,62 @@
+"""Real-time scheduling for the control chain (no rclpy import).
+
+A process asks for ``SCHED_FIFO`` at the priority in ``$BIKE_RT_PRIORITY`` (1..99) with
+:func:`apply_realtime`. :func:`bike_common.node.run_node` calls it before ``rclpy.init``, so every
+thread the middleware starts afterwards (Fast DDS receive and shared-memory listener threads)
+inherits the policy; the CAN server and the virtual ECU call it at the top of their ``main``.
+
+On the bike this is what ``chrt -f`` in the service unit does; here it lets the sensor ->
+estimator -> balance -> motor chain run ahead of the recorder and of other jobs on the two
+shared cores (docs/graph.md, "Real-time scheduling"). A refused request (no ``CAP_SYS_NICE``, no
+real-time budget in the container) is not an error: the process keeps normal scheduling and
+says so on stderr. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) keeps a
+runaway real-time process from taking a whole core.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "parse_priority"]
+
+#: Environment variable with the SCHED_FIFO priority (1-99) a process asks for.
+RT_PRIORITY_ENV = "BIKE_RT_PRIORITY"
+
+
+class RealtimeError(ValueError):
+    """``$BIKE_RT_PRIORITY`` is not an integer 1..99 (or empty)."""
+
+
+def parse_priority(raw: str | None) -> int | None:
+    """``None`` for empty/unset, else the priority; :class:`RealtimeError` when invalid."""
+    if raw is None or raw.strip() == "":
+        return None
+    try:
+        prio = int(raw)
+    except ValueError:
+        prio = -1
+    if not 1 <= prio <= 99:
+        raise RealtimeError(f"{RT_PRIORITY_ENV}={raw!r}: must be an integer 1..99 "
+                            "(SCHED_FIFO priority) or empty")
+    return prio
+
+
+def apply_realtime(value: str | None = None) -> str:
+    """Switch this process to ``SCHED_FIFO`` at the priority ``value`` (default: the
+    environment's ``$BIKE_RT_PRIORITY``).
+
+    Returns a one-line description of the scheduling now in effect ("normal scheduling",
+    "SCHED_FIFO priority N", or why the request was refused). Raises :class:`RealtimeError`
+    for a value that is not an integer 1..99.
+    """
+    prio = parse_priority(os.environ.get(RT_PRIORITY_ENV) if value is None else value)
+    if prio is None:
+        return "normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except OSError as exc:  # PermissionError included
+        msg = f"SCHED_FIFO {prio} refused ({exc}); running with normal scheduling"
+        print(f"warning: {msg}", file=sys.stderr, flush=True)
+        return msg
+    return f"SCHED_FIFO priority {prio}"

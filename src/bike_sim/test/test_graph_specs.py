@@ -1,0 +1,50 @@
+"""The graph's process specs: which nodes ask for SCHED_FIFO, and the per-process env."""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from bike_common.realtime import RT_PRIORITY_ENV
+
+pytestmark = pytest.mark.ros  # node_specs reads the installed bike_mpc share directory
+
+
+def _specs(realtime: bool):
+    from bike_sim.graph import RunConfig, node_specs
+
+    return {s.name: s for s in node_specs(RunConfig(realtime=realtime), mcap_path="x.mcap")}
+
+
+def test_control_chain_is_realtime_and_the_rest_is_not():
+    from bike_sim.graph import RT_PRIORITIES, spec_env
+
+    specs = _specs(True)
+    for name in ("plant", "estimator_node", "balance_node", "mpc_node"):
+        assert specs[name].rt_priority == RT_PRIORITIES[name]
+        assert spec_env(specs[name], {"A": "1"})[RT_PRIORITY_ENV] == str(RT_PRIORITIES[name])
+    # the plant (physics) first, then the sensor -> motor chain, then the 10 Hz MPC
+    assert specs["plant"].rt_priority > specs["balance_node"].rt_priority \
+        > specs["mpc_node"].rt_priority
+    for name in ("recorder", "path_publisher"):
+        assert specs[name].rt_priority is None
+        assert RT_PRIORITY_ENV not in spec_env(specs[name], {RT_PRIORITY_ENV: "50"})
+
+
+def test_no_realtime_gives_every_process_normal_scheduling():
+    from bike_sim.graph import spec_env
+
+    for spec in _specs(False).values():
+        assert spec.rt_priority is None
+        assert RT_PRIORITY_ENV not in spec_env(spec, {RT_PRIORITY_ENV: "50"})
+
+
+def test_node_refuses_a_bad_priority_with_exit_2(ros_env):
+    from bike_common.rosenv import executable
+
+    out = subprocess.run([str(executable("bike_sim", "path_publisher"))],
+                         env={**ros_env, RT_PRIORITY_ENV: "high"}, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2
+    assert RT_PRIORITY_ENV in out.stderr and "1..99" in out.stderr
