@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
+
 from bike_common import topics
 from bike_sim.graph import RunConfig, evaluate, run_graph
 
@@ -78,15 +80,25 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--timeout", type=float, default=None)
     ap.add_argument("--mpc-config", default="improved")
+    ap.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
+                    help="extra parameter of one process, e.g. plant.sample_thread=false "
+                    "(value parsed as YAML; repeatable)")
     ap.add_argument("--no-realtime", action="store_true",
                     help="normal scheduling for the control chain (default SCHED_FIFO)")
     args = ap.parse_args(argv)
+    node_params: dict = {}
+    for item in args.node_param:
+        key, sep, value = item.partition("=")
+        proc, dot, name = key.partition(".")
+        if not (sep and dot and proc and name):
+            ap.error(f"--node-param {item!r}: want PROC.NAME=VALUE")
+        node_params.setdefault(proc, {})[name] = yaml.safe_load(value)
     out = Path(args.out) if args.out else Path("runs") / f"integration-{int(time.time())}"
     t0 = time.monotonic()
     result = run_graph(RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                                  out_dir=out, plant=args.plant, timeout_s=args.timeout,
                                  mpc_config=args.mpc_config,
-                                 realtime=not args.no_realtime,
+                                 realtime=not args.no_realtime, node_params=node_params,
                                  progress=lambda line: print(line, file=sys.stderr)))
     wall = time.monotonic() - t0
     failures = []

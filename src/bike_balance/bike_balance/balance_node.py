@@ -15,6 +15,7 @@ before the first used state (the plant's launcher holds the bike until the first
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -41,6 +42,7 @@ from bike_balance.pid import (
     Gains,
 )
 from bike_common import topics
+from bike_common.latency import AgeStats
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_QOS,
@@ -180,6 +182,9 @@ class BalanceNode(Node):
         self._status.header.frame_id = topics.BASE_FRAME
         self.commands = 0
         self.commands_disabled = 0
+        # latency budget (bike_common.latency): state age at callback entry / at publish
+        self.age_entry = AgeStats()
+        self.age_publish = AgeStats()
         self.speed_cmd = math.nan
         self._diag_mode: int | None = None
         self._diag_started = False
@@ -201,8 +206,9 @@ class BalanceNode(Node):
         finite = (_isfinite(msg.phi_dot) and _isfinite(msg.delta_dot) and _isfinite(msg.v)
                   and _isfinite(msg.x) and _isfinite(msg.y) and _isfinite(msg.psi)
                   and _isfinite(msg.v_dot))
-        cmd = self.loop.on_state(sample, self._clock.now().nanoseconds, finite, msg.valid,
-                                 msg.fallen)
+        now_ns = self._clock.now().nanoseconds
+        self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6)
+        cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen)
         if cmd is not None:
             self.publish_command(cmd, t0)
 
@@ -229,6 +235,8 @@ class BalanceNode(Node):
         m.state_stamp.sec, m.state_stamp.nanosec = divmod(cmd.state_stamp_ns, 1_000_000_000)
         self.pub_cmd.publish(m)
         compute = time.perf_counter() - t0
+        if cmd.state_stamp_ns > 0:
+            self.age_publish.add((now_ns - cmd.state_stamp_ns) * 1e-6)
         self.commands += 1
         self.commands_disabled += not cmd.enable
         # ---- after the command is out: status and state changes
@@ -316,6 +324,16 @@ class BalanceNode(Node):
         self.get_logger().info("parameters set: " + ", ".join(
             f"{q.name}={q.value}" for q in mine))
         return SetParametersResult(successful=True)
+
+
+    def on_shutdown(self) -> None:
+        lp = self.loop
+        summary = {"commands": self.commands, "commands_disabled": self.commands_disabled,
+                   "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
+                   "stale_tracking": lp.stale_tracking,
+                   "state_age_at_entry": self.age_entry.summary(),
+                   "state_age_at_publish": self.age_publish.summary()}
+        print("balance_node summary " + json.dumps(summary), flush=True)
 
 
 def main(args=None):

@@ -3,6 +3,7 @@ stamps, diagnostics, and ``run_node`` (the ``main()`` with clean shutdown)."""
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -178,6 +179,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         node = factory()
         if sched != "normal scheduling":
             node.get_logger().info(sched)
+        # everything built at start-up moves out of the collector's way: later collections
+        # only walk what the callbacks allocate (full collections took 1-2 ms, 39 ms once in
+        # mpc_node, during graph rides)
+        gc.collect()
+        gc.freeze()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

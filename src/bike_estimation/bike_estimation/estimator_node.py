@@ -26,6 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 
 from bike_common import topics
+from bike_common.latency import AgeStats
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_QOS,
@@ -45,7 +46,7 @@ from bike_common.node import (
 )
 from bike_estimation.config import ConfigError, EstimatorConfig
 from bike_estimation.ekf import BikeEstimator
-from bike_estimation.model import PHI, PSI, V, X, Y
+from bike_estimation.model import DELTA, PHI, PSI, V, X, Y
 from bike_msgs.msg import BikeState, SteerRateCommand, TrackingCommand
 
 NODE_NAME = "estimator_node"
@@ -117,6 +118,8 @@ PARAMS = (
     # output
     ParamSpec("imu_timeout_s", 0.05, "without IMU for this long the watchdog publishes "
               "predictions with valid=false [s]", 0.005, 10.0),
+    ParamSpec("max_speed", 25.0, "an estimate faster than this |v| is implausible: the "
+              "filter is re-initialised (filter_failures) [m/s]", 1.0, 100.0),
     ParamSpec("max_predict_s", 0.5, "the watchdog predicts at most this far past the last "
               "sample; later states repeat that prediction [s]", 0.0, 10.0),
     ParamSpec("watchdog_rate_hz", 100.0, "rate of the IMU-timeout watchdog [Hz]", 1.0, 1000.0),
@@ -238,6 +241,13 @@ class EstimatorNode(Node):
         self.published_stale = 0
         self._pub_walls = deque(maxlen=4096)
         self._proc_ms = deque(maxlen=1000)   # IMU callback: receive -> publish
+        # latency budget (bike_common.latency): IMU sample age at callback entry, and the
+        # age of the published state's stamp at publish
+        self.age_entry = AgeStats()
+        self.age_publish = AgeStats()
+        self._pub_stamp_ns = 0
+        self._last_wheel_speed = 0.0
+        self._node_clock = self.get_clock()
 
         self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
@@ -352,6 +362,8 @@ class EstimatorNode(Node):
         t = self._time("imu", msg.header.stamp)
         if t is None:
             return
+        now_ns = self._node_clock.now().nanoseconds
+        self.age_entry.add((now_ns - stamp_to_ns(msg.header.stamp)) * 1e-6)
         try:
             av, la = msg.angular_velocity, msg.linear_acceleration
             self.est.on_imu(t, (av.x, av.y, av.z), (la.x, la.y, la.z))
@@ -370,6 +382,7 @@ class EstimatorNode(Node):
             return
         self._last_imu_t = self._last_pub_t
         self._proc_ms.append((time.monotonic() - wall) * 1e3)
+        self.age_publish.add((self._node_clock.now().nanoseconds - self._pub_stamp_ns) * 1e-6)
 
     def on_joints(self, msg: JointState) -> None:
         c = self.counts["joints"]
@@ -410,7 +423,10 @@ class EstimatorNode(Node):
                 self._joint_rate = float(steer_rate)
         if wheel is not None:
             self.counts["wheel"].received += 1
-            if self.est.on_wheel(t, float(wheel) * self.wheel_radius):
+            speed = float(wheel) * self.wheel_radius
+            if math.isfinite(speed):
+                self._last_wheel_speed = speed
+            if self.est.on_wheel(t, speed):
                 self._seen_since_reset.add("wheel")
         self._after_measurement()
 
@@ -473,8 +489,16 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------------ initialisation
     def _after_measurement(self) -> None:
-        if not (np.all(np.isfinite(self.est.x)) and np.all(np.isfinite(self.est.P))):
+        x = self.est.x
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(self.est.P))):
             self._filter_failed("state or covariance not finite")
+            return
+        # a diverged filter stays finite for a while: never publish such a state as valid
+        if (abs(x[V]) > self.p["max_speed"] or abs(x[PHI]) > 0.5 * math.pi
+                or abs(x[DELTA]) > 0.5 * math.pi):
+            self._filter_failed(f"implausible state: v {x[V]:.1f} m/s, lean "
+                                f"{math.degrees(x[PHI]):.0f} deg, steer "
+                                f"{math.degrees(x[DELTA]):.0f} deg")
             return
         if self.initialised or self.est.t is None:
             return
@@ -496,17 +520,22 @@ class EstimatorNode(Node):
             x0 = self.est.x.copy()
             P0 = P.copy()
             x0[PSI] = psi
-            idx = [PSI]
+            idx = [PSI, V]
+            # the speed from the wheel: before the heading was known, GNSS fixes seen along a
+            # wrong heading can have pulled v far off (seen: -10.4 m/s at 3.9 m/s, and the
+            # filter diverged right after initialising)
+            x0[V] = self._last_wheel_speed
             if self._fix is not None:
                 tf, e, n = self._fix
                 dt = max(0.0, self.est.t - tf)
                 x0[X] = e + x0[V] * math.cos(psi) * dt
                 x0[Y] = n + x0[V] * math.sin(psi) * dt
-                idx = [X, Y, PSI]
+                idx = [X, Y, PSI, V]
             P0[idx, :] = 0.0
             P0[:, idx] = 0.0
             P0[PSI, PSI] = self.p["initial_heading_sigma"] ** 2
-            if len(idx) == 3:
+            P0[V, V] = max(self.p["wheel_sigma"], 0.1) ** 2
+            if X in idx:
                 P0[X, X] = P0[Y, Y] = 0.5 ** 2
             self.est.reset(x0, P0, t0=self.est.t)
             self.heading_source = src
@@ -543,6 +572,7 @@ class EstimatorNode(Node):
         m.valid = bool(valid and e.valid)
         m.fallen = bool(valid and abs(s[PHI]) > self.fall_angle)
         self.pub_state.publish(m)
+        self._pub_stamp_ns = stamp_to_ns(stamp)
         if stale:
             self.published_stale += 1
             return
@@ -622,6 +652,8 @@ class EstimatorNode(Node):
         summary = {"message": message, "published": self.published,
                    "published_stale": self.published_stale, "restarts": self.restarts,
                    "filter_failures": self.filter_failures,
+                   "imu_age_at_entry": self.age_entry.summary(),
+                   "state_age_at_publish": self.age_publish.summary(),
                    "stats": self.est.stats_dict(),
                    "node": {k: {"received": c.received, "malformed": c.malformed,
                                 "rejected_stamp": c.rejected_stamp}

@@ -258,6 +258,16 @@ class MpcNode(Node):
                 f"rejected /bike/state with NaN/Inf (total {self.rejected_states}); "
                 "using the last valid state", throttle_duration_sec=_THROTTLE_S)
             return
+        if abs(msg.phi) > 0.5 * math.pi or abs(msg.delta) > 0.5 * math.pi or abs(msg.v) > 100.0:
+            # finite but impossible (a diverged filter): it must not steer the plan, nor set
+            # the reference's time origin on the first state
+            self.rejected_states += 1
+            self.get_logger().warn(
+                f"rejected /bike/state out of range (lean {math.degrees(msg.phi):.0f} deg, "
+                f"steer {math.degrees(msg.delta):.0f} deg, v {msg.v:.1f} m/s; total "
+                f"{self.rejected_states}); using the last valid state",
+                throttle_duration_sec=_THROTTLE_S)
+            return
         self.state = msg
         self.state_rx = self.get_clock().now()
 

@@ -6,7 +6,8 @@ argv: duration_s mode    (mode: follow | bad | replace)
 - follow: a 16 m open path; the bike starts 2.0 m along it (ahead of reference index 0) and
   rides past the end.
 - bad: first a 1-pose path, a path with NaN and a path of repeated poses (NO_PATH phase),
-  then the valid path; every 4th state has NaN; after 2.5 s one more bad path.
+  then the valid path; every 4th state has NaN and every 8th an impossible lean; after 2.5 s
+  one more bad path.
 - replace: path A, then after 2 s path B 200 m away; the bike jumps to 20 m along B.
 
 Prints one JSON line: command and status records.
@@ -103,6 +104,8 @@ def main():
             m.x, m.y, m.v = s0 + V * ride, y_line, V
             if mode == "bad" and sent % 4 == 3:
                 m.phi = math.nan
+            elif mode == "bad" and sent % 8 == 1:
+                m.phi = 2573.0  # finite but impossible (rad): a diverged filter
             pub_state.publish(m)
             sent += 1
         next_tick += 0.01

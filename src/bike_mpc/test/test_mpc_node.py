@@ -66,7 +66,7 @@ def test_bad_inputs_are_rejected_counted_and_survived(procs, ros_env):
     assert abs(_rate([c[0] for c in cmds]) - 10.0) <= 1.0, len(cmds)
     assert cmds[-1][0] > stats[-1][0] - 0.2  # still commanding at the end
     for text in ("1 pose(s)", "NaN/Inf", "repeated consecutive pose", "rejected /bike/state",
-                 "NO_PATH", "keeping the previous path"):
+                 "out of range (lean 147422 deg", "NO_PATH", "keeping the previous path"):
         assert text in log, text
 
 

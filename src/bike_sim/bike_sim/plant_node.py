@@ -24,6 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from bike_common import topics
+from bike_common.latency import AgeStats
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_QOS,
@@ -106,6 +107,7 @@ class PlantNode(Node):
         self.rejected = 0
         self.clamped = 0
         self.latencies: list[float] = []
+        self.publish_lag = AgeStats()   # IMU sample time -> its publish (plant clock), ms
         self.last_latency = 0.0
         self.fall_reported = False
         # time base: plant t = 0 at start; wall mode follows the steady clock
@@ -151,6 +153,7 @@ class PlantNode(Node):
         for ev in events:
             st = self.stamp(ev.t)
             if ev.kind == "imu":
+                self.publish_lag.add((self.plant_now() - ev.t) * 1e3)
                 self.pub_imu.publish(msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
                                                      self.gyro_var, self.accel_var))
                 self.pub_truth.publish(msgconv.state_msg(
@@ -222,7 +225,8 @@ class PlantNode(Node):
     def on_shutdown(self) -> None:
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
-                   "clamped": self.clamped, "actuation_latency": self.latency_summary()}
+                   "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
+                   "actuation_latency": self.latency_summary()}
         print("plant_node summary " + json.dumps(summary), flush=True)
 
 

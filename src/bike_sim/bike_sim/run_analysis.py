@@ -299,12 +299,14 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     - sensor-to-actuator latency at the plant: plant_node's own summary (command arrival minus
       the IMU stamp the command answers; the plant drops the first 10), and the same at the
       recorder (``timing``: receive time minus state_stamp);
-    - MPC missed cycles: gaps > 150 ms between /bike/tracking_cmd receive times.
+    - MPC missed cycles: gaps > 150 ms between the header stamps of /bike/tracking_cmd (the
+      MPC's own cycle times); ``mpc_rx_*`` the same from the recorder's receive times, which
+      include the recorder's scheduling (it runs without real-time priority).
     """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    steer_stamp, steer_log, steer_lat, track_log = [], [], [], []
+    steer_stamp, steer_log, steer_lat, track_log, track_stamp = [], [], [], [], []
     with open(mcap_path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _s, ch, msg, m in reader.iter_decoded_messages(
@@ -317,6 +319,7 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
                     steer_lat.append(msg.log_time * 1e-9 - st)
             else:
                 track_log.append(msg.log_time * 1e-9)
+                track_stamp.append(_t(m.header.stamp))
     out: dict = {"steer_commands": len(steer_stamp), "tracking_commands": len(track_log)}
     for name, times in (("balance", np.sort(steer_stamp)), ("balance_rx", np.asarray(steer_log))):
         period = np.diff(times) * 1e3
@@ -328,15 +331,48 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     lat = np.asarray(steer_lat) * 1e3
     out["recorder_latency_p50_ms"] = _pct(lat, 50)
     out["recorder_latency_p99_ms"] = _pct(lat, 99)
-    gaps = np.diff(track_log)
-    out["mpc_period_max_ms"] = float(gaps.max() * 1e3) if len(gaps) else math.nan
-    out["mpc_missed_cycles"] = int(np.sum(gaps > MPC_MISSED_GAP_S)) if len(gaps) else -1
+    for name, times in (("mpc", np.sort(track_stamp)), ("mpc_rx", np.asarray(track_log))):
+        gaps = np.diff(times)
+        out[f"{name}_period_max_ms"] = float(gaps.max() * 1e3) if len(gaps) else math.nan
+        out[f"{name}_missed_cycles"] = int(np.sum(gaps > MPC_MISSED_GAP_S)) if len(gaps) else -1
     plant = node_summary(Path(log_dir) / "plant.log", "plant_node") if log_dir else None
     pl = (plant or {}).get("actuation_latency", {})
     out["plant_latency_n"] = pl.get("n", 0)
     out["plant_latency_p50_ms"] = pl.get("p50_ms", math.nan)
     out["plant_latency_p99_ms"] = pl.get("p99_ms", math.nan)
     out["plant_latency_max_ms"] = pl.get("max_ms", math.nan)
+    out.update(latency_budget(log_dir) if log_dir else {})
+    return out
+
+
+#: The latency budget: (figure prefix, node log, summary key, the stage), in chain order; each
+#: is the age of the sensor sample (its header stamp) at that point, ms.
+BUDGET_STAGES = (
+    ("budget_plant_publish", "plant", "plant_node", "imu_publish_lag", "IMU published"),
+    ("budget_estimator_entry", "estimator_node", "estimator_node", "imu_age_at_entry",
+     "estimator callback starts"),
+    ("budget_estimator_publish", "estimator_node", "estimator_node", "state_age_at_publish",
+     "state published"),
+    ("budget_balance_entry", "balance_node", "balance_node", "state_age_at_entry",
+     "balance callback starts"),
+    ("budget_balance_publish", "balance_node", "balance_node", "state_age_at_publish",
+     "steer command published"),
+    ("budget_plant_arrival", "plant", "plant_node", "actuation_latency",
+     "command applied at the plant"),
+)
+
+
+def latency_budget(log_dir: str | Path) -> dict:
+    """p50/p99 (ms) of each stage of :data:`BUDGET_STAGES` from the nodes' exit summaries
+    (NaN where a summary or stage is missing)."""
+    out: dict = {}
+    cache: dict = {}
+    for prefix, log, node, key, _what in BUDGET_STAGES:
+        if log not in cache:
+            cache[log] = node_summary(Path(log_dir) / f"{log}.log", node) or {}
+        st = cache[log].get(key) or {}
+        out[f"{prefix}_p50_ms"] = st.get("p50_ms", math.nan)
+        out[f"{prefix}_p99_ms"] = st.get("p99_ms", math.nan)
     return out
 
 
