@@ -36,28 +36,50 @@ GOAL_RATIO_P99 = 1.3
 GOAL_JITTER_P99_MS = 1.0
 
 
+#: SCHED_FIFO priorities with ``scheduling="realtime"``: balance_node and the relay at the
+#: priority ``bike run`` gives balance_node (bike_sim.graph.RT_PRIORITIES), the driver (the
+#: stand-in for the estimator and the plant) above them.
+BENCH_RT_PRIORITIES = {"balance_node": 25, "balance_relay": 25, "driver": 30}
+
+
 def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event",
-              log_dir: Path | None = None, node_params: dict | None = None) -> dict:
+              log_dir: Path | None = None, node_params: dict | None = None,
+              scheduling: str = "realtime") -> dict:
     """Run the benchmark once and return the flat result dict (see the module docstring).
 
     ``node_params``: more ``balance_node`` parameters (name -> value), e.g. for experiments.
+    ``scheduling``: ``realtime`` (:data:`BENCH_RT_PRIORITIES`, SCHED_FIFO where permitted: how
+    ``bike run`` runs the node) or ``normal``; node and relay always get the same.
     """
     from bike_common.procs import ProcessGroup
+    from bike_common.realtime import RT_PRIORITY_ENV
     from bike_common.rosenv import dds_env, executable, pick_domain_id
 
-    env = dds_env(pick_domain_id())
+    if scheduling not in ("realtime", "normal"):
+        raise ValueError(f"scheduling must be realtime or normal, not {scheduling!r}")
+    base_env = dds_env(pick_domain_id())
+    base_env.pop(RT_PRIORITY_ENV, None)
+
+    def env_of(name: str) -> dict:
+        if scheduling == "normal":
+            return base_env
+        return {**base_env, RT_PRIORITY_ENV: str(BENCH_RT_PRIORITIES[name])}
+
+    env = base_env
     with tempfile.TemporaryDirectory(prefix="bench_balance_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         with ProcessGroup(log_dir=logs, env=env) as group:
             extra = [a for k, v in (node_params or {}).items() for a in ("-p", f"{k}:={v}")]
             bal = group.start("balance_node", [executable("bike_balance", "balance_node"),
                                                "--ros-args", "-p", f"trigger:={trigger}",
-                                               *extra])
+                                               *extra], env=env_of("balance_node"))
             relay = group.start("balance_relay", [
                 executable("bike_balance", "balance_relay"), "--ros-args",
-                "-p", "state_topic:=/bench/relay/state", "-p", "cmd_topic:=/bench/relay/cmd"])
+                "-p", "state_topic:=/bench/relay/state", "-p", "cmd_topic:=/bench/relay/cmd"],
+                env=env_of("balance_relay"))
             drv = group.start("driver", [executable("bike_balance", "balance_bench_driver"),
-                                         "--duration", str(duration), "--warmup", str(warmup)])
+                                         "--duration", str(duration), "--warmup", str(warmup)],
+                              env=env_of("driver"))
             drv.popen.wait(timeout=duration + warmup + 90.0)
             text = drv.log_text()
             alive = {"balance_node": bal.alive(), "balance_relay": relay.alive()}
@@ -78,7 +100,8 @@ def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event
         "status_jitter_p99_ms": s["period_jitter_p99_ms"],
         "compute_p50_ms": s["compute_p50_ms"], "compute_p99_ms": s["compute_p99_ms"],
         "n": b["n"], "lost": b["lost"], "relay_n": r["n"], "relay_lost": r["lost"],
-        "trigger": trigger, "duration_s": duration,
+        "trigger": trigger, "duration_s": duration, "scheduling": scheduling,
+        "driver_scheduling": raw.get("scheduling", "?"),
     }
     out["goals_met"] = bool(out["latency_ratio_p99"] <= GOAL_RATIO_P99
                             and out["jitter_p99_ms"] < GOAL_JITTER_P99_MS)
@@ -145,7 +168,8 @@ def handle(args) -> int:
     if getattr(args, "delay_table", False):
         print(json.dumps({"max_abs_lean_error_deg_by_delay_ms": delay_sensitivity()}))
         return 0
-    res = run_bench(duration=args.duration, warmup=args.warmup, trigger=args.trigger)
+    res = run_bench(duration=args.duration, warmup=args.warmup, trigger=args.trigger,
+                    scheduling=args.scheduling)
     if args.json:
         print(json.dumps(res))
     else:
@@ -159,6 +183,9 @@ def add_arguments(p) -> None:
     p.add_argument("--warmup", type=float, default=2.0, help="seconds sent first, not counted")
     p.add_argument("--trigger", choices=("event", "timer"), default="event",
                    help="balance_node timing design (event: default)")
+    p.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime",
+                   help="SCHED_FIFO for node, relay and driver where permitted (default, as "
+                   "bike run runs balance_node) or normal scheduling")
     p.add_argument("--delay-table", action="store_true",
                    help="instead: the in-process loop-delay sensitivity of Table II at 14 km/h "
                    "(no ROS; see delay_sensitivity)")

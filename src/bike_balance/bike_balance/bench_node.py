@@ -120,6 +120,9 @@ def driver_main(argv=None) -> int:
     # The sender thread must get the GIL at its deadline: the default 5 ms switch interval
     # would let the executor thread keep it for up to 5 ms (measured as send jitter).
     sys.setswitchinterval(1e-4)
+    from bike_common.realtime import apply_realtime
+
+    sched = apply_realtime()  # $BIKE_RT_PRIORITY (the benchmark sets it), before rclpy.init
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = Node("balance_bench_driver")
     clock = node.get_clock()
@@ -190,7 +193,7 @@ def driver_main(argv=None) -> int:
         rclpy.try_shutdown()
         return 1
     first = result["first_index"]
-    out = {"rate_hz": args.rate_hz, "duration_s": args.duration,
+    out = {"rate_hz": args.rate_hz, "duration_s": args.duration, "scheduling": sched,
            "balance": bal.stats(first, period_ns),
            "status": {"n": len(loop_periods), "states": status_states,
                       "period_jitter_p99_ms": _pct([abs(p * 1e9 - period_ns) * 1e-6

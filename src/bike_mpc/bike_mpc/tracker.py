@@ -85,22 +85,69 @@ class MpcResult:
     solve_time_s: float = 0.0
     cycle_time_s: float = 0.0
     cost: float = math.nan
-    cross_track_m: float = math.nan
-    heading_err_rad: float = math.nan
-    progress_m: float = math.nan
-    predicted_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     reference_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     goal_reached: bool = False
     fallback_count: int = 0
     rejected_states: int = 0
     ref_index: int = -1
-    slack_max: float = 0.0
     u_plan: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: computes the diagnostics (:data:`_LAZY`) on first access: ``() -> dict``
+    _diag: object = field(default=None, repr=False, compare=False)
+    _values: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
         """The QP was solved this step."""
         return self.status == "solved"
+
+    def _get(self, name: str):
+        if name not in self._values and self._diag is not None:
+            diag, self._diag = self._diag, None
+            for k, v in diag().items():
+                self._values.setdefault(k, v)
+        if name in self._values:
+            return self._values[name]
+        return _LAZY[name]()
+
+
+#: The diagnostics of a step that are not part of the command (cross-track and heading error,
+#: progress, predicted positions, largest slack): computed when first read, after the command
+#: is out, so the step itself is reference extraction + QP update + solve.
+#: Name -> default factory.
+_LAZY = {"cross_track_m": lambda: math.nan, "heading_err_rad": lambda: math.nan,
+         "progress_m": lambda: math.nan, "predicted_xy": lambda: np.zeros((0, 2)),
+         "slack_max": lambda: 0.0}
+
+
+def _lazy_property(name: str) -> property:
+    def get(self):
+        return self._get(name)
+
+    def put(self, value) -> None:
+        self._values[name] = value
+
+    return property(get, put, doc=f"{name} (computed on first access)")
+
+
+for _name in _LAZY:
+    setattr(MpcResult, _name, _lazy_property(_name))
+del _name
+
+
+class _Diagnostics:
+    """The deferred diagnostics of a solved step (everything it needs is captured: the
+    reference extractor of that step, the solution, the pose and the reference index)."""
+
+    __slots__ = ("ref", "sol", "x", "y", "psi", "index")
+
+    def __init__(self, ref, sol, x, y, psi, index):
+        self.ref, self.sol, self.x, self.y, self.psi, self.index = ref, sol, x, y, psi, index
+
+    def __call__(self) -> dict:
+        cross, head, prog = self.ref.tracking_errors(self.x, self.y, self.psi, self.index)
+        return {"cross_track_m": cross, "heading_err_rad": head, "progress_m": prog,
+                "predicted_xy": self.sol.predicted_xy(self.x, self.y, self.psi),
+                "slack_max": self.sol.slack_max}
 
 
 class ModelCache:
@@ -317,6 +364,7 @@ class MpcTracker:
         self._u_prev = self._u_ref.copy()
         self._plan: np.ndarray | None = None
         self._pred_xy = np.zeros((0, 2))
+        self._last_solved: MpcResult | None = None
         self._fails = 0
         self._goal = False
         self._t_last: float | None = None
@@ -381,10 +429,10 @@ class MpcTracker:
         qp = self._qp
         qp.update(x0, ref.r, self._u_prev, ref.held if ref.at_end else None)
         sol = qp.solve()
-        cross, head, prog = self.reference.tracking_errors(st.x, st.y, st.psi, ref.index)
         if not sol.ok:
             res = self._fallback("fallback", sol.status, t_start, sol)
-            res.cross_track_m, res.heading_err_rad, res.progress_m = cross, head, prog
+            res.cross_track_m, res.heading_err_rad, res.progress_m = (
+                self.reference.tracking_errors(st.x, st.y, st.psi, ref.index))
             res.reference_xy = ref.points[:, 1:]
             res.ref_index = ref.index
             return res
@@ -396,17 +444,17 @@ class MpcTracker:
         self._plan = U
         self._fails = 0
         self._u_prev = u0
-        pxy = sol.predicted_xy(st.x, st.y, st.psi)  # bike frame -> map frame
-        self._pred_xy = pxy
         v0, p0 = u0.tolist()
-        return MpcResult(
+        res = MpcResult(
             v_cmd=v0, phi_ref=p0, status="solved",
             solver_status=sol.status, iterations=sol.iterations,
-            solve_time_s=sol.solve_time_s, cycle_time_s=time.perf_counter() - t_start,
-            cost=sol.cost, cross_track_m=cross, heading_err_rad=head, progress_m=prog,
-            predicted_xy=pxy, reference_xy=ref.points[:, 1:], goal_reached=False,
+            solve_time_s=sol.solve_time_s, cost=sol.cost, reference_xy=ref.points[:, 1:],
             fallback_count=0, rejected_states=self.rejected_states, ref_index=ref.index,
-            slack_max=sol.slack_max, u_plan=U)
+            u_plan=U,
+            _diag=_Diagnostics(self.reference, sol, st.x, st.y, st.psi, ref.index))
+        self._last_solved = res  # its predicted_xy is the fallback's (shifted) prediction
+        res.cycle_time_s = time.perf_counter() - t_start
+        return res
 
     # ---------------------------------------------------------------- helpers
     def _limit(self, u) -> np.ndarray:
@@ -435,14 +483,17 @@ class MpcTracker:
         if not np.isfinite(u).all():  # cannot happen, but never output NaN
             u = self._safe_u.copy()
         self._u_prev = u
+        if self._last_solved is not None:
+            self._pred_xy, self._last_solved = self._last_solved.predicted_xy, None
         self._pred_xy = self._pred_xy[1:] if len(self._pred_xy) > 1 else self._pred_xy
         return MpcResult(
             v_cmd=float(u[0]), phi_ref=float(u[1]), status=status, solver_status=solver_status,
             iterations=sol.iterations if sol is not None else 0,
             solve_time_s=sol.solve_time_s if sol is not None else 0.0,
-            cycle_time_s=time.perf_counter() - t_start, predicted_xy=self._pred_xy,
-            fallback_count=self._fails, rejected_states=self.rejected_states,
-            u_plan=self._plan if self._plan is not None else u[None, :])
+            cycle_time_s=time.perf_counter() - t_start, fallback_count=self._fails,
+            rejected_states=self.rejected_states,
+            u_plan=self._plan if self._plan is not None else u[None, :],
+            _values={"predicted_xy": self._pred_xy})
 
     def _goal_result(self, st: MpcState, t_start: float) -> MpcResult:
         self._u_prev = np.array([0.0, 0.0])
@@ -450,6 +501,7 @@ class MpcTracker:
         k_end = self.reference.end_index if self.reference.end_index is not None else 0
         cross, head, prog = self.reference.tracking_errors(st.x, st.y, st.psi, k_end)
         return MpcResult(v_cmd=0.0, phi_ref=0.0, status="goal", goal_reached=True,
-                         cycle_time_s=time.perf_counter() - t_start, cross_track_m=cross,
-                         heading_err_rad=head, progress_m=prog,
-                         rejected_states=self.rejected_states, ref_index=k_end)
+                         cycle_time_s=time.perf_counter() - t_start,
+                         rejected_states=self.rejected_states, ref_index=k_end,
+                         _values={"cross_track_m": cross, "heading_err_rad": head,
+                                  "progress_m": prog})

@@ -84,6 +84,32 @@ def test_solver_failure_uses_shifted_plan_then_safe_stop():
     assert abs(res.v_cmd - v_last) <= 0.2 + 1e-12
 
 
+def test_diagnostics_are_those_of_their_own_step_when_read_later():
+    """Cross-track, heading, progress and the prediction are computed on first access (after
+    the command is out); read late they still describe the step that made them."""
+    trk = MpcTracker()
+    trk.set_path(_line())
+    first = trk.step(_state(y=-1.0, psi=0.1), 0.0)
+    second = trk.step(_state(x=V * TS, y=-0.2, psi=-0.05), TS)
+    assert second.cross_track_m == pytest.approx(0.2)
+    assert second.heading_err_rad == pytest.approx(0.05)
+    assert first.cross_track_m == pytest.approx(1.0)
+    assert first.heading_err_rad == pytest.approx(-0.1)
+    assert first.progress_m == pytest.approx(0.0)
+    # the prediction starts at the pose of its step, in the map frame
+    np.testing.assert_allclose(first.predicted_xy[0], [0.0, -1.0], atol=1e-9)
+    np.testing.assert_allclose(second.predicted_xy[0], [V * TS, -0.2], atol=1e-9)
+    # a failed step publishes the last prediction shifted by one sample
+    last = trk.step(_state(x=2 * V * TS, y=-0.1), 2 * TS)
+    trk.qp.set_max_iter(1)
+    failed = trk.step(_state(x=3 * V * TS, y=1.0, psi=0.2), 3 * TS)
+    assert failed.status == "fallback"
+    np.testing.assert_allclose(failed.predicted_xy, last.predicted_xy[1:])
+    # a value set explicitly wins over the deferred one
+    second.cross_track_m = 5.0
+    assert second.cross_track_m == 5.0
+
+
 def test_infeasible_setting_falls_back_without_nan():
     """Hard output bounds on the outputs as printed (x <= 0.1 m): every solve is infeasible."""
     cfg = MpcConfig(soft_outputs=False, output_bounds_on="output")

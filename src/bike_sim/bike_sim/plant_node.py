@@ -153,7 +153,8 @@ class PlantNode(Node):
         for ev in events:
             st = self.stamp(ev.t)
             if ev.kind == "imu":
-                self.publish_lag.add((self.plant_now() - ev.t) * 1e3)
+                if not self.sim.held:  # the ride: after the launcher's release
+                    self.publish_lag.add((self.plant_now() - ev.t) * 1e3)
                 self.pub_imu.publish(msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
                                                      self.gyro_var, self.accel_var))
                 self.pub_truth.publish(msgconv.state_msg(
