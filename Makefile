@@ -27,7 +27,7 @@ help:
 	@echo "make run     ride the short track at 14 km/h with every node in its own process"
 	@echo "make test    ruff + the whole pytest suite"
 	@echo "make lint    ruff only"
-	@echo "make test-ride  the real-time graph rides (opt-in, see docs/graph.md)"
+	@echo "make test-ride  only the real-time graph rides, also without SCHED_FIFO (docs/graph.md)"
 	@echo "make bench   the benchmarks (JSON on stdout)"
 
 # The venv is rebuilt only when a requirements file changes.
@@ -53,10 +53,10 @@ lint: setup
 test: setup
 	$(ENV) && ruff check . && python -m pytest $(PYTEST_ARGS)
 
-# The real-time rides of the whole graph (integration, replay, interop): not in `make test`,
-# they fail about 1 in 2 on a 2-core machine (docs/graph.md).
+# Only the real-time rides of the whole graph (integration, replay, interop, CAN end to end),
+# also where SCHED_FIFO is refused (`make test` skips them there: docs/graph.md).
 test-ride: setup
-	$(ENV) && python -m pytest -m ride $(PYTEST_ARGS)
+	$(ENV) && BIKE_RIDE_TESTS=always python -m pytest -m ride $(PYTEST_ARGS)
 
 run: setup
 	$(ENV) && bike run $(RUN_ARGS)

@@ -15,6 +15,25 @@ from bike_common.procs import ProcessGroup
 from bike_common.rosenv import dds_env, install_dir, pick_domain_id, release_domain_id
 
 
+def pytest_collection_modifyitems(config, items):
+    """Graph rides (marker ``ride``) run in the default selection where the control chain can
+    get SCHED_FIFO (as ``bike run`` gives it); without it they are skipped with the reason:
+    on 2 shared cores without real-time scheduling about 1 ride in 3 fell (docs/graph.md).
+    ``BIKE_RIDE_TESTS=always`` (``make test-ride``) runs them regardless."""
+    ride = [item for item in items if "ride" in item.keywords]
+    if not ride or os.environ.get("BIKE_RIDE_TESTS", "") == "always":
+        return
+    from bike_common.realtime import realtime_permitted
+
+    ok, why = realtime_permitted()
+    if ok:
+        return
+    skip = pytest.mark.skip(reason=f"graph ride needs SCHED_FIFO on this machine ({why}); "
+                            "`make test-ride` runs it anyway")
+    for item in ride:
+        item.add_marker(skip)
+
+
 def _require_workspace() -> None:
     if not (install_dir() / "bike_msgs").is_dir() or "AMENT_PREFIX_PATH" not in os.environ:
         pytest.fail("the workspace is not built or not sourced: run `make setup` and "

@@ -61,10 +61,11 @@ def record_run(out_dir, env, ride_s: float = RIDE_S):
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores: sensor-to-motor latency is 6-7 ms p50 with 15-25 ms tails,
-# and the balance loop is marginal there (docs/graph.md); about 1 ride in 3 fails on this
-# machine, mostly at the S-curve. Retried up to twice; each failure is still reported.
-# Not in `make test` (CI): run with `make test-ride` (docs/graph.md).
+# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
+# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
+# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
+# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
+# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):

@@ -18,7 +18,8 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "parse_priority"]
+__all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "parse_priority",
+           "realtime_permitted"]
 
 #: Environment variable with the SCHED_FIFO priority (1-99) a process asks for.
 RT_PRIORITY_ENV = "BIKE_RT_PRIORITY"
@@ -60,3 +61,21 @@ def apply_realtime(value: str | None = None) -> str:
         print(f"warning: {msg}", file=sys.stderr, flush=True)
         return msg
     return f"SCHED_FIFO priority {prio}"
+
+
+def realtime_permitted(priority: int = 1) -> tuple[bool, str]:
+    """Whether a process started here may switch to ``SCHED_FIFO`` (tried in a short-lived
+    child, so the caller's scheduling is untouched). Returns ``(ok, reason)``."""
+    import subprocess
+
+    code = ("import os\n"
+            f"os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({int(priority)}))\n")
+    try:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=30)
+    except (OSError, subprocess.SubprocessError) as exc:
+        return False, f"could not try: {exc}"
+    if out.returncode == 0:
+        return True, f"SCHED_FIFO {priority} permitted"
+    lines = out.stderr.strip().splitlines()
+    return False, lines[-1] if lines else f"exit {out.returncode}"

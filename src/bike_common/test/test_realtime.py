@@ -62,3 +62,11 @@ def test_process_and_later_threads_get_the_policy_or_are_told_why_not():
 def test_unset_leaves_normal_scheduling():
     res = _child("")
     assert res["msg"] == "normal scheduling" and res["main"] == os.SCHED_OTHER
+
+
+def test_realtime_permitted_agrees_with_what_a_process_gets():
+    from bike_common.realtime import realtime_permitted
+
+    ok, why = realtime_permitted()
+    assert isinstance(why, str) and why
+    assert ok == (_child("1")["msg"] == "SCHED_FIFO priority 1")
