@@ -25,7 +25,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-from bike_common.realtime import RealtimeError, apply_realtime
+from bike_common.realtime import RealtimeError, apply_realtime, drop_realtime
 
 # ---------------------------------------------------------------------------- QoS (design table)
 #: /bike/imu, /bike/joint_states, /bike/gnss: best effort, keep last 5.
@@ -198,6 +198,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if rclpy.ok():
             raise
     finally:
+        if sched.startswith("SCHED_FIFO"):
+            drop_realtime()
         if node is not None:
             on_shutdown = getattr(node, "on_shutdown", None)
             if callable(on_shutdown):

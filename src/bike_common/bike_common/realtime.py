@@ -18,8 +18,8 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "parse_priority",
-           "realtime_permitted"]
+__all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "drop_realtime",
+           "parse_priority", "realtime_permitted"]
 
 #: Environment variable with the SCHED_FIFO priority (1-99) a process asks for.
 RT_PRIORITY_ENV = "BIKE_RT_PRIORITY"
@@ -79,3 +79,24 @@ def realtime_permitted(priority: int = 1) -> tuple[bool, str]:
         return True, f"SCHED_FIFO {priority} permitted"
     lines = out.stderr.strip().splitlines()
     return False, lines[-1] if lines else f"exit {out.returncode}"
+
+
+def drop_realtime() -> int:
+    """Put every thread of this process back to normal scheduling; returns how many were
+    real-time. Called when a node starts to shut down: middleware threads winding down at
+    SCHED_FIFO (which does not time-share between equal priorities) must not starve the
+    thread that is tearing the node down (seen once: a node hung after its exit summary
+    until the SIGKILL 10 s later)."""
+    n = 0
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                n += 1
+        except OSError:  # the thread ended meanwhile
+            continue
+    return n

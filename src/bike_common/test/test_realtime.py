@@ -70,3 +70,26 @@ def test_realtime_permitted_agrees_with_what_a_process_gets():
     ok, why = realtime_permitted()
     assert isinstance(why, str) and why
     assert ok == (_child("1")["msg"] == "SCHED_FIFO priority 1")
+
+
+_DROP = """
+import json, os, threading, time
+from bike_common.realtime import apply_realtime, drop_realtime
+msg = apply_realtime()
+stop = threading.Event()
+t = threading.Thread(target=stop.wait); t.start()
+n = drop_realtime()
+pols = [os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")]
+stop.set(); t.join()
+print(json.dumps({"msg": msg, "n": n, "pols": pols}))
+"""
+
+
+def test_drop_realtime_returns_every_thread_to_normal_scheduling():
+    env = {**os.environ, RT_PRIORITY_ENV: "3"}
+    out = subprocess.run([sys.executable, "-c", _DROP], env=env, capture_output=True,
+                         text=True, timeout=60, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert all(p == os.SCHED_OTHER for p in res["pols"])
+    if res["msg"].startswith("SCHED_FIFO"):
+        assert res["n"] == 2  # the main thread and the one started after the switch

@@ -1,0 +1,44 @@
+"""End to end through the CAN path: the short track at 14 km/h with the CAN bridge and the virtual
+ECU (python-can-remote on 127.0.0.1) in place of the sim plant node, against the sim plant node
+with the same seed (issue: MSE within 2x of the sim path's)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).with_name("integration_graph.py")
+SEED = 1
+#: The CAN ride's MSE may be at most this many times the sim ride's (same seed).
+MSE_RATIO_MAX = 2.0
+
+
+def _ride(out: Path, plant: str, env: dict) -> dict:
+    proc = subprocess.run([sys.executable, SCRIPT, "--plant", plant, "--seed", str(SEED),
+                           "--out", str(out)], capture_output=True, text=True, timeout=300,
+                          env=env)
+    assert proc.stdout.strip(), proc.stderr[-3000:]
+    report = json.loads(proc.stdout[proc.stdout.index("{\n"):])
+    assert report["failures"] == [], (plant, report["failures"], proc.stderr[-3000:])
+    assert proc.returncode == 0
+    return report
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+# Two real rides on 2 shared cores (see test_integration_graph.py): the CAN path has one more
+# hop each way (bridge <-> python-can-remote server <-> ECU) and measured MSE 1.1-1.8x the sim
+# path's with the same seed (docs/can.md). Skipped where SCHED_FIFO is refused (conftest.py);
+# retried up to twice, each failure still reported.
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.ride
+def test_can_path_rides_the_short_track_like_the_sim_path(tmp_path, ros_env):
+    can = _ride(tmp_path / "can", "can", ros_env)
+    sim = _ride(tmp_path / "sim", "sim", ros_env)
+    # the bridge stood in for the plant node: its exit summary is in the logs
+    assert (tmp_path / "can" / "logs" / "can_bridge_node.log").exists()
+    assert not (tmp_path / "can" / "logs" / "plant.log").exists()
+    mse_can, mse_sim = can["metrics"]["mse"], sim["metrics"]["mse"]
+    assert mse_can <= MSE_RATIO_MAX * mse_sim, (mse_can, mse_sim)
