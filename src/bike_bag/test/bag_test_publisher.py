@@ -71,6 +71,12 @@ def main():
         rclpy.spin_once(node, timeout_sec=0.02)
     else:
         print("publisher: subscribers did not appear", flush=True)
+    # The writers see the readers first; each reader matches its writer a moment later, and
+    # what it receives before that is dropped (seen under CPU load: one recorder missed the
+    # first ~70 ms of every topic). Give the readers' side time to match before publishing.
+    settle = time.monotonic() + 0.5
+    while time.monotonic() < settle:
+        rclpy.spin_once(node, timeout_sec=0.02)
     Path(a.ready).write_text(str(time.time()))
     for t in list(fast) + list(slow):
         counts[t] = 0
