@@ -109,7 +109,10 @@ def main(argv=None) -> int:
         try:
             metrics = evaluate(result, args.track, wall)
         except Exception as exc:  # noqa: BLE001 - report, the check fails
-            failures.append(f"the recording could not be evaluated: {exc!r}")
+            log = Path(result.out_dir) / "logs" / "recorder.log"
+            tail = log.read_text(errors="replace").splitlines()[-3:] if log.exists() else []
+            failures.append(f"the recording could not be evaluated: {exc!r}; recorder log "
+                            f"ends: {tail}")
     if metrics:
         failures += check(result, metrics, args.plant)
     report = {"ok": not failures, "failures": failures, "metrics": metrics,

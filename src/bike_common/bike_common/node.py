@@ -205,8 +205,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             if callable(on_shutdown):
                 try:
                     on_shutdown()
-                except Exception as exc:  # noqa: BLE001 - report and continue shutting down
-                    print(f"warning: on_shutdown failed: {exc}", file=sys.stderr)
+                except BaseException as exc:  # noqa: BLE001 - report, finish shutting down
+                    # e.g. the recorder could not finish its file: not a clean stop
+                    print(f"error: on_shutdown failed: {exc!r}", file=sys.stderr, flush=True)
+                    code = code or 1
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
