@@ -148,25 +148,39 @@ def rates(run: RunData) -> dict[str, float]:
     return out
 
 
-def timing(run: RunData) -> dict:
-    """Balance command period jitter and actuation latency (p50/p99, ms) from the log times."""
+def timing(run: RunData, mcap_path: str | Path | None = None,
+           log_dir: str | Path | None = None) -> dict:
+    """Timing of a graph run (ms): with the MCAP, :func:`bench_figures`'s balance command
+    period and jitter (header stamps), MPC cycles (its stamps), actuation latency at the plant
+    and the latency budget; the recorder-side figures (its receive times; the recorder runs
+    without real-time priority) keep their ``recorder_``/``_rx`` names. Without it, the
+    receive-time figures only."""
+    if mcap_path is not None:
+        f = bench_figures(mcap_path, log_dir)
+        keep = ("balance_period_p50_ms", "balance_jitter_p99_ms", "balance_rx_jitter_p99_ms",
+                "plant_latency_p50_ms", "plant_latency_p99_ms", "recorder_latency_p50_ms",
+                "recorder_latency_p99_ms", "mpc_period_max_ms", "mpc_missed_cycles")
+        out = {k: f[k] for k in keep if k in f}
+        out.update({k: v for k, v in f.items() if k.startswith("budget_")})
+        # NaN (a stage without a summary, e.g. no plant_node on the CAN path) -> null in JSON
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v)
+                for k, v in out.items()}
     out = {}
     lt = run.log_times.get(topics.STEER_RATE_CMD)
     if lt is not None and len(lt) > 10:
         period = np.diff(lt)
         jitter = np.abs(period - 0.01) * 1e3
-        out["steer_period_p50_ms"] = float(np.percentile(period, 50) * 1e3)
-        out["steer_jitter_p50_ms"] = float(np.percentile(jitter, 50))
-        out["steer_jitter_p99_ms"] = float(np.percentile(jitter, 99))
+        out["balance_rx_period_p50_ms"] = float(np.percentile(period, 50) * 1e3)
+        out["balance_rx_jitter_p99_ms"] = float(np.percentile(jitter, 99))
     lat = run.steer_latency[np.isfinite(run.steer_latency)] * 1e3
     if lat.size:
-        out["latency_p50_ms"] = float(np.percentile(lat, 50))
-        out["latency_p99_ms"] = float(np.percentile(lat, 99))
+        out["recorder_latency_p50_ms"] = float(np.percentile(lat, 50))
+        out["recorder_latency_p99_ms"] = float(np.percentile(lat, 99))
     mt = run.log_times.get(topics.TRACKING_CMD)
     if mt is not None and len(mt) > 2:
         gaps = np.diff(mt)
-        out["mpc_period_max_ms"] = float(gaps.max() * 1e3)
-        out["mpc_missed_cycles"] = int(np.sum(gaps > 0.15))
+        out["mpc_rx_period_max_ms"] = float(gaps.max() * 1e3)
+        out["mpc_rx_missed_cycles"] = int(np.sum(gaps > MPC_MISSED_GAP_S))
     return out
 
 
