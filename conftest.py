@@ -20,12 +20,13 @@ def pytest_collection_modifyitems(config, items):
     get SCHED_FIFO (as ``bike run`` gives it); without it they are skipped with the reason:
     on 2 shared cores without real-time scheduling about 1 ride in 3 fell (docs/graph.md).
     ``BIKE_RIDE_TESTS=always`` (``make test-ride``) runs them regardless."""
-    ride = [item for item in items if "ride" in item.keywords]
+    ride = [item for item in items if item.get_closest_marker("ride") is not None]
     if not ride or os.environ.get("BIKE_RIDE_TESTS", "") == "always":
         return
     from bike_common.realtime import realtime_permitted
 
-    ok, why = realtime_permitted()
+    # the highest priority bike run asks for (the plant), not just any real-time priority
+    ok, why = realtime_permitted(30)
     if ok:
         return
     skip = pytest.mark.skip(reason=f"graph ride needs SCHED_FIFO on this machine ({why}); "

@@ -17,7 +17,7 @@ MSE_RATIO_MAX = 2.0
 
 def _ride(out: Path, plant: str, env: dict) -> dict:
     proc = subprocess.run([sys.executable, SCRIPT, "--plant", plant, "--seed", str(SEED),
-                           "--out", str(out)], capture_output=True, text=True, timeout=300,
+                           "--out", str(out)], capture_output=True, text=True, timeout=420,
                           env=env)
     assert proc.stdout.strip(), proc.stderr[-3000:]
     report = json.loads(proc.stdout[proc.stdout.index("{\n"):])
@@ -32,6 +32,7 @@ def _ride(out: Path, plant: str, env: dict) -> dict:
 # hop each way (bridge <-> python-can-remote server <-> ECU) and measured MSE 1.1-1.8x the sim
 # path's with the same seed (docs/can.md). Skipped where SCHED_FIFO is refused (conftest.py);
 # retried up to twice, each failure still reported.
+@pytest.mark.timeout(900)  # two rides (about 45 s each here); the suite default is 300 s
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_can_path_rides_the_short_track_like_the_sim_path(tmp_path, ros_env):

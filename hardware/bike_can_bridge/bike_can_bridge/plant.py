@@ -29,10 +29,13 @@ EMULATION_RT_PRIORITY = 30
 BRIDGE_RT_PRIORITY = 25
 
 
-def _rt_env(env: dict | None, prio: int | None) -> dict | None:
-    """``env`` (None: inherit) with ``$BIKE_RT_PRIORITY`` set to ``prio`` (None: removed)."""
+def _rt_env(env: dict | None, prio: int | None, procs=None) -> dict:
+    """``env`` (None: the ProcessGroup's env, else this process's) with ``$BIKE_RT_PRIORITY``
+    set to ``prio`` (None: removed)."""
     from bike_common.realtime import RT_PRIORITY_ENV
 
+    if env is None:
+        env = getattr(procs, "env", None)
     out = dict(os.environ if env is None else env)
     out.pop(RT_PRIORITY_ENV, None)
     if prio is not None:
@@ -123,7 +126,7 @@ def start_server(procs, env: dict | None = None, port: int | None = None,
     for _ in range(attempts):
         p = port or free_port()
         proc = procs.start(name, server_argv(p, channel, ecu=ecu),
-                           env=_rt_env(env, rt_priority))
+                           env=_rt_env(env, rt_priority, procs))
         if wait_for_port(p, proc=proc):
             return proc, p
         proc.stop(timeout=2.0)
@@ -224,7 +227,7 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     else:
         ecu = procs.start(prefix + "virtual_ecu",
                           ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s),
-                          env=_rt_env(env, EMULATION_RT_PRIORITY if realtime else None))
+                          env=_rt_env(env, EMULATION_RT_PRIORITY if realtime else None, procs))
     bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params),
-                         env=_rt_env(env, BRIDGE_RT_PRIORITY if realtime else None))
+                         env=_rt_env(env, BRIDGE_RT_PRIORITY if realtime else None, procs))
     return CanPlant(server, ecu, bridge, port, url, ecu_in_server)

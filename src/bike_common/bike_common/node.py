@@ -164,8 +164,13 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0],
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it, and shut down cleanly on Ctrl-C / SIGTERM / external shutdown.
 
-    Returns the process exit code: 0 on a clean stop, 2 when a parameter was refused, 1 on
-    any other error during construction. Use as ``def main(args=None): sys.exit(run_node(...))``.
+    Returns the process exit code: 0 on a clean stop, 2 when a parameter or
+    ``$BIKE_RT_PRIORITY`` was refused, 1 on any other error during construction or when
+    ``node.on_shutdown()`` failed. Use as ``def main(args=None): sys.exit(run_node(...))``.
+
+    Before ``rclpy.init`` it applies ``$BIKE_RT_PRIORITY`` (:mod:`bike_common.realtime`); once
+    the node is built it freezes the garbage collector's view of the start-up objects; when
+    shutting down it first returns every thread to normal scheduling.
     """
     try:
         sched = apply_realtime()

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,7 +16,7 @@ from bike_common.realtime import RT_PRIORITY_ENV, RealtimeError, apply_realtime,
 @pytest.mark.parametrize("raw", [None, "", "  "])
 def test_empty_means_normal_scheduling(raw):
     assert parse_priority(raw) is None
-    assert apply_realtime("") == "normal scheduling"
+    assert apply_realtime("" if raw is None else raw) == "normal scheduling"
 
 
 @pytest.mark.parametrize("raw,want", [("1", 1), ("25", 25), (" 99 ", 99)])
@@ -42,8 +43,17 @@ print(json.dumps({"msg": msg, "main": os.sched_getscheduler(0), "thread": seen["
 """
 
 
+#: the children import bike_common from source (these tests need no build)
+_SRC = str(Path(__file__).resolve().parents[1])
+
+
+def _env(value: str) -> dict:
+    path = os.pathsep.join(p for p in (_SRC, os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, RT_PRIORITY_ENV: value, "PYTHONPATH": path}
+
+
 def _child(env_value: str) -> dict:
-    env = {**os.environ, RT_PRIORITY_ENV: env_value}
+    env = _env(env_value)
     out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True,
                          text=True, timeout=60, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -86,7 +96,7 @@ print(json.dumps({"msg": msg, "n": n, "pols": pols}))
 
 
 def test_drop_realtime_returns_every_thread_to_normal_scheduling():
-    env = {**os.environ, RT_PRIORITY_ENV: "3"}
+    env = _env("3")
     out = subprocess.run([sys.executable, "-c", _DROP], env=env, capture_output=True,
                          text=True, timeout=60, check=True)
     res = json.loads(out.stdout.strip().splitlines()[-1])

@@ -51,11 +51,11 @@ def test_initialisation_takes_the_speed_from_the_wheel(node):
 
 
 @pytest.mark.parametrize(("index", "value"), [(V, 80.0), (PHI, 2573.0), (DELTA, -2.0)])
-def test_an_implausible_state_reinitialises_instead_of_being_published(node, index, value):
+def test_an_implausible_state_reinitialises_the_filter(node, index, value):
     _ready_to_initialise(node, v_filter=3.9, v_wheel=3.9)
     node._after_measurement()
     assert node.initialised
     node.est.x[index] = value  # finite, but no bike does this
     node._after_measurement()
     assert node.filter_failures == 1
-    assert not node.initialised  # valid=false until initialised again
+    assert not node.initialised  # so what it publishes is valid=false until initialised again

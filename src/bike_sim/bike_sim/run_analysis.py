@@ -159,7 +159,8 @@ def timing(run: RunData, mcap_path: str | Path | None = None,
         f = bench_figures(mcap_path, log_dir)
         keep = ("balance_period_p50_ms", "balance_jitter_p99_ms", "balance_rx_jitter_p99_ms",
                 "plant_latency_p50_ms", "plant_latency_p99_ms", "recorder_latency_p50_ms",
-                "recorder_latency_p99_ms", "mpc_period_max_ms", "mpc_missed_cycles")
+                "recorder_latency_p99_ms", "mpc_period_max_ms", "mpc_missed_cycles",
+                "balance_rx_period_p50_ms", "mpc_rx_period_max_ms", "mpc_rx_missed_cycles")
         out = {k: f[k] for k in keep if k in f}
         out.update({k: v for k, v in f.items() if k.startswith("budget_")})
         # NaN (a stage without a summary, e.g. no plant_node on the CAN path) -> null in JSON
