@@ -49,6 +49,7 @@ estimator_node:
     use_commands: true
     delta_dot_from_joint: false
     # output
+    max_speed: 25.0          # m/s: a faster estimate is implausible -> re-initialise
     imu_timeout_s: 0.05
     max_predict_s: 0.5
     watchdog_rate_hz: 100.0
