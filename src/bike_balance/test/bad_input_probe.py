@@ -35,6 +35,9 @@ BAD = ("nan", "stale", "invalid", "stopped")
 
 
 def main():
+    from bike_common.realtime import apply_realtime
+
+    apply_realtime()  # $BIKE_RT_PRIORITY from the test, before rclpy.init (threads inherit)
     rclpy.init()
     node = Node("bad_input_probe")
     clock = node.get_clock()

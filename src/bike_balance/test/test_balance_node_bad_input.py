@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from bike_common.procs import ProcessGroup
+from bike_common.realtime import RT_PRIORITY_ENV
 from bike_common.rosenv import dds_env, executable, pick_domain_id
 
 pytestmark = pytest.mark.ros
@@ -29,9 +30,15 @@ def run(tmp_path_factory):
         pytest.fail("the workspace is not built: run `make build`", pytrace=False)
     env = dds_env(pick_domain_id())
     group = ProcessGroup(log_dir=tmp_path_factory.mktemp("bad_input"))
+    # SCHED_FIFO where permitted, as bike run runs the node (bike_sim.graph.RT_PRIORITIES) and
+    # the probe above it: the timing checks (no stale state while states flow at 100 Hz, the
+    # zero command within timeout + period) failed once in six fresh-clone runs at normal
+    # priority (a >50 ms stall on the shared 2 cores)
     try:
-        bal = group.start("balance", [executable("bike_balance", "balance_node")], env=env)
-        probe = group.start("probe", [sys.executable, PROBE], env=env)
+        bal = group.start("balance", [executable("bike_balance", "balance_node")],
+                          env={**env, RT_PRIORITY_ENV: "25"})
+        probe = group.start("probe", [sys.executable, PROBE],
+                            env={**env, RT_PRIORITY_ENV: "30"})
         probe.popen.wait(timeout=60)
         lines = [ln for ln in probe.log_text().splitlines() if ln.startswith("{")]
         assert lines, probe.log_text()
