@@ -24,9 +24,10 @@ def pytest_collection_modifyitems(config, items):
     if not ride or os.environ.get("BIKE_RIDE_TESTS", "") == "always":
         return
     from bike_common.realtime import realtime_permitted
+    from bike_sim.graph import RT_PRIORITIES
 
     # the highest priority bike run asks for (the plant), not just any real-time priority
-    ok, why = realtime_permitted(30)
+    ok, why = realtime_permitted(max(RT_PRIORITIES.values()))
     if ok:
         return
     skip = pytest.mark.skip(reason=f"graph ride needs SCHED_FIFO on this machine ({why}); "

@@ -30,17 +30,11 @@ BRIDGE_RT_PRIORITY = 25
 
 
 def _rt_env(env: dict | None, prio: int | None, procs=None) -> dict:
-    """``env`` (None: the ProcessGroup's env, else this process's) with ``$BIKE_RT_PRIORITY``
-    set to ``prio`` (None: removed)."""
-    from bike_common.realtime import RT_PRIORITY_ENV
+    """``env`` (None: the ProcessGroup's env, else this process's) with ``prio`` as
+    ``$BIKE_RT_PRIORITY`` (None: normal scheduling)."""
+    from bike_common.realtime import env_with_priority
 
-    if env is None:
-        env = getattr(procs, "env", None)
-    out = dict(os.environ if env is None else env)
-    out.pop(RT_PRIORITY_ENV, None)
-    if prio is not None:
-        out[RT_PRIORITY_ENV] = str(prio)
-    return out
+    return env_with_priority(env if env is not None else getattr(procs, "env", None), prio)
 
 
 #: Where start_can_plant runs the virtual ECU by default: True = as a thread of the

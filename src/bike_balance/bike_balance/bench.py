@@ -52,20 +52,17 @@ def run_bench(duration: float = 60.0, warmup: float = 2.0, trigger: str = "event
     ``bike run`` runs the node) or ``normal``; node and relay always get the same.
     """
     from bike_common.procs import ProcessGroup
-    from bike_common.realtime import RT_PRIORITY_ENV
+    from bike_common.realtime import env_with_priority
     from bike_common.rosenv import dds_env, executable, pick_domain_id
 
     if scheduling not in ("realtime", "normal"):
         raise ValueError(f"scheduling must be realtime or normal, not {scheduling!r}")
-    base_env = dds_env(pick_domain_id())
-    base_env.pop(RT_PRIORITY_ENV, None)
+    env = env_with_priority(dds_env(pick_domain_id()), None)
 
     def env_of(name: str) -> dict:
-        if scheduling == "normal":
-            return base_env
-        return {**base_env, RT_PRIORITY_ENV: str(BENCH_RT_PRIORITIES[name])}
+        return env_with_priority(env, BENCH_RT_PRIORITIES[name]
+                                 if scheduling == "realtime" else None)
 
-    env = base_env
     with tempfile.TemporaryDirectory(prefix="bench_balance_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         with ProcessGroup(log_dir=logs, env=env) as group:

@@ -9,17 +9,11 @@ plant publish lag -> estimator entry -> state published -> balance entry -> comm
 
 from __future__ import annotations
 
-import time
 from collections import deque
 
 import numpy as np
 
-__all__ = ["AgeStats", "age_ms"]
-
-
-def age_ms(stamp_ns: int) -> float:
-    """Milliseconds from ``stamp_ns`` (ROS wall-clock stamp, ns) to now."""
-    return (time.time_ns() - stamp_ns) * 1e-6
+__all__ = ["AgeStats"]
 
 
 class AgeStats:

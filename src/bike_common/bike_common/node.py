@@ -203,7 +203,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if rclpy.ok():
             raise
     finally:
-        if sched.startswith("SCHED_FIFO"):
+        if sched.startswith("SCHED_FIFO priority"):  # applied (not the refusal message)
             drop_realtime()
         if node is not None:
             on_shutdown = getattr(node, "on_shutdown", None)

@@ -19,7 +19,7 @@ import os
 import sys
 
 __all__ = ["RT_PRIORITY_ENV", "RealtimeError", "apply_realtime", "drop_realtime",
-           "parse_priority", "realtime_permitted"]
+           "env_with_priority", "parse_priority", "realtime_permitted"]
 
 #: Environment variable with the SCHED_FIFO priority (1-99) a process asks for.
 RT_PRIORITY_ENV = "BIKE_RT_PRIORITY"
@@ -27,6 +27,16 @@ RT_PRIORITY_ENV = "BIKE_RT_PRIORITY"
 
 class RealtimeError(ValueError):
     """``$BIKE_RT_PRIORITY`` is not an integer 1..99 (or empty)."""
+
+
+def env_with_priority(env: dict | None, priority: int | None) -> dict:
+    """A child's environment: ``env`` (None: this process's) with ``$BIKE_RT_PRIORITY`` set to
+    ``priority``, or removed when it is None (normal scheduling)."""
+    out = dict(os.environ if env is None else env)
+    out.pop(RT_PRIORITY_ENV, None)
+    if priority is not None:
+        out[RT_PRIORITY_ENV] = str(priority)
+    return out
 
 
 def parse_priority(raw: str | None) -> int | None:

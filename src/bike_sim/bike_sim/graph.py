@@ -80,6 +80,7 @@ class RunResult:
     matched_after_s: float
     metrics: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=dict)   # run_analysis.bench_figures (evaluate)
     rates: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
 
@@ -134,12 +135,9 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
 
 def spec_env(spec: NodeSpec, env: dict) -> dict:
     """The environment of one node process: the graph's, plus its SCHED_FIFO priority."""
-    from bike_common.realtime import RT_PRIORITY_ENV
+    from bike_common.realtime import env_with_priority
 
-    out = {k: v for k, v in env.items() if k != RT_PRIORITY_ENV}
-    if spec.rt_priority is not None:
-        out[RT_PRIORITY_ENV] = str(spec.rt_priority)
-    return out
+    return env_with_priority(env, spec.rt_priority)
 
 
 def _mpc_config_param(name: str) -> dict:
@@ -351,7 +349,8 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     traj = load_track(track)
     run = run_analysis.read_run(result.mcap)
     m = run_analysis.metrics(run, traj, wall_time_s)
-    result.timing = run_analysis.timing(run, result.mcap, Path(result.out_dir) / "logs")
+    result.figures = run_analysis.bench_figures(result.mcap, Path(result.out_dir) / "logs")
+    result.timing = run_analysis.timing(run, result.figures)
     result.rates = run_analysis.rates(run)
     result.counts = dict(run.counts)
     result.metrics = run_analysis.write_metrics(

@@ -16,7 +16,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.time import Time
@@ -106,7 +105,7 @@ class PlantNode(Node):
         self.commands = 0
         self.rejected = 0
         self.clamped = 0
-        self.latencies: list[float] = []
+        self.latencies = AgeStats()     # actuation latency (first 10 skipped), ms
         self.publish_lag = AgeStats()   # IMU sample time -> its publish (plant clock), ms
         self.last_latency = 0.0
         self.fall_reported = False
@@ -186,7 +185,7 @@ class PlantNode(Node):
         if stamp_to_ns(msg.state_stamp) > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)
             self.last_latency = (now_ns - stamp_to_ns(msg.state_stamp)) * 1e-9
-            self.latencies.append(self.last_latency)
+            self.latencies.add(self.last_latency * 1e3)
 
     def on_tracking(self, msg: TrackingCommand) -> None:
         if not math.isfinite(msg.speed) or msg.speed < 0.0:
@@ -207,13 +206,6 @@ class PlantNode(Node):
         m.commands_rejected = self.rejected + self.clamped
         self.pub_status.publish(m)
 
-    def latency_summary(self) -> dict:
-        lat = np.array(self.latencies[10:]) * 1e3 if len(self.latencies) > 10 else np.array([])
-        if lat.size == 0:
-            return {"n": 0}
-        return {"n": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
-                "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max())}
-
     def on_diag(self) -> None:
         level = ERROR if self.sim.fallen else OK
         msg = "fallen" if self.sim.fallen else ("held by launcher" if self.sim.held else "riding")
@@ -221,13 +213,13 @@ class PlantNode(Node):
         self.pub_diag.publish(diagnostic_array(self, level, msg, {
             "t": f"{self.sim.t:.2f}", "v": f"{s[V]:.2f}", "commands": self.commands,
             "rejected": self.rejected, "clamped": self.clamped,
-            "latency": json.dumps(self.latency_summary())}))
+            "latency": json.dumps(self.latencies.summary())}))
 
     def on_shutdown(self) -> None:
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
-                   "actuation_latency": self.latency_summary()}
+                   "actuation_latency": self.latencies.summary()}
         print("plant_node summary " + json.dumps(summary), flush=True)
 
 

@@ -148,15 +148,14 @@ def rates(run: RunData) -> dict[str, float]:
     return out
 
 
-def timing(run: RunData, mcap_path: str | Path | None = None,
-           log_dir: str | Path | None = None) -> dict:
-    """Timing of a graph run (ms): with the MCAP, :func:`bench_figures`'s balance command
-    period and jitter (header stamps), MPC cycles (its stamps), actuation latency at the plant
-    and the latency budget; the recorder-side figures (its receive times; the recorder runs
-    without real-time priority) keep their ``recorder_``/``_rx`` names. Without it, the
-    receive-time figures only."""
-    if mcap_path is not None:
-        f = bench_figures(mcap_path, log_dir)
+def timing(run: RunData, figures: dict | None = None) -> dict:
+    """Timing of a graph run (ms): with ``figures`` (:func:`bench_figures` of the run), its
+    balance command period and jitter (header stamps), MPC cycles (its stamps), actuation
+    latency at the plant and the latency budget; the recorder-side figures (its receive
+    times; the recorder runs without real-time priority) keep their ``recorder_``/``_rx``
+    names. Without them, the receive-time figures of ``run`` only."""
+    if figures is not None:
+        f = figures
         keep = ("balance_period_p50_ms", "balance_jitter_p99_ms", "balance_rx_jitter_p99_ms",
                 "plant_latency_p50_ms", "plant_latency_p99_ms", "recorder_latency_p50_ms",
                 "recorder_latency_p99_ms", "mpc_period_max_ms", "mpc_missed_cycles",
@@ -451,7 +450,7 @@ def _bench_run(i: int, track: str, speed_kmh: float, seed: int, out: Path,
                                                 "wall_time_s")}
         except ValueError as exc:
             row["metrics"] = {"error": str(exc)}
-        row.update(bench_figures(res.mcap, res.out_dir / "logs"))
+        row.update(res.figures or bench_figures(res.mcap, res.out_dir / "logs"))
     return row
 
 
