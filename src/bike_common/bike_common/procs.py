@@ -51,6 +51,18 @@ class NodeProcess:
             return ""
         return self.log_path.read_text(errors="replace")
 
+    def wait_for_log(self, text: str, timeout: float = 20.0, poll: float = 0.05) -> bool:
+        """Wait until ``text`` appears in the log; False on timeout or when the process ended
+        without printing it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log_text():
+                return True
+            if not self.alive():
+                return text in self.log_text()
+            time.sleep(poll)
+        return False
+
 
 class ProcessGroup:
     """Processes started together and stopped together, in reverse start order."""

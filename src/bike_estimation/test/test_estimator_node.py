@@ -2,7 +2,6 @@
 
 import json
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -28,8 +27,9 @@ def _run(procs, ros_env, mode, duration, est_params=(), path=True):
     if path:
         procs.start("path", [executable("bike_sim", "path_publisher")], env=ros_env)
     probe = procs.start("probe", [sys.executable, PROBE, str(duration), mode], env=ros_env)
-    if path:   # let the latched path reach the estimator before the first fix
-        time.sleep(1.5)
+    if path:   # the latched path must reach the estimator before the first fix (else the
+        # heading comes from the GNSS motion: discovery took > 1.5 s once in CI)
+        assert est.wait_for_log("reference path:", timeout=30.0), est.log_text()
     plant = procs.start("plant", [executable("bike_sim", "plant_node")], env=ros_env)
     probe.popen.wait(timeout=duration + 30)
     lines = probe.log_text().strip().splitlines()
