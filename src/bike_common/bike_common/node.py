@@ -14,7 +14,7 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -25,6 +25,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from bike_common.executor import executor_kind, make_executor
 from bike_common.realtime import RealtimeError, apply_realtime, drop_realtime
 
 # ---------------------------------------------------------------------------- QoS (design table)
@@ -164,17 +165,20 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0],
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it, and shut down cleanly on Ctrl-C / SIGTERM / external shutdown.
 
-    Returns the process exit code: 0 on a clean stop, 2 when a parameter or
-    ``$BIKE_RT_PRIORITY`` was refused, 1 on any other error during construction or when
-    ``node.on_shutdown()`` failed. Use as ``def main(args=None): sys.exit(run_node(...))``.
+    Returns the process exit code: 0 on a clean stop, 2 when a parameter,
+    ``$BIKE_RT_PRIORITY`` or ``$BIKE_EXECUTOR`` was refused, 1 on any other error during
+    construction or when ``node.on_shutdown()`` failed. Use as
+    ``def main(args=None): sys.exit(run_node(...))``.
 
     Before ``rclpy.init`` it applies ``$BIKE_RT_PRIORITY`` (:mod:`bike_common.realtime`); once
-    the node is built it freezes the garbage collector's view of the start-up objects; when
-    shutting down it first returns every thread to normal scheduling.
+    the node is built it freezes the garbage collector's view of the start-up objects and spins
+    it on the executor ``$BIKE_EXECUTOR`` names (:mod:`bike_common.executor`: ``lean`` by
+    default); when shutting down it first returns every thread to normal scheduling.
     """
     try:
+        kind = executor_kind()
         sched = apply_realtime()
-    except RealtimeError as exc:
+    except (RealtimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rclpy.init(args=args)
@@ -189,7 +193,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         # mpc_node, during graph rides)
         gc.collect()
         gc.freeze()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(kind)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

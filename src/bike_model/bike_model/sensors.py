@@ -172,14 +172,23 @@ class SensorSuite:
 
     def gnss(self, state) -> GnssFix:
         """GNSS fix of base_link (+ antenna offset) with Gaussian ENU noise, as WGS-84."""
+        return self.gnss_fix(*self.gnss_enu(state))
+
+    def gnss_enu(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """The noisy antenna position in ENU metres about the datum and its 3x3 covariance:
+        the random part of :meth:`gnss` (the same draws), without the geodetic conversion."""
         s = np.asarray(state, dtype=float)
         pos = np.array([s[X], s[Y], 0.0])
         if np.any(self.gnss_antenna):
             pos = pos + body_rotation(s[PSI], s[PHI]) @ self.gnss_antenna
         sig = np.array([self.gnss_sigma_m, self.gnss_sigma_m, self.gnss_sigma_up_m])
         pos = pos + self.rng.normal(0.0, 1.0, 3) * sig
-        lat, lon, alt = enu_to_geodetic(pos[0], pos[1], pos[2], self.datum)
-        return GnssFix(float(lat), float(lon), float(alt), np.diag(sig**2))
+        return pos, np.diag(sig**2)
+
+    def gnss_fix(self, pos_enu, cov_enu) -> GnssFix:
+        """A :meth:`gnss_enu` position as the WGS-84 fix (the costly part: ~0.2 ms)."""
+        lat, lon, alt = enu_to_geodetic(pos_enu[0], pos_enu[1], pos_enu[2], self.datum)
+        return GnssFix(float(lat), float(lon), float(alt), cov_enu)
 
     def _due(self, key, t, rate):
         if t + 1e-9 < self._next[key]:

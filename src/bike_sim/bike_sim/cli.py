@@ -192,6 +192,9 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduling", choices=("realtime", "normal", "both"), default="realtime",
                    help="control chain at SCHED_FIFO (default, as bike run), normal, or both "
                    "interleaved seed by seed (side by side)")
+    p.add_argument("--executor", choices=("lean", "standard", "both"), default="lean",
+                   help="the nodes' executor: lean (bike_common.executor, the default), "
+                   "standard (rclpy's SingleThreadedExecutor), or both side by side")
 
 
 def _cmd_bench_graph(args: argparse.Namespace) -> int:
@@ -200,18 +203,20 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
     progress = None if args.json else (lambda line: print(line, file=sys.stderr))
     try:
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
-                          args.timeout, progress, scheduling=args.scheduling)
+                          args.timeout, progress, scheduling=args.scheduling,
+                          executor=args.executor)
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(rep, default=str))
     else:
-        sections = ({"": rep} if rep["scheduling"] != "both"
-                    else {m: rep[m] for m in ("realtime", "normal")})
+        sections = ({m: rep[m] for m in rep["variants"]} if "variants" in rep
+                    else {"": rep})
         for mode, sec in sections.items():
             med = sec["median"]
-            print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h {mode or rep['scheduling']}, "
+            label = mode or f"{rep['scheduling']}-{rep['executor']}"
+            print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h {label}, "
                   f"{len(sec['runs'])} runs (medians): balance period p50 "
                   f"{med.get('balance_period_p50_ms', 0):.2f} ms, p99 "
                   f"{med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "

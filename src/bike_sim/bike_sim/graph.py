@@ -69,6 +69,7 @@ class RunConfig:
     progress: Callable[[str], None] | None = print
     node_params: dict = field(default_factory=dict)   # name -> extra params
     realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
+    executor: str | None = None   # $BIKE_EXECUTOR of every node (None: inherited, default lean)
 
 
 @dataclass
@@ -133,11 +134,16 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     return specs
 
 
-def spec_env(spec: NodeSpec, env: dict) -> dict:
-    """The environment of one node process: the graph's, plus its SCHED_FIFO priority."""
+def spec_env(spec: NodeSpec, env: dict, executor: str | None = None) -> dict:
+    """The environment of one node process: the graph's, plus its SCHED_FIFO priority and,
+    when given, the executor kind (``$BIKE_EXECUTOR``, bike_common.executor)."""
+    from bike_common.executor import EXECUTOR_ENV, executor_kind
     from bike_common.realtime import env_with_priority
 
-    return env_with_priority(env, spec.rt_priority)
+    out = env_with_priority(env, spec.rt_priority)
+    if executor is not None:
+        out[EXECUTOR_ENV] = executor_kind(executor)
+    return out
 
 
 def _mpc_config_param(name: str) -> dict:
@@ -248,7 +254,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     try:
         monitor = _start_monitor(env)
         for spec in node_specs(cfg, mcap_path):
-            group.start(spec.name, spec.argv(), env=spec_env(spec, env))
+            group.start(spec.name, spec.argv(), env=spec_env(spec, env, cfg.executor))
             if spec.name == "recorder":
                 monitor.spin(1.0)  # let the recorder come up before the latched path
         if cfg.plant == "can":

@@ -141,7 +141,8 @@ class PlantNode(Node):
             clk = Clock()
             clk.clock = self.stamp(self.sim_t)
             self.pub_clock.publish(clk)
-        self.publish_events(self.sim.advance_to(self.plant_now()))
+        # wall time: the sensors are read when the tick runs (SimPlant.advance_to, exact)
+        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"]))
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
             self.get_logger().error(
@@ -180,7 +181,8 @@ class PlantNode(Node):
         if not msg.enable:
             rate = 0.0
         # apply at arrival: integrate up to now with the previous command first
-        self.publish_events(self.sim.advance_to(self.plant_now()))
+        self.publish_events(self.sim.advance_to(self.plant_now(),
+                                                exact=not self.p["sim_time"]))
         self.sim.command(steer_rate=rate)
         if stamp_to_ns(msg.state_stamp) > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)

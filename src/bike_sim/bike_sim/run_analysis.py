@@ -402,43 +402,59 @@ def bench_goals(fig: dict) -> dict:
 
 def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
                 out_dir: str | Path | None = None, timeout_s: float | None = None,
-                progress=None, scheduling: str = "realtime") -> dict:
+                progress=None, scheduling: str = "realtime", executor: str = "lean") -> dict:
     """Run the graph ``runs`` times (sim plant) and report the timing figures and metrics of
     each run, their medians and whether the medians meet :data:`BENCH_GOALS`.
 
     ``scheduling``: ``realtime`` (the control chain at SCHED_FIFO, as ``bike run``), ``normal``,
-    or ``both``: each seed ridden once in each mode, interleaved, so the two are measured side
-    by side under the same machine load; then the report has one section per mode.
+    or ``both``; ``executor``: ``lean`` (bike_common.executor, the nodes' default),
+    ``standard`` (rclpy's SingleThreadedExecutor) or ``both``. With ``both`` each seed is
+    ridden once in each variant, interleaved, so they are measured side by side under the same
+    machine load; then the report has one section per variant (``realtime``/``normal``, or
+    ``lean``/``standard``, or ``realtime-lean`` ... when both are ``both``).
     """
     from datetime import datetime
 
     if scheduling not in ("realtime", "normal", "both"):
         raise ValueError(f"scheduling must be realtime, normal or both, not {scheduling!r}")
+    if executor not in ("lean", "standard", "both"):
+        raise ValueError(f"executor must be lean, standard or both, not {executor!r}")
     base = Path(out_dir) if out_dir else (
         Path("runs") / f"bench-graph-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    modes = ["realtime", "normal"] if scheduling == "both" else [scheduling]
-    per_mode: dict[str, list] = {m: [] for m in modes}
+    scheds = ["realtime", "normal"] if scheduling == "both" else [scheduling]
+    execs = ["lean", "standard"] if executor == "both" else [executor]
+    variants = []   # (label, realtime, executor)
+    for sc in scheds:
+        for ex in execs:
+            if len(scheds) > 1 and len(execs) > 1:
+                label = f"{sc}-{ex}"
+            else:
+                label = sc if len(scheds) > 1 else ex if len(execs) > 1 else sc
+            variants.append((label, sc == "realtime", ex))
+    per_variant: dict[str, list] = {v[0]: [] for v in variants}
     for i in range(runs):
-        for mode in modes:
-            sub = base / (f"run{i}" if len(modes) == 1 else f"{mode}-run{i}")
-            per_mode[mode].append(_bench_run(i, track, speed_kmh, seed + i, sub, timeout_s,
-                                             progress, mode == "realtime"))
-    sections = {m: _bench_summary(rows) for m, rows in per_mode.items()}
-    if len(modes) == 1:
-        return {"track": track, "speed_kmh": speed_kmh, "scheduling": modes[0],
-                **sections[modes[0]]}
-    return {"track": track, "speed_kmh": speed_kmh, "scheduling": "both", **sections}
+        for label, realtime, ex in variants:
+            sub = base / (f"run{i}" if len(variants) == 1 else f"{label}-run{i}")
+            per_variant[label].append(_bench_run(i, track, speed_kmh, seed + i, sub, timeout_s,
+                                                 progress, realtime, ex))
+    sections = {label: _bench_summary(rows) for label, rows in per_variant.items()}
+    head = {"track": track, "speed_kmh": speed_kmh, "scheduling": scheduling,
+            "executor": executor}
+    if len(variants) == 1:
+        return {**head, **sections[variants[0][0]]}
+    return {**head, "variants": [v[0] for v in variants], **sections}
 
 
 def _bench_run(i: int, track: str, speed_kmh: float, seed: int, out: Path,
-               timeout_s: float | None, progress, realtime: bool) -> dict:
+               timeout_s: float | None, progress, realtime: bool, executor: str) -> dict:
     import time
 
     from bike_sim.graph import RunConfig, evaluate, run_graph
 
     t0 = time.monotonic()
     res = run_graph(RunConfig(track=track, speed_kmh=speed_kmh, seed=seed, out_dir=out,
-                              timeout_s=timeout_s, progress=progress, realtime=realtime))
+                              timeout_s=timeout_s, progress=progress, realtime=realtime,
+                              executor=executor))
     wall = time.monotonic() - t0
     row = {"run": i, "seed": seed, "reason": res.reason, "exit_codes": res.exit_codes,
            "out_dir": str(res.out_dir)}

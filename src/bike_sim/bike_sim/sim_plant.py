@@ -104,36 +104,60 @@ class SimPlant:
                 self.plant.reset(s, t=self.plant.t)
 
     # ---------------------------------------------------------------- stepping
-    def _hold_step(self) -> None:
-        """The launch rig: upright and straight at the current speed."""
+    def _hold_step(self, h: float) -> None:
+        """The launch rig: upright and straight at the current speed, for ``h`` seconds."""
         s = self.plant.state
-        h = self.cfg.dt
         s[X] += s[V] * math.cos(s[PSI]) * h
         s[Y] += s[V] * math.sin(s[PSI]) * h
         dist = self.plant.distance + s[V] * h
         self.plant.reset(s, t=self.plant.t + h)
         self.plant.distance = dist
 
-    def advance_to(self, t_end: float) -> list[SensorEvent]:
-        """Integrate up to ``t_end`` (whole steps) and return the sensor samples on the way,
-        including one due exactly at the time reached (the first call also returns t = 0)."""
+    def advance_to(self, t_end: float, exact: bool = False) -> list[SensorEvent]:
+        """Integrate up to ``t_end`` and return the sensor samples on the way.
+
+        ``exact`` False (batch runs, sim time): whole steps, each sample taken at the first
+        step at or after its due time, including one due exactly at the time reached (the
+        first call also returns t = 0). ``exact`` True (the wall-clock plant node): whole steps
+        and a last partial one end exactly at ``t_end``, and the samples that fell due on the
+        way are taken once, at ``t_end``: a sensor is read when the node's tick runs, as a
+        driver reads a real one, not at the nominal instant a late tick already passed (that
+        gap, 0.7 ms p50 and 2 ms p99 of timer lateness here, was sensor age the sim added).
+        The schedule stays on the nominal grid (no drift); samples a tick more than a period
+        late skipped are not made up."""
         events: list[SensorEvent] = []
         dt = self.cfg.dt
         if not self._sampled_start:
             self._sampled_start = True
             self._sample(events)
+        if exact:
+            while self.plant.t + dt <= t_end + 1e-9:
+                self._advance_one(dt)
+            rest = t_end - self.plant.t
+            if rest > 1e-7:
+                self._advance_one(rest)
+            self._sample(events, late_gnss=True)
+            # a tick later than a whole period: the missed samples are not made up
+            while self._next_imu <= self.plant.t + 1e-9:
+                self._next_imu += self._imu_period
+            while self._next_gnss <= self.plant.t + 1e-9:
+                self._next_gnss += self._gnss_period
+            return events
         while self.plant.t + 0.5 * dt <= t_end:
-            self._maybe_release()
-            if self.held:
-                self._hold_step()
-            else:  # once fallen, Plant freezes the state and only advances time
-                self.plant.step(self.steer_rate_cmd, self.speed_cmd)
+            self._advance_one(dt)
             # sample at the new time right away: a sample due at t_end is handed out by this
             # call, not held back until the next one (that would add a whole tick of latency)
             self._sample(events)
         return events
 
-    def _sample(self, events: list[SensorEvent]) -> None:
+    def _advance_one(self, h: float) -> None:
+        self._maybe_release()
+        if self.held:
+            self._hold_step(h)
+        else:  # once fallen, Plant freezes the state and only advances time
+            self.plant.step(self.steer_rate_cmd, self.speed_cmd, dt=h)
+
+    def _sample(self, events: list[SensorEvent], late_gnss: bool = False) -> None:
         """Samples due now, IMU last: the estimator publishes its state on the IMU sample, so
         the encoder and GNSS samples of the same instant should reach it first."""
         t = self.plant.t
@@ -155,12 +179,36 @@ class SimPlant:
             imu = SensorEvent(t, "imu", self.sensors.imu(state, vdot))
         if gnss_due:
             self._next_gnss += self._gnss_period
-            gnss = SensorEvent(t, "gnss", self.sensors.gnss(state))
-        # noise is drawn IMU first (as before), events are handed out GNSS before IMU
-        if gnss_due:
+            gnss = SensorEvent(t, "gnss", _LazyFix(self.sensors, *self.sensors.gnss_enu(state)))
+        # noise is drawn IMU first (as before), events are handed out GNSS before IMU, except
+        # in exact (wall-clock) mode: there the IMU goes out first and the fix right after, so
+        # the WGS-84 conversion is not part of the IMU's age (the estimator fuses the fix in its
+        # next cycle, 10 ms later)
+        if gnss_due and not late_gnss:
             events.append(gnss)
         if imu_due:
             events.append(imu)
+        if gnss_due and late_gnss:
+            events.append(gnss)
+
+
+class _LazyFix:
+    """A GNSS fix whose WGS-84 conversion runs on first access (its noise is already drawn)."""
+
+    __slots__ = ("_sensors", "_pos", "_cov", "_fix")
+
+    def __init__(self, sensors: SensorSuite, pos_enu, cov_enu):
+        self._sensors, self._pos, self._cov, self._fix = sensors, pos_enu, cov_enu, None
+
+    def _get(self):
+        if self._fix is None:
+            self._fix = self._sensors.gnss_fix(self._pos, self._cov)
+        return self._fix
+
+    lat = property(lambda self: self._get().lat)
+    lon = property(lambda self: self._get().lon)
+    alt = property(lambda self: self._get().alt)
+    cov_enu = property(lambda self: self._cov)
 
 
 def _wrap(a: float) -> float:

@@ -27,8 +27,8 @@ def _row(i, seed, realtime):
 def fake_runs(monkeypatch):
     calls = []
 
-    def fake(i, track, speed_kmh, seed, out, timeout_s, progress, realtime):
-        calls.append((seed, realtime))
+    def fake(i, track, speed_kmh, seed, out, timeout_s, progress, realtime, executor):
+        calls.append((seed, realtime) if executor == "lean" else (seed, realtime, executor))
         return _row(i, seed, realtime)
 
     monkeypatch.setattr(run_analysis, "_bench_run", fake)
@@ -47,15 +47,31 @@ def test_both_interleaves_the_modes_seed_by_seed(fake_runs):
                                             "mpc_never_missed": True}
     with pytest.raises(ValueError, match="scheduling"):
         run_analysis.bench_graph(runs=1, scheduling="fast")
+    with pytest.raises(ValueError, match="executor"):
+        run_analysis.bench_graph(runs=1, executor="fast")
 
 
-@pytest.mark.parametrize("scheduling", ["realtime", "normal", "both"])
-def test_cli_prints_text_and_json(fake_runs, capsys, scheduling):
+def test_executor_both_and_both_by_both(fake_runs):
+    rep = run_analysis.bench_graph(runs=2, seed=1, executor="both")
+    assert fake_runs == [(1, True), (1, True, "standard"), (2, True), (2, True, "standard")]
+    assert rep["variants"] == ["lean", "standard"] and rep["executor"] == "both"
+    assert rep["lean"]["median"]["plant_latency_p99_ms"] == pytest.approx(7.5)
+    fake_runs.clear()
+    rep = run_analysis.bench_graph(runs=1, seed=3, scheduling="both", executor="both")
+    assert rep["variants"] == ["realtime-lean", "realtime-standard", "normal-lean",
+                               "normal-standard"]
+    assert fake_runs == [(3, True), (3, True, "standard"), (3, False), (3, False, "standard")]
+
+
+@pytest.mark.parametrize(("scheduling", "executor", "sections"),
+                         [("realtime", "lean", 1), ("normal", "lean", 1), ("both", "lean", 2),
+                          ("realtime", "both", 2), ("both", "both", 4)])
+def test_cli_prints_text_and_json(fake_runs, capsys, scheduling, executor, sections):
     ns = argparse.Namespace(runs=2, track="short", speed_kmh=14.0, seed=0, out=None,
-                            timeout=None, json=False, scheduling=scheduling)
+                            timeout=None, json=False, scheduling=scheduling, executor=executor)
     assert sim_cli._cmd_bench_graph(ns) == 0
     text = capsys.readouterr().out
-    assert text.count("plant latency") == (2 if scheduling == "both" else 1)
+    assert text.count("plant latency") == sections
     ns.json = True
     assert sim_cli._cmd_bench_graph(ns) == 0
     rep = json.loads(capsys.readouterr().out)

@@ -66,3 +66,58 @@ def test_joint_events_carry_encoder_values():
     assert math.isclose(last["wheel_rate"] * sim.sensors.wheel_radius_m, 3.5,
                         abs_tol=sim.sensors.speed_quantum)
     assert last["steer"] == 0.0 and -math.pi <= last["wheel_angle"] < math.pi
+
+
+def test_exact_mode_reads_the_sensors_at_the_tick_time_and_keeps_the_rate():
+    """Wall-clock ticks arrive late and irregularly: every sample is taken at the tick's own
+    time (no age added by the sim), one per period, missed ones not made up."""
+    rng = np.random.default_rng(7)
+    sim = SimPlant(config=SimPlantConfig(seed=3, imu_rate_hz=100, gnss_rate_hz=10), v0=4.0)
+    ticks = [k * 0.01 + rng.uniform(0.0002, 0.003) for k in range(1, 301)]
+    ticks[150] += 0.025           # one stall of 2.5 periods: the two ticks it covers never run
+    ticks = [t for i, t in enumerate(ticks) if i <= 150 or t > ticks[150]]
+    assert len(ticks) == 298
+    events = []
+    for t in ticks:
+        ev = sim.advance_to(t, exact=True)
+        assert sim.t == t or math.isclose(sim.t, t, abs_tol=1e-9)   # integrated exactly to t
+        assert all(e.t == sim.t for e in ev if e.t > 0)   # (the first call: also t = 0)
+        events += ev
+    imu = [e.t for e in events if e.kind == "imu"]
+    assert len(imu) == 1 + len(ticks)   # t = 0, then one per tick
+    assert len([e for e in events if e.kind == "gnss"]) in (30, 31)
+    assert _count(events, "joints") == len(imu)
+    assert np.all(np.diff(imu) > 0.005)
+
+
+def test_exact_mode_integrates_the_same_motion_as_whole_steps():
+    a = SimPlant(config=SimPlantConfig(seed=9, disturbance=False), v0=4.0)
+    b = SimPlant(config=SimPlantConfig(seed=9, disturbance=False), v0=4.0)
+    for sim in (a, b):
+        sim.command(steer_rate=0.05)
+    a.advance_to(0.6)
+    t = 0.0
+    while t < 0.6 - 1e-9:
+        t = min(0.6, t + 0.0107)       # ticks off the 1 ms grid
+        b.advance_to(t, exact=True)
+    assert not a.fallen and math.isclose(a.t, b.t, abs_tol=1e-9)
+    assert np.allclose(a.plant.state, b.plant.state, atol=1e-6)
+
+
+def test_exact_mode_on_the_grid_gives_the_batch_samples_with_the_fix_after_the_imu():
+    a = SimPlant(config=SimPlantConfig(seed=11), v0=4.0)
+    b = SimPlant(config=SimPlantConfig(seed=11), v0=4.0)
+    ev_a = a.advance_to(0.3)
+    ev_b = []
+    for k in range(1, 31):
+        ev = b.advance_to(k * 0.01, exact=True)
+        kinds = [e.kind for e in ev if e.t > 0]
+        assert kinds in (["joints", "imu"], ["joints", "imu", "gnss"]), kinds
+        ev_b += ev
+    fixes_a = [(e.t, e.data.lat, e.data.lon) for e in ev_a if e.kind == "gnss"]
+    fixes_b = [(e.t, e.data.lat, e.data.lon) for e in ev_b if e.kind == "gnss"]
+    assert len(fixes_a) == 4 and len(fixes_b) == 4
+    assert np.allclose(fixes_a, fixes_b, rtol=0, atol=1e-9)   # same draws, same conversion
+    gyro_a = [e.data.gyro for e in ev_a if e.kind == "imu"]
+    gyro_b = [e.data.gyro for e in ev_b if e.kind == "imu"]
+    assert np.allclose(gyro_a, gyro_b, atol=1e-12)

@@ -1,0 +1,155 @@
+"""LeanExecutor: timers and subscriptions on its short path, everything else through rclpy's
+standard path, behaving as rclpy's SingleThreadedExecutor does."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def rcl(ros_env, monkeypatch):
+    import rclpy
+
+    for k, v in ros_env.items():
+        monkeypatch.setenv(k, v)
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+def _spin_until(executor, done, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    return done()
+
+
+def test_timer_and_subscription_callbacks_run_and_messages_arrive_in_order(rcl):
+    from std_msgs.msg import Int32
+
+    from bike_common.executor import LeanExecutor
+
+    node = rcl.create_node("lean_test_pubsub")
+    got, ticks = [], []
+    node.create_subscription(Int32, "/lean_test/n", lambda m: got.append(m.data), 50)
+    pub = node.create_publisher(Int32, "/lean_test/n", 50)
+
+    def tick():
+        ticks.append(time.monotonic())
+        pub.publish(Int32(data=len(ticks)))
+
+    node.create_timer(0.01, tick)
+    ex = LeanExecutor()
+    ex.add_node(node)
+    assert _spin_until(ex, lambda: len(got) >= 30)
+    assert got == list(range(1, len(got) + 1))            # none lost, in order
+    periods = [b - a for a, b in zip(ticks, ticks[1:], strict=False)]
+    assert 0.005 < sorted(periods)[len(periods) // 2] < 0.02   # the timer keeps its period
+    assert ex.fallbacks == 0    # plain timers and subscriptions never need the standard path
+    ex.shutdown()
+    node.destroy_node()
+
+
+def test_parameter_services_and_clients_work_through_the_standard_path(rcl):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from bike_common.executor import LeanExecutor
+
+    server = rcl.create_node("lean_test_server")
+    server.declare_parameter("gain", 1.5)
+    client_node = rcl.create_node("lean_test_client")
+    client = AsyncParameterClient(client_node, "lean_test_server")
+    ex = LeanExecutor()
+    ex.add_node(server)
+    ex.add_node(client_node)
+    assert _spin_until(ex, lambda: client.services_are_ready())
+    fut = client.set_parameters([Parameter("gain", value=2.5)])
+    assert _spin_until(ex, fut.done)
+    assert fut.result().results[0].successful
+    assert server.get_parameter("gain").value == 2.5
+    fut = client.get_parameters(["gain"])
+    assert _spin_until(ex, fut.done)
+    assert fut.result().values[0].double_value == 2.5
+    assert ex.fallbacks > 0
+    ex.shutdown()
+    client_node.destroy_node()
+    server.destroy_node()
+
+
+def test_coroutine_callbacks_late_subscriptions_and_callback_exceptions(rcl):
+    from std_msgs.msg import Int32
+
+    from bike_common.executor import LeanExecutor
+
+    node = rcl.create_node("lean_test_misc")
+    pub = node.create_publisher(Int32, "/lean_test/m", 10)
+    seen = {"coro": [], "late": []}
+
+    async def coro_cb(msg):
+        seen["coro"].append(msg.data)
+
+    node.create_subscription(Int32, "/lean_test/m", coro_cb, 10)
+
+    def add_late():   # a subscription created inside a callback (as the recorder does)
+        if not seen.get("added"):
+            seen["added"] = True
+            node.create_subscription(Int32, "/lean_test/m",
+                                     lambda m: seen["late"].append(m.data), 10)
+        pub.publish(Int32(data=7))
+
+    node.create_timer(0.02, add_late)
+    ex = LeanExecutor()
+    ex.add_node(node)
+    assert _spin_until(ex, lambda: seen["coro"] and seen["late"])
+    assert set(seen["coro"]) == {7} and set(seen["late"]) == {7}
+
+    def boom(_msg):
+        raise RuntimeError("callback failed")
+
+    node.create_subscription(Int32, "/lean_test/boom", boom, 10)
+    boom_pub = node.create_publisher(Int32, "/lean_test/boom", 10)
+    with pytest.raises(RuntimeError, match="callback failed"):
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            boom_pub.publish(Int32(data=1))
+            ex.spin_once(timeout_sec=0.05)
+    ex.shutdown()
+    node.destroy_node()
+
+
+def test_idle_wait_honours_the_timeout_and_shutdown_stops_spinning(rcl):
+    from bike_common.executor import LeanExecutor
+
+    node = rcl.create_node("lean_test_idle")
+    ex = LeanExecutor()
+    ex.add_node(node)
+    t0 = time.monotonic()
+    ex.spin_once(timeout_sec=0.2)
+    assert 0.15 < time.monotonic() - t0 < 2.0
+    ex.shutdown()
+    t0 = time.monotonic()
+    ex.spin()                     # returns at once after shutdown
+    assert time.monotonic() - t0 < 1.0
+    node.destroy_node()
+
+
+def test_unknown_executor_name_is_refused(ros_env):
+    from bike_common.executor import executor_kind
+
+    assert executor_kind("standard") == "standard" and executor_kind("") == "lean"
+    with pytest.raises(ValueError, match="lean, standard"):
+        executor_kind("fast")
+    from bike_common.rosenv import executable
+
+    env = dict(ros_env, BIKE_EXECUTOR="fast")
+    r = subprocess.run([executable("bike_sim", "path_publisher")], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "BIKE_EXECUTOR" in r.stderr, (r.returncode, r.stderr)
+    assert sys.executable   # the node ran from its installed executable, not from here
