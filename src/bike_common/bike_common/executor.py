@@ -104,9 +104,19 @@ class LeanExecutor(SingleThreadedExecutor):
     tasks); the short path needs none for plain subscriptions and timers.
     """
 
+    #: waitables (QoS event handlers) are put in the wait set at most this often; their events
+    #: are level-triggered, so one that fires in between is taken at the next poll
+    EVENT_POLL_S = 0.05
+    #: entity counts are compared at least this often (besides after every wake-up by the
+    #: executor's guard condition, which rclpy triggers whenever a node gains or loses one)
+    PLAN_CHECK_S = 1.0
+
     def __init__(self, *, context=None) -> None:
         super().__init__(context=context)
         self._plan: _Plan | None = None
+        self._check_plan = True
+        self._next_plan_check = 0.0
+        self._next_event_poll = 0.0
         self.fallbacks = 0
 
     # the entity counts of every node: a change rebuilds the plan (a node that creates a
@@ -119,10 +129,13 @@ class LeanExecutor(SingleThreadedExecutor):
                         len(list(node.guards)), len(list(node.waitables))))
         return tuple(key)
 
-    def _current_plan(self) -> _Plan:
-        key = self._key()
-        if self._plan is None or self._plan.key != key:
-            self._plan = _Plan(self, key)
+    def _current_plan(self, now: float) -> _Plan:
+        if self._plan is None or self._check_plan or now >= self._next_plan_check:
+            self._check_plan = False
+            self._next_plan_check = now + self.PLAN_CHECK_S
+            key = self._key()
+            if self._plan is None or self._plan.key != key:
+                self._plan = _Plan(self, key)
         return self._plan
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
@@ -152,7 +165,8 @@ class LeanExecutor(SingleThreadedExecutor):
     def _spin_once_lean(self, timeout_sec: float | None) -> bool:
         """One wait and the callbacks it made ready; True when any ran (or the standard path
         was given work)."""
-        plan = self._current_plan()
+        now = time.monotonic()
+        plan = self._current_plan(now)
         ws = plan.wait_set
         ws.clear_entities()
         for sub in plan.all_subs:
@@ -171,7 +185,12 @@ class LeanExecutor(SingleThreadedExecutor):
             ws.add_guard_condition(gc.handle)
         timeout_ns = -1 if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9)
         slow = False
-        if plan.waitables:
+        poll_events = bool(plan.waitables) and now >= self._next_event_poll
+        if plan.waitables and not poll_events:   # wake up for the next event poll at the latest
+            left_ns = int((self._next_event_poll - now) * 1e9) + 1
+            timeout_ns = left_ns if timeout_ns < 0 else min(timeout_ns, left_ns)
+        if poll_events:
+            self._next_event_poll = now + self.EVENT_POLL_S
             with ExitStack() as stack:
                 for w in plan.waitables:
                     stack.enter_context(w)
@@ -192,8 +211,10 @@ class LeanExecutor(SingleThreadedExecutor):
             slow = True
         if plan.clients and ws.get_ready_entities("client"):
             slow = True
+        ready_guards = ws.get_ready_entities("guard_condition")
+        if self._guard is not None and self._guard.handle.pointer in ready_guards:
+            self._check_plan = True   # a node gained or lost an entity (or shutdown)
         if plan.guards:
-            ready_guards = ws.get_ready_entities("guard_condition")
             for gc in plan.guards:
                 if gc.handle.pointer in ready_guards:
                     gc._executor_triggered = True   # the standard path re-triggers it

@@ -153,3 +153,36 @@ def test_unknown_executor_name_is_refused(ros_env):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "BIKE_EXECUTOR" in r.stderr, (r.returncode, r.stderr)
     assert sys.executable   # the node ran from its installed executable, not from here
+
+
+def test_qos_events_reach_their_callbacks(rcl):
+    """QoS event handlers (waitables) are polled every EVENT_POLL_S and run by the standard
+    path: an incompatible-QoS pair reports on both sides."""
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Int32
+
+    from bike_common.executor import LeanExecutor
+
+    node = rcl.create_node("lean_test_events")
+    seen = {"sub": 0, "pub": 0}
+
+    def on_sub(_event):
+        seen["sub"] += 1
+
+    def on_pub(_event):
+        seen["pub"] += 1
+
+    node.create_subscription(
+        Int32, "/lean_test/qos", lambda m: None,
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+        event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_sub))
+    node.create_publisher(
+        Int32, "/lean_test/qos", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+        event_callbacks=PublisherEventCallbacks(incompatible_qos=on_pub))
+    ex = LeanExecutor()
+    ex.add_node(node)
+    assert _spin_until(ex, lambda: seen["sub"] and seen["pub"]), seen
+    assert ex.fallbacks > 0
+    ex.shutdown()
+    node.destroy_node()
