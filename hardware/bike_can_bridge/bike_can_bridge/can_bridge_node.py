@@ -33,7 +33,7 @@ from bike_can_bridge.protocol import Codec, delay_summary, load_dbc, open_bus
 from bike_common import topics
 from bike_common.node import (
     CONTROL_QOS,
-    DEFAULT_QOS,
+    DEFAULT_PUB_QOS,
     SENSOR_QOS,
     ParamSpec,
     declare_parameters,
@@ -98,8 +98,8 @@ class CanBridgeNode(LifecycleNode):
                                                           SENSOR_QOS)
         self.pub_gnss = self.create_lifecycle_publisher(NavSatFix, topics.GNSS, SENSOR_QOS)
         self.pub_status = self.create_lifecycle_publisher(PlantStatus, topics.PLANT_STATUS,
-                                                          DEFAULT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+                                                          DEFAULT_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD, self.on_steer,
                                  CONTROL_QOS)
         self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,

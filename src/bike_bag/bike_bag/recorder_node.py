@@ -29,7 +29,7 @@ from bike_bag.selection import TopicFilter
 from bike_common import topics
 from bike_common.msgfill import message_class as _message_class
 from bike_common.node import (
-    DEFAULT_QOS,
+    DEFAULT_PUB_QOS,
     OK,
     WARN,
     ParameterError,
@@ -136,7 +136,7 @@ class Recorder(Node):
         self.write_errors = 0
         self._started = time.monotonic()
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
-                                               DEFAULT_QOS)
+                                               DEFAULT_PUB_QOS)
         self._poll()
         self.create_timer(p["poll_period"], self._poll)
         self.create_timer(tick, self._chunk_tick)

@@ -44,8 +44,9 @@ from bike_balance.pid import (
 from bike_common import topics
 from bike_common.latency import AgeStats
 from bike_common.node import (
+    CONTROL_PUB_QOS,
     CONTROL_QOS,
-    DEFAULT_QOS,
+    DEFAULT_PUB_QOS,
     ERROR,
     OK,
     WARN,
@@ -168,10 +169,10 @@ class BalanceNode(Node):
         self._clock = self.get_clock()
 
         self.pub_cmd = self.create_publisher(SteerRateCommand, topics.STEER_RATE_CMD,
-                                             CONTROL_QOS)
+                                             CONTROL_PUB_QOS)
         self.pub_status = self.create_publisher(BalanceStatus, topics.BALANCE_STATUS,
-                                                DEFAULT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+                                                DEFAULT_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
         self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
                                  CONTROL_QOS)

@@ -30,7 +30,14 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from bike_common import topics
-from bike_common.node import CONTROL_QOS, DEFAULT_QOS, ParamSpec, declare_parameters, run_node
+from bike_common.node import (
+    CONTROL_PUB_QOS,
+    CONTROL_QOS,
+    DEFAULT_QOS,
+    ParamSpec,
+    declare_parameters,
+    run_node,
+)
 from bike_msgs.msg import BalanceStatus, BikeState, SteerRateCommand, TrackingCommand
 
 RELAY_STATE = "/bench/relay/state"
@@ -49,7 +56,7 @@ class RelayNode(Node):
         self._clock = self.get_clock()
         self._msg = SteerRateCommand(enable=True)
         self._msg.header.frame_id = topics.BASE_FRAME
-        self.pub = self.create_publisher(SteerRateCommand, p["cmd_topic"], CONTROL_QOS)
+        self.pub = self.create_publisher(SteerRateCommand, p["cmd_topic"], CONTROL_PUB_QOS)
         self.create_subscription(BikeState, p["state_topic"], self.on_state, CONTROL_QOS)
 
     def on_state(self, msg: BikeState) -> None:
@@ -74,7 +81,7 @@ class _Stream:
     """One state -> command path: what was sent when, and when its answers came back."""
 
     def __init__(self, node: Node, state_topic: str, cmd_topic: str):
-        self.pub = node.create_publisher(BikeState, state_topic, CONTROL_QOS)
+        self.pub = node.create_publisher(BikeState, state_topic, CONTROL_PUB_QOS)
         self.sent: dict[int, tuple[int, int]] = {}   # state stamp ns -> (index, perf ns)
         self.recv: list[tuple[int, int]] = []        # (perf ns, state stamp ns)
         self.cmd_topic = cmd_topic
@@ -129,7 +136,7 @@ def driver_main(argv=None) -> int:
     period_ns = int(round(1e9 / args.rate_hz))
     bal = _Stream(node, topics.STATE, topics.STEER_RATE_CMD)
     streams = [bal] if args.no_relay else [bal, _Stream(node, RELAY_STATE, RELAY_CMD)]
-    pub_track = node.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_QOS)
+    pub_track = node.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_PUB_QOS)
     loop_periods: list[float] = []
     compute: list[float] = []
     status_states: dict[int, int] = {}

@@ -42,6 +42,28 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: status, prediction, diagnostics: the ROS default (reliable, keep last 10).
 DEFAULT_QOS = QoSProfile(depth=10)
 
+#: Writer history of the publishers of reliable topics (samples). Fast DDS makes a reliable
+#: writer whose history is full of samples some reader has not acknowledged wait in publish()
+#: for up to max_blocking_time (100 ms) per call; the recorder runs without real-time priority
+#: and acknowledges late when the chain keeps both cores busy (measured: one /sim/ground_truth
+#: publish took 327 ms with depth 10, stalling the plant; /bike/state had depth 1). 100 samples
+#: is a second at 100 Hz. The depth is not part of QoS compatibility, so subscriptions keep
+#: their own (depth 1 for the control topics: the newest sample only).
+PUBLISH_DEPTH = 100
+
+
+def publisher_qos(qos: QoSProfile) -> QoSProfile:
+    """``qos`` with a writer history of at least :data:`PUBLISH_DEPTH` (keep last)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(qos.depth, PUBLISH_DEPTH),
+                      reliability=qos.reliability, durability=qos.durability,
+                      deadline=qos.deadline, lifespan=qos.lifespan, liveliness=qos.liveliness,
+                      liveliness_lease_duration=qos.liveliness_lease_duration)
+
+
+#: Publisher side of CONTROL_QOS and DEFAULT_QOS (see PUBLISH_DEPTH).
+CONTROL_PUB_QOS = publisher_qos(CONTROL_QOS)
+DEFAULT_PUB_QOS = publisher_qos(DEFAULT_QOS)
+
 
 # ---------------------------------------------------------------------------- stamps
 def stamp_to_ns(stamp) -> int:

@@ -28,8 +28,9 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 from bike_common import topics
 from bike_common.latency import AgeStats
 from bike_common.node import (
+    CONTROL_PUB_QOS,
     CONTROL_QOS,
-    DEFAULT_QOS,
+    DEFAULT_PUB_QOS,
     ERROR,
     LATCHED_QOS,
     OK,
@@ -249,8 +250,8 @@ class EstimatorNode(Node):
         self._last_wheel_speed = 0.0
         self._node_clock = self.get_clock()
 
-        self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.filter_failures = 0
         self.create_subscription(Imu, topics.IMU, self._guarded(self.on_imu), SENSOR_QOS)
         self.create_subscription(JointState, topics.JOINT_STATES, self._guarded(self.on_joints),

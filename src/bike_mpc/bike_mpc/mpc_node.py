@@ -24,7 +24,9 @@ from rclpy.time import Duration, Time
 
 from bike_common import topics
 from bike_common.node import (
+    CONTROL_PUB_QOS,
     CONTROL_QOS,
+    DEFAULT_PUB_QOS,
     DEFAULT_QOS,
     ERROR,
     LATCHED_QOS,
@@ -178,10 +180,10 @@ class MpcNode(Node):
         self.last_status = "no_path"
         self.goal_logged = False
 
-        self.pub_cmd = self.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_QOS)
-        self.pub_status = self.create_publisher(MpcStatus, topics.MPC_STATUS, DEFAULT_QOS)
-        self.pub_pred = self.create_publisher(Path, topics.MPC_PREDICTION, DEFAULT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
+        self.pub_cmd = self.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_PUB_QOS)
+        self.pub_status = self.create_publisher(MpcStatus, topics.MPC_STATUS, DEFAULT_PUB_QOS)
+        self.pub_pred = self.create_publisher(Path, topics.MPC_PREDICTION, DEFAULT_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
         self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
         self.create_subscription(BalanceStatus, topics.BALANCE_STATUS, self.on_balance,

@@ -26,7 +26,7 @@ from bike_common import topics
 from bike_common.latency import AgeStats
 from bike_common.node import (
     CONTROL_QOS,
-    DEFAULT_QOS,
+    DEFAULT_PUB_QOS,
     ERROR,
     OK,
     SENSOR_QOS,
@@ -92,10 +92,10 @@ class PlantNode(Node):
         self.pub_imu = self.create_publisher(Imu, topics.IMU, SENSOR_QOS)
         self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
         self.pub_gnss = self.create_publisher(NavSatFix, topics.GNSS, SENSOR_QOS)
-        self.pub_truth = self.create_publisher(BikeState, topics.GROUND_TRUTH, DEFAULT_QOS)
-        self.pub_status = self.create_publisher(PlantStatus, topics.PLANT_STATUS, DEFAULT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_QOS)
-        self.pub_clock = (self.create_publisher(Clock, topics.CLOCK, DEFAULT_QOS)
+        self.pub_truth = self.create_publisher(BikeState, topics.GROUND_TRUTH, DEFAULT_PUB_QOS)
+        self.pub_status = self.create_publisher(PlantStatus, topics.PLANT_STATUS, DEFAULT_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
+        self.pub_clock = (self.create_publisher(Clock, topics.CLOCK, DEFAULT_PUB_QOS)
                           if p["sim_time"] else None)
         self.create_subscription(SteerRateCommand, topics.STEER_RATE_CMD, self.on_steer,
                                  CONTROL_QOS)
@@ -109,6 +109,10 @@ class PlantNode(Node):
         self.publish_lag = AgeStats()   # IMU sample time -> its publish (plant clock), ms
         self.last_latency = 0.0
         self.fall_reported = False
+        # the longest time one publish call took, per topic [ms], and the calls over 5 ms: a
+        # reliable writer can block in publish while a reader has not acknowledged
+        self.publish_max_ms: dict[str, float] = {}
+        self.publish_slow = 0
         # time base: plant t = 0 at start; wall mode follows the steady clock
         self.t0_ns = self.get_clock().now().nanoseconds
         self.wall0 = time.monotonic()
@@ -149,23 +153,32 @@ class PlantNode(Node):
                 f"FALL at t = {self.sim.t:.2f} s: |phi| = "
                 f"{math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant stopped")
 
+    def _publish(self, pub, msg) -> None:
+        t0 = time.perf_counter()
+        pub.publish(msg)
+        ms = (time.perf_counter() - t0) * 1e3
+        if ms > self.publish_max_ms.get(pub.topic_name, 0.0):
+            self.publish_max_ms[pub.topic_name] = ms
+        if ms > 5.0:
+            self.publish_slow += 1
+
     def publish_events(self, events) -> None:
         for ev in events:
             st = self.stamp(ev.t)
             if ev.kind == "imu":
                 if not self.sim.held:  # the ride: after the launcher's release
                     self.publish_lag.add((self.plant_now() - ev.t) * 1e3)
-                self.pub_imu.publish(msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
-                                                     self.gyro_var, self.accel_var))
-                self.pub_truth.publish(msgconv.state_msg(
+                self._publish(self.pub_imu, msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
+                                                            self.gyro_var, self.accel_var))
+                self._publish(self.pub_truth, msgconv.state_msg(
                     st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
             elif ev.kind == "joints":
                 d = ev.data
-                self.pub_joints.publish(msgconv.joint_msg(st, d["steer"], d["steer_rate"],
-                                                          d["wheel_angle"], d["wheel_rate"]))
+                self._publish(self.pub_joints, msgconv.joint_msg(
+                    st, d["steer"], d["steer_rate"], d["wheel_angle"], d["wheel_rate"]))
             elif ev.kind == "gnss":
-                self.pub_gnss.publish(msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
-                                                       ev.data.alt, ev.data.cov_enu))
+                self._publish(self.pub_gnss, msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
+                                                              ev.data.alt, ev.data.cov_enu))
 
     def on_steer(self, msg: SteerRateCommand) -> None:
         self.commands += 1
@@ -206,13 +219,13 @@ class PlantNode(Node):
         m.actuation_latency = self.last_latency
         m.commands_received = self.commands
         m.commands_rejected = self.rejected + self.clamped
-        self.pub_status.publish(m)
+        self._publish(self.pub_status, m)
 
     def on_diag(self) -> None:
         level = ERROR if self.sim.fallen else OK
         msg = "fallen" if self.sim.fallen else ("held by launcher" if self.sim.held else "riding")
         s = self.sim.plant.state
-        self.pub_diag.publish(diagnostic_array(self, level, msg, {
+        self._publish(self.pub_diag, diagnostic_array(self, level, msg, {
             "t": f"{self.sim.t:.2f}", "v": f"{s[V]:.2f}", "commands": self.commands,
             "rejected": self.rejected, "clamped": self.clamped,
             "latency": json.dumps(self.latencies.summary())}))
@@ -221,7 +234,9 @@ class PlantNode(Node):
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
-                   "actuation_latency": self.latencies.summary()}
+                   "actuation_latency": self.latencies.summary(),
+                   "publish_max_ms": {k: round(v, 3) for k, v in self.publish_max_ms.items()},
+                   "publish_over_5ms": self.publish_slow}
         print("plant_node summary " + json.dumps(summary), flush=True)
 
 

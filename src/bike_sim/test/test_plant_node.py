@@ -27,12 +27,19 @@ def _run(procs, ros_env, mode, duration, *params):
 
 
 def test_sensor_topics_at_their_rates(procs, ros_env):
-    out, _ = _run(procs, ros_env, "listen", 4.0)
+    out, log = _run(procs, ros_env, "listen", 4.0)
     rates = out["rates"]
     for name, hz in ((topics.IMU, 100), (topics.JOINT_STATES, 100), (topics.GNSS, 10),
                      (topics.GROUND_TRUTH, 100), (topics.PLANT_STATUS, 10)):
         assert abs(rates[name] - hz) / hz < 0.1, (name, rates)
     assert out["status"]["fallen"] is False
+    # the exit summary reports the longest publish call per topic (a reliable writer can
+    # block in publish: see bike_common.node.PUBLISH_DEPTH)
+    line = next(ln for ln in log.splitlines() if ln.startswith("plant_node summary "))
+    summary = json.loads(line.split(" ", 2)[2])
+    assert {topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.GROUND_TRUTH} <= set(
+        summary["publish_max_ms"]), summary
+    assert isinstance(summary["publish_over_5ms"], int)
 
 
 def test_uncontrolled_bike_falls_and_the_plant_reports_it(procs, ros_env):
