@@ -138,8 +138,18 @@ class LeanExecutor(SingleThreadedExecutor):
                 self._plan = _Plan(self, key)
         return self._plan
 
+    def _release(self) -> None:
+        """Drop the kept wait set now, while the context and middleware still exist (left to the
+        interpreter's teardown, it would be destroyed in no particular order)."""
+        self._plan = None
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        self._release()
+        return super().shutdown(timeout_sec=timeout_sec)
+
     def spin_once(self, timeout_sec: float | None = None) -> None:
         if self._is_shutdown:
+            self._release()
             return
         with self._tasks_lock:
             pending = bool(self._tasks)
@@ -202,8 +212,10 @@ class LeanExecutor(SingleThreadedExecutor):
         else:
             ws.wait(timeout_ns)
         if self._is_shutdown:
+            self._release()
             return True
         if not self._context.ok():
+            self._release()
             raise ExternalShutdownException()
         worked = False
 

@@ -205,6 +205,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         return 2
     rclpy.init(args=args)
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
@@ -231,6 +232,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     finally:
         if sched.startswith("SCHED_FIFO priority"):  # applied (not the refusal message)
             drop_realtime()
+        if executor is not None:   # its wait set goes before the node and the context
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             on_shutdown = getattr(node, "on_shutdown", None)
             if callable(on_shutdown):
