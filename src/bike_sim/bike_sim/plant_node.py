@@ -63,6 +63,8 @@ PARAMS = (
               -180.0, 180.0),
     ParamSpec("datum_alt", topics.DEFAULT_DATUM[2], "GNSS datum altitude [m]", -1000.0, 9000.0),
     ParamSpec("sim_time", False, "publish /clock and run on simulated time"),
+    ParamSpec("imu_first", True, "wall time: publish each tick's IMU sample before its joint "
+              "states and GNSS fix (false: joint states and GNSS first, as in batch runs)"),
     ParamSpec("real_time_factor", 1.0, "sim-time speed-up (sim_time only)", 0.1, 20.0),
     ParamSpec("steer_rate_envelope", 20.0, "commands beyond this |rate| are counted and clamped "
               "[rad/s]", 0.1, 100.0),
@@ -146,7 +148,8 @@ class PlantNode(Node):
             clk.clock = self.stamp(self.sim_t)
             self.pub_clock.publish(clk)
         # wall time: the sensors are read when the tick runs (SimPlant.advance_to, exact)
-        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"]))
+        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
+                                                imu_first=self.p["imu_first"]))
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
             self.get_logger().error(
@@ -194,8 +197,8 @@ class PlantNode(Node):
         if not msg.enable:
             rate = 0.0
         # apply at arrival: integrate up to now with the previous command first
-        self.publish_events(self.sim.advance_to(self.plant_now(),
-                                                exact=not self.p["sim_time"]))
+        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
+                                                imu_first=self.p["imu_first"]))
         self.sim.command(steer_rate=rate)
         if stamp_to_ns(msg.state_stamp) > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)

@@ -113,7 +113,8 @@ class SimPlant:
         self.plant.reset(s, t=self.plant.t + h)
         self.plant.distance = dist
 
-    def advance_to(self, t_end: float, exact: bool = False) -> list[SensorEvent]:
+    def advance_to(self, t_end: float, exact: bool = False,
+                   imu_first: bool = True) -> list[SensorEvent]:
         """Integrate up to ``t_end`` and return the sensor samples on the way.
 
         ``exact`` False (batch runs, sim time): whole steps, each sample taken at the first
@@ -124,7 +125,8 @@ class SimPlant:
         driver reads a real one, not at the nominal instant a late tick already passed (that
         gap, 0.7 ms p50 and 2 ms p99 of timer lateness here, was sensor age the sim added).
         The schedule stays on the nominal grid (no drift); samples a tick more than a period
-        late skipped are not made up."""
+        late skipped are not made up. ``imu_first`` (exact mode only) selects the order the
+        samples of one tick are handed out in (see :meth:`_sample`)."""
         events: list[SensorEvent] = []
         dt = self.cfg.dt
         if not self._sampled_start:
@@ -136,7 +138,7 @@ class SimPlant:
             rest = t_end - self.plant.t
             if rest > 1e-7:
                 self._advance_one(rest)
-            self._sample(events, late_gnss=True)
+            self._sample(events, imu_first=imu_first)
             # a tick later than a whole period: the missed samples are not made up
             while self._next_imu <= self.plant.t + 1e-9:
                 self._next_imu += self._imu_period
@@ -157,9 +159,15 @@ class SimPlant:
         else:  # once fallen, Plant freezes the state and only advances time
             self.plant.step(self.steer_rate_cmd, self.speed_cmd, dt=h)
 
-    def _sample(self, events: list[SensorEvent], late_gnss: bool = False) -> None:
-        """Samples due now, IMU last: the estimator publishes its state on the IMU sample, so
-        the encoder and GNSS samples of the same instant should reach it first."""
+    def _sample(self, events: list[SensorEvent], imu_first: bool = False) -> None:
+        """Samples due now. Batch order (``imu_first`` False): encoders, GNSS, then the IMU, so
+        the estimator, which publishes its state on the IMU sample, has fused the others of the
+        same instant first. ``imu_first`` (the wall-clock node): the IMU, then the encoders,
+        then GNSS; the state the estimator publishes on the IMU then carries the encoder and
+        GNSS samples of the previous tick (the filter predicts the steer angle with the known
+        steer-rate command), and their handling (about 0.2 ms per joint-state message in the
+        estimator, 0.2 ms of WGS-84 conversion for a fix) is no longer part of the IMU's way
+        to the motor. The random draws are the same in both orders (IMU noise, then GNSS)."""
         t = self.plant.t
         imu_due = t + 1e-9 >= self._next_imu
         gnss_due = t + 1e-9 >= self._next_gnss
@@ -168,28 +176,23 @@ class SimPlant:
         state = self.plant.state
         if imu_due:
             self._next_imu += self._imu_period
-            events.append(SensorEvent(t, "joints", {
+            joints = SensorEvent(t, "joints", {
                 "steer": self.sensors.steer_encoder(state),
                 "steer_rate": float(state[7]),
                 "wheel_angle": _wrap(self.sensors.wheel_angle(self.plant.distance)),
                 "wheel_rate": self.sensors.wheel_speed(state) / self.sensors.wheel_radius_m,
-            }))
-        if imu_due:
+            })
             vdot = 0.0 if self.held else self.plant.v_dot
             imu = SensorEvent(t, "imu", self.sensors.imu(state, vdot))
         if gnss_due:
             self._next_gnss += self._gnss_period
             gnss = SensorEvent(t, "gnss", _LazyFix(self.sensors, *self.sensors.gnss_enu(state)))
-        # noise is drawn IMU first (as before), events are handed out GNSS before IMU, except
-        # in exact (wall-clock) mode: there the IMU goes out first and the fix right after, so
-        # the WGS-84 conversion is not part of the IMU's age (the estimator fuses the fix in its
-        # next cycle, 10 ms later)
-        if gnss_due and not late_gnss:
-            events.append(gnss)
-        if imu_due:
-            events.append(imu)
-        if gnss_due and late_gnss:
-            events.append(gnss)
+        if imu_first:
+            order = ([imu, joints] if imu_due else []) + ([gnss] if gnss_due else [])
+        else:
+            order = ([joints] if imu_due else []) + ([gnss] if gnss_due else []) + (
+                [imu] if imu_due else [])
+        events.extend(order)
 
 
 class _LazyFix:

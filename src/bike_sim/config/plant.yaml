@@ -11,4 +11,5 @@ plant_node:
     min_hold_s: 1.0
     initial_lean_deg: 0.0
     sim_time: false
+    imu_first: true
     real_time_factor: 1.0

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from bike_model.plant import PHI, PSI, V, X, Y
 from bike_sim.sim_plant import SimPlant, SimPlantConfig
@@ -104,15 +105,18 @@ def test_exact_mode_integrates_the_same_motion_as_whole_steps():
     assert np.allclose(a.plant.state, b.plant.state, atol=1e-6)
 
 
-def test_exact_mode_on_the_grid_gives_the_batch_samples_with_the_fix_after_the_imu():
+@pytest.mark.parametrize(("imu_first", "orders"), [
+    (True, (["imu", "joints"], ["imu", "joints", "gnss"])),
+    (False, (["joints", "imu"], ["joints", "gnss", "imu"]))])
+def test_exact_mode_on_the_grid_gives_the_batch_samples_in_the_chosen_order(imu_first, orders):
     a = SimPlant(config=SimPlantConfig(seed=11), v0=4.0)
     b = SimPlant(config=SimPlantConfig(seed=11), v0=4.0)
     ev_a = a.advance_to(0.3)
     ev_b = []
     for k in range(1, 31):
-        ev = b.advance_to(k * 0.01, exact=True)
+        ev = b.advance_to(k * 0.01, exact=True, imu_first=imu_first)
         kinds = [e.kind for e in ev if e.t > 0]
-        assert kinds in (["joints", "imu"], ["joints", "imu", "gnss"]), kinds
+        assert kinds in orders, kinds
         ev_b += ev
     fixes_a = [(e.t, e.data.lat, e.data.lon) for e in ev_a if e.kind == "gnss"]
     fixes_b = [(e.t, e.data.lat, e.data.lon) for e in ev_b if e.kind == "gnss"]
