@@ -25,10 +25,8 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 from bike_common import topics
-from bike_sim.graph import RunConfig, evaluate, run_graph
+from bike_sim.graph import RunConfig, evaluate, parse_node_param, run_graph
 
 #: Bounds for the short track at 14 km/h. They catch a broken graph, not tracking quality
 #: (which `bike sim` measures with exact timing: MSE ~5e-4 m^2, Hausdorff ~0.07 m). With the
@@ -81,18 +79,18 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=None)
     ap.add_argument("--mpc-config", default="improved")
     ap.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
-                    help="extra parameter of one process, e.g. plant.sample_thread=false "
+                    help="extra parameter of one process, e.g. plant.imu_first=false "
                     "(value parsed as YAML; repeatable)")
     ap.add_argument("--no-realtime", action="store_true",
                     help="normal scheduling for the control chain (default SCHED_FIFO)")
     args = ap.parse_args(argv)
     node_params: dict = {}
     for item in args.node_param:
-        key, sep, value = item.partition("=")
-        proc, dot, name = key.partition(".")
-        if not (sep and dot and proc and name):
-            ap.error(f"--node-param {item!r}: want PROC.NAME=VALUE")
-        node_params.setdefault(proc, {})[name] = yaml.safe_load(value)
+        try:
+            proc, name, value = parse_node_param(item)
+        except ValueError as exc:
+            ap.error(f"--node-param {exc}")
+        node_params.setdefault(proc, {})[name] = value
     out = Path(args.out) if args.out else Path("runs") / f"integration-{int(time.time())}"
     t0 = time.monotonic()
     result = run_graph(RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,

@@ -195,16 +195,39 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=("lean", "standard", "both"), default="lean",
                    help="the nodes' executor: lean (bike_common.executor, the default), "
                    "standard (rclpy's SingleThreadedExecutor), or both side by side")
+    p.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
+                   help="extra parameter of one process in every run, e.g. "
+                   "estimator_node.watchdog_rate_hz=50.0 (value parsed as YAML; repeatable)")
+    p.add_argument("--ab", default=None, metavar="PROC.NAME=V1,V2[,...]",
+                   help="side by side over the values of one parameter, e.g. "
+                   "plant.imu_first=true,false (each seed once per value, interleaved)")
 
 
 def _cmd_bench_graph(args: argparse.Namespace) -> int:
+    from bike_sim.graph import parse_node_param
     from bike_sim.run_analysis import bench_graph
 
     progress = None if args.json else (lambda line: print(line, file=sys.stderr))
+    node_params: dict = {}
+    ab = None
+    try:
+        for item in getattr(args, "node_param", []):
+            proc, name, value = parse_node_param(item)
+            node_params.setdefault(proc, {})[name] = value
+        if getattr(args, "ab", None):
+            key, _, values = args.ab.partition("=")
+            proc, name, _ = parse_node_param(f"{key}=0")
+            ab = (proc, name, [parse_node_param(f"{key}={v}")[2] for v in values.split(",")])
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
                           args.timeout, progress, scheduling=args.scheduling,
-                          executor=args.executor)
+                          executor=args.executor, node_params=node_params, ab=ab)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

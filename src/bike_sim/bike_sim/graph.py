@@ -134,6 +134,18 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     return specs
 
 
+def parse_node_param(item: str) -> tuple[str, str, object]:
+    """``PROC.NAME=VALUE`` (VALUE parsed as YAML) -> ``(proc, name, value)``; ValueError with
+    the expected form otherwise."""
+    import yaml
+
+    key, sep, value = item.partition("=")
+    proc, dot, name = key.partition(".")
+    if not (sep and dot and proc and name):
+        raise ValueError(f"{item!r}: want PROC.NAME=VALUE")
+    return proc, name, yaml.safe_load(value)
+
+
 def spec_env(spec: NodeSpec, env: dict, executor: str | None = None) -> dict:
     """The environment of one node process: the graph's, plus its SCHED_FIFO priority and,
     when given, the executor kind (``$BIKE_EXECUTOR``, bike_common.executor)."""

@@ -402,17 +402,21 @@ def bench_goals(fig: dict) -> dict:
 
 def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,
                 out_dir: str | Path | None = None, timeout_s: float | None = None,
-                progress=None, scheduling: str = "realtime", executor: str = "lean") -> dict:
+                progress=None, scheduling: str = "realtime", executor: str = "lean",
+                node_params: dict | None = None, ab: tuple | None = None) -> dict:
     """Run the graph ``runs`` times (sim plant) and report the timing figures and metrics of
     each run, their medians and whether the medians meet :data:`BENCH_GOALS`.
 
     ``scheduling``: ``realtime`` (the control chain at SCHED_FIFO, as ``bike run``), ``normal``,
     or ``both``; ``executor``: ``lean`` (bike_common.executor, the nodes' default),
-    ``standard`` (rclpy's SingleThreadedExecutor) or ``both``. With ``both`` each seed is
-    ridden once in each variant, interleaved, so they are measured side by side under the same
-    machine load; then the report has one section per variant (``realtime``/``normal``, or
-    ``lean``/``standard``, or ``realtime-lean`` ... when both are ``both``).
+    ``standard`` (rclpy's SingleThreadedExecutor) or ``both``; ``node_params``: extra
+    parameters ``{proc: {name: value}}`` of every run; ``ab``: ``(proc, name, [values])``, one
+    variant per value. Every combination is a variant; each seed is ridden once in each
+    variant, interleaved, so they are measured side by side under the same machine load. With
+    more than one variant the report has one section per variant, named by what differs
+    (``realtime``/``normal``, ``lean``/``standard``, ``plant.imu_first=False``, joined by ``-``).
     """
+    import itertools
     from datetime import datetime
 
     if scheduling not in ("realtime", "normal", "both"):
@@ -423,30 +427,38 @@ def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, se
         Path("runs") / f"bench-graph-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     scheds = ["realtime", "normal"] if scheduling == "both" else [scheduling]
     execs = ["lean", "standard"] if executor == "both" else [executor]
-    variants = []   # (label, realtime, executor)
-    for sc in scheds:
-        for ex in execs:
-            if len(scheds) > 1 and len(execs) > 1:
-                label = f"{sc}-{ex}"
-            else:
-                label = sc if len(scheds) > 1 else ex if len(execs) > 1 else sc
-            variants.append((label, sc == "realtime", ex))
+    abvals = [None]
+    if ab is not None:
+        proc, name, values = ab
+        if len(values) < 2:
+            raise ValueError("ab needs at least two values")
+        abvals = [(proc, name, v) for v in values]
+    variants = []   # (label, realtime, executor, node params)
+    for sc, ex, abv in itertools.product(scheds, execs, abvals):
+        parts = ([sc] if len(scheds) > 1 else []) + ([ex] if len(execs) > 1 else [])
+        params = {k: dict(v) for k, v in (node_params or {}).items()}
+        if abv is not None:
+            params.setdefault(abv[0], {})[abv[1]] = abv[2]
+            parts.append(f"{abv[0]}.{abv[1]}={abv[2]}")
+        variants.append(("-".join(parts) or sc, sc == "realtime", ex, params))
     per_variant: dict[str, list] = {v[0]: [] for v in variants}
     for i in range(runs):
-        for label, realtime, ex in variants:
+        for label, realtime, ex, params in variants:
             sub = base / (f"run{i}" if len(variants) == 1 else f"{label}-run{i}")
             per_variant[label].append(_bench_run(i, track, speed_kmh, seed + i, sub, timeout_s,
-                                                 progress, realtime, ex))
+                                                 progress, realtime, ex, node_params=params))
     sections = {label: _bench_summary(rows) for label, rows in per_variant.items()}
     head = {"track": track, "speed_kmh": speed_kmh, "scheduling": scheduling,
-            "executor": executor}
+            "executor": executor, "node_params": node_params or {},
+            "ab": None if ab is None else {"param": f"{ab[0]}.{ab[1]}", "values": list(ab[2])}}
     if len(variants) == 1:
         return {**head, **sections[variants[0][0]]}
     return {**head, "variants": [v[0] for v in variants], **sections}
 
 
 def _bench_run(i: int, track: str, speed_kmh: float, seed: int, out: Path,
-               timeout_s: float | None, progress, realtime: bool, executor: str) -> dict:
+               timeout_s: float | None, progress, realtime: bool, executor: str,
+               node_params: dict | None = None) -> dict:
     import time
 
     from bike_sim.graph import RunConfig, evaluate, run_graph
@@ -454,7 +466,7 @@ def _bench_run(i: int, track: str, speed_kmh: float, seed: int, out: Path,
     t0 = time.monotonic()
     res = run_graph(RunConfig(track=track, speed_kmh=speed_kmh, seed=seed, out_dir=out,
                               timeout_s=timeout_s, progress=progress, realtime=realtime,
-                              executor=executor))
+                              executor=executor, node_params=node_params or {}))
     wall = time.monotonic() - t0
     row = {"run": i, "seed": seed, "reason": res.reason, "exit_codes": res.exit_codes,
            "out_dir": str(res.out_dir)}

@@ -27,8 +27,12 @@ def _row(i, seed, realtime):
 def fake_runs(monkeypatch):
     calls = []
 
-    def fake(i, track, speed_kmh, seed, out, timeout_s, progress, realtime, executor):
-        calls.append((seed, realtime) if executor == "lean" else (seed, realtime, executor))
+    def fake(i, track, speed_kmh, seed, out, timeout_s, progress, realtime, executor,
+             node_params=None):
+        call = (seed, realtime) if executor == "lean" else (seed, realtime, executor)
+        if node_params:
+            call += (node_params,)
+        calls.append(call)
         return _row(i, seed, realtime)
 
     monkeypatch.setattr(run_analysis, "_bench_run", fake)
@@ -76,3 +80,32 @@ def test_cli_prints_text_and_json(fake_runs, capsys, scheduling, executor, secti
     assert sim_cli._cmd_bench_graph(ns) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["scheduling"] == scheduling
+
+
+def test_ab_over_a_node_parameter_with_common_params(fake_runs):
+    rep = run_analysis.bench_graph(runs=2, seed=1, node_params={"mpc_node": {"x": 1}},
+                                   ab=("plant", "imu_first", [True, False]))
+    both = {"mpc_node": {"x": 1}}
+    assert fake_runs == [(1, True, {**both, "plant": {"imu_first": True}}),
+                         (1, True, {**both, "plant": {"imu_first": False}}),
+                         (2, True, {**both, "plant": {"imu_first": True}}),
+                         (2, True, {**both, "plant": {"imu_first": False}})]
+    assert rep["variants"] == ["plant.imu_first=True", "plant.imu_first=False"]
+    assert rep["ab"] == {"param": "plant.imu_first", "values": [True, False]}
+    with pytest.raises(ValueError, match="two values"):
+        run_analysis.bench_graph(runs=1, ab=("plant", "imu_first", [True]))
+
+
+def test_cli_parses_node_params_and_ab_and_refuses_bad_ones(fake_runs, capsys):
+    ns = argparse.Namespace(runs=1, track="short", speed_kmh=14.0, seed=4, out=None,
+                            timeout=None, json=True, scheduling="realtime", executor="lean",
+                            node_param=["estimator_node.watchdog_rate_hz=50.0"],
+                            ab="plant.imu_first=true,false")
+    assert sim_cli._cmd_bench_graph(ns) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["variants"] == ["plant.imu_first=True", "plant.imu_first=False"]
+    assert fake_runs[0] == (4, True, {"estimator_node": {"watchdog_rate_hz": 50.0},
+                                      "plant": {"imu_first": True}})
+    ns.node_param = ["no_dot=3"]
+    assert sim_cli._cmd_bench_graph(ns) == 2
+    assert "PROC.NAME=VALUE" in capsys.readouterr().err
