@@ -3,6 +3,7 @@ non-blocking transmit, Notifier error handling, fuzzing of the receive path, log
 
 from __future__ import annotations
 
+import gc
 import itertools
 import threading
 import time
@@ -329,7 +330,21 @@ def test_raising_listener_and_recv_errors_do_not_kill_reception():
 # ------------------------------------------------------------------------- watchdog (bus)
 def test_watchdog_latency_measured_with_frame_timestamps():
     """Commands at 100 Hz, then none: the first drive stop frame on the bus follows the last
-    enabled steer frame by at most 60 ms (frame timestamps of the virtual bus)."""
+    enabled steer frame by at most 60 ms (frame timestamps of the virtual bus).
+
+    64 ms was measured once in a CI rehearsal (cause not proven). The pytest process holds
+    every earlier test's objects, and a full garbage collection there can pause the safety
+    thread for several ms; the node freezes its start-up objects (``run_node``:
+    ``gc.freeze()``), and the test does the same for its window."""
+    gc.collect()
+    gc.freeze()
+    try:
+        _watchdog_latencies()
+    finally:
+        gc.unfreeze()
+
+
+def _watchdog_latencies():
     latencies = []
     for _ in range(3):
         ch = channel()
