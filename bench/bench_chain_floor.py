@@ -102,7 +102,7 @@ def run_once(executor: str, duration: float, workdir: Path) -> dict:
     from bike_common.rosenv import dds_env, pick_domain_id, release_domain_id
 
     domain = pick_domain_id()
-    rt = realtime_permitted(30)[0]
+    rt = realtime_permitted(max(PRIORITY.values()))[0]
     results = {}
     try:
         base = dds_env(domain)

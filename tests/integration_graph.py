@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from bike_common import topics
-from bike_sim.graph import RunConfig, evaluate, parse_node_param, run_graph
+from bike_sim.graph import RunConfig, evaluate, parse_node_params, run_graph
 
 #: Bounds for the short track at 14 km/h. They catch a broken graph, not tracking quality
 #: (which `bike sim` measures with exact timing: MSE ~5e-4 m^2, Hausdorff ~0.07 m). With the
@@ -84,13 +84,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-realtime", action="store_true",
                     help="normal scheduling for the control chain (default SCHED_FIFO)")
     args = ap.parse_args(argv)
-    node_params: dict = {}
-    for item in args.node_param:
-        try:
-            proc, name, value = parse_node_param(item)
-        except ValueError as exc:
-            ap.error(f"--node-param {exc}")
-        node_params.setdefault(proc, {})[name] = value
+    try:
+        node_params = parse_node_params(args.node_param)
+    except ValueError as exc:
+        ap.error(f"--node-param {exc}")
     out = Path(args.out) if args.out else Path("runs") / f"integration-{int(time.time())}"
     t0 = time.monotonic()
     result = run_graph(RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,

@@ -2,10 +2,10 @@
 
 rclpy's :class:`~rclpy.executors.SingleThreadedExecutor` rebuilds its wait set, enters every
 handle's context and wraps every callback in a :class:`~rclpy.task.Task` on each wake-up. On the
-2-core machines here that is a measurable part of a control-chain hop: a minimal three-hop
-loop (timer -> relay -> relay -> back, SCHED_FIFO, nothing else running) took p50 2.4-2.5 ms /
-p99 4.2-4.9 ms with it and p50 2.0-2.1 ms / p99 3.2-3.3 ms with this short path (docs/graph.md,
-"Executor").
+2-core machines here that is a measurable part of a control-chain hop: one ``spin_once`` with a
+message ready took 182-204 us with this short path and 342-386 us with rclpy's, and in graph
+rides side by side the plant's actuation latency p99 was 5.14 vs 6.51 ms (docs/graph.md,
+"Session 3").
 
 :class:`LeanExecutor` keeps one wait set per set of entities (rebuilt only when a node gains or
 loses an entity), and runs ready timers and subscriptions directly: timers first, then
@@ -139,8 +139,9 @@ class LeanExecutor(SingleThreadedExecutor):
         return self._plan
 
     def _release(self) -> None:
-        """Drop the kept wait set now, while the context and middleware still exist (left to the
-        interpreter's teardown, it would be destroyed in no particular order)."""
+        """Drop the kept wait set (rebuilt on the next wake-up): on shutdown, while the context
+        and middleware still exist (left to the interpreter's teardown, it would be destroyed
+        in no particular order), and after an entity was destroyed under it."""
         self._plan = None
 
     def shutdown(self, timeout_sec: float | None = None) -> bool:
@@ -168,7 +169,7 @@ class LeanExecutor(SingleThreadedExecutor):
                 if self._spin_once_lean(left):
                     return
             except InvalidHandle:   # an entity was destroyed under us: rebuild the plan
-                self._plan = None
+                self._release()
             if deadline is not None and time.monotonic() >= deadline:
                 return
 
@@ -240,7 +241,7 @@ class LeanExecutor(SingleThreadedExecutor):
                     h.call_timer()
                     worked = True
                     tmr.callback()
-            if plan.slow_timer_pointers & set(ready_timers):
+            if plan.slow_timer_pointers and plan.slow_timer_pointers & set(ready_timers):
                 slow = True
         ready_subs = ws.get_ready_entities("subscription") if plan.all_subs else ()
         if ready_subs:
@@ -254,7 +255,7 @@ class LeanExecutor(SingleThreadedExecutor):
                         sub.callback(taken[0])
                     else:
                         sub.callback(*taken)
-            if plan.slow_pointers & set(ready_subs):
+            if plan.slow_pointers and plan.slow_pointers & set(ready_subs):
                 slow = True
         if slow:
             self.fallbacks += 1

@@ -4,7 +4,6 @@ standard path, behaving as rclpy's SingleThreadedExecutor does."""
 from __future__ import annotations
 
 import subprocess
-import sys
 import time
 
 import pytest
@@ -152,7 +151,6 @@ def test_unknown_executor_name_is_refused(ros_env):
     r = subprocess.run([executable("bike_sim", "path_publisher")], env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "BIKE_EXECUTOR" in r.stderr, (r.returncode, r.stderr)
-    assert sys.executable   # the node ran from its installed executable, not from here
 
 
 def test_qos_events_reach_their_callbacks(rcl):

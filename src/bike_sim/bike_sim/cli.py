@@ -204,24 +204,13 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_bench_graph(args: argparse.Namespace) -> int:
-    from bike_sim.graph import parse_node_param
+    from bike_sim.graph import parse_node_param_values, parse_node_params
     from bike_sim.run_analysis import bench_graph
 
     progress = None if args.json else (lambda line: print(line, file=sys.stderr))
-    node_params: dict = {}
-    ab = None
     try:
-        for item in getattr(args, "node_param", []):
-            proc, name, value = parse_node_param(item)
-            node_params.setdefault(proc, {})[name] = value
-        if getattr(args, "ab", None):
-            key, _, values = args.ab.partition("=")
-            proc, name, _ = parse_node_param(f"{key}=0")
-            ab = (proc, name, [parse_node_param(f"{key}={v}")[2] for v in values.split(",")])
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    try:
+        node_params = parse_node_params(getattr(args, "node_param", []))
+        ab = parse_node_param_values(args.ab) if getattr(args, "ab", None) else None
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
                           args.timeout, progress, scheduling=args.scheduling,
                           executor=args.executor, node_params=node_params, ab=ab)

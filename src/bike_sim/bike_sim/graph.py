@@ -134,16 +134,38 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     return specs
 
 
+def _split_node_param(item: str) -> tuple[str, str, str]:
+    key, sep, value = item.partition("=")
+    proc, dot, name = key.partition(".")
+    if not (sep and dot and proc and name):
+        raise ValueError(f"{item!r}: want PROC.NAME=VALUE")
+    return proc, name, value
+
+
 def parse_node_param(item: str) -> tuple[str, str, object]:
     """``PROC.NAME=VALUE`` (VALUE parsed as YAML) -> ``(proc, name, value)``; ValueError with
     the expected form otherwise."""
     import yaml
 
-    key, sep, value = item.partition("=")
-    proc, dot, name = key.partition(".")
-    if not (sep and dot and proc and name):
-        raise ValueError(f"{item!r}: want PROC.NAME=VALUE")
+    proc, name, value = _split_node_param(item)
     return proc, name, yaml.safe_load(value)
+
+
+def parse_node_params(items) -> dict:
+    """``PROC.NAME=VALUE`` items -> ``{proc: {name: value}}`` (RunConfig.node_params)."""
+    out: dict = {}
+    for item in items:
+        proc, name, value = parse_node_param(item)
+        out.setdefault(proc, {})[name] = value
+    return out
+
+
+def parse_node_param_values(item: str) -> tuple[str, str, list]:
+    """``PROC.NAME=V1,V2,...`` (each value parsed as YAML) -> ``(proc, name, [values])``."""
+    import yaml
+
+    proc, name, values = _split_node_param(item)
+    return proc, name, [yaml.safe_load(v) for v in values.split(",")]
 
 
 def spec_env(spec: NodeSpec, env: dict, executor: str | None = None) -> dict:

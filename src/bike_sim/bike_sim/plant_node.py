@@ -113,7 +113,9 @@ class PlantNode(Node):
         self.fall_reported = False
         # the longest time one publish call took, per topic [ms], and the calls over 5 ms: a
         # reliable writer can block in publish while a reader has not acknowledged
-        self.publish_max_ms: dict[str, float] = {}
+        self.publish_max_ms: dict = {}   # publisher -> ms
+        # topic names now: at shutdown the context may be gone, and the lookup is a C call
+        self._topic_names = {pub: pub.topic_name for pub in self.publishers}
         self.publish_slow = 0
         # time base: plant t = 0 at start; wall mode follows the steady clock
         self.t0_ns = self.get_clock().now().nanoseconds
@@ -147,21 +149,25 @@ class PlantNode(Node):
             clk = Clock()
             clk.clock = self.stamp(self.sim_t)
             self.pub_clock.publish(clk)
-        # wall time: the sensors are read when the tick runs (SimPlant.advance_to, exact)
-        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
-                                                imu_first=self.p["imu_first"]))
+        self.advance()
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
             self.get_logger().error(
                 f"FALL at t = {self.sim.t:.2f} s: |phi| = "
                 f"{math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant stopped")
 
+    def advance(self) -> None:
+        """Integrate to now and publish the samples that fell due; in wall time the sensors
+        are read at this instant (SimPlant.advance_to, exact)."""
+        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
+                                                imu_first=self.p["imu_first"]))
+
     def _publish(self, pub, msg) -> None:
         t0 = time.perf_counter()
         pub.publish(msg)
         ms = (time.perf_counter() - t0) * 1e3
-        if ms > self.publish_max_ms.get(pub.topic_name, 0.0):
-            self.publish_max_ms[pub.topic_name] = ms
+        if ms > self.publish_max_ms.get(pub, 0.0):   # keyed by publisher: no name lookup here
+            self.publish_max_ms[pub] = ms
         if ms > 5.0:
             self.publish_slow += 1
 
@@ -197,8 +203,7 @@ class PlantNode(Node):
         if not msg.enable:
             rate = 0.0
         # apply at arrival: integrate up to now with the previous command first
-        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
-                                                imu_first=self.p["imu_first"]))
+        self.advance()
         self.sim.command(steer_rate=rate)
         if stamp_to_ns(msg.state_stamp) > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)
@@ -238,7 +243,8 @@ class PlantNode(Node):
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
                    "actuation_latency": self.latencies.summary(),
-                   "publish_max_ms": {k: round(v, 3) for k, v in self.publish_max_ms.items()},
+                   "publish_max_ms": {self._topic_names[pub]: round(ms, 3)
+                                      for pub, ms in self.publish_max_ms.items()},
                    "publish_over_5ms": self.publish_slow}
         print("plant_node summary " + json.dumps(summary), flush=True)
 

@@ -187,12 +187,12 @@ class SimPlant:
         if gnss_due:
             self._next_gnss += self._gnss_period
             gnss = SensorEvent(t, "gnss", _LazyFix(self.sensors, *self.sensors.gnss_enu(state)))
-        if imu_first:
-            order = ([imu, joints] if imu_due else []) + ([gnss] if gnss_due else [])
-        else:
-            order = ([joints] if imu_due else []) + ([gnss] if gnss_due else []) + (
-                [imu] if imu_due else [])
-        events.extend(order)
+        if imu_due:
+            events.extend((imu, joints) if imu_first else (joints,))
+        if gnss_due:
+            events.append(gnss)
+        if imu_due and not imu_first:
+            events.append(imu)
 
 
 class _LazyFix:
