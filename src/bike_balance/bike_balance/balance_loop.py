@@ -60,7 +60,7 @@ TRIGGERS = ("event", "timer")
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Timing and supervision settings (SI units; parameters of ``balance_node``).
+    r"""Timing and supervision settings (SI units; parameters of ``balance_node``).
 
     Attributes
     ----------
@@ -80,6 +80,11 @@ class LoopConfig:
     trigger : str
         ``"event"``: a PID sample per used state, in :meth:`BalanceLoop.on_state`;
         ``"timer"``: a PID sample per :meth:`BalanceLoop.tick` on the newest unused state.
+    release_age_s : float
+        Event trigger: the command answering a state is released (published) when that state
+        is this old, :math:`t_{pub} = \max(t_{now}, t_{stamp} + D)`, so the command stream
+        keeps the sensor's period instead of the chain's varying latency (a fixed delay the
+        latency compensation predicts over, rather than a varying one). 0: publish at once.
     """
 
     Ts: float = 0.01
@@ -93,6 +98,7 @@ class LoopConfig:
     actuation_delay_s: float = 0.003
     max_compensation_s: float = 0.03
     age_smoothing: float = 0.05
+    release_age_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("Ts", "state_timeout_s", "tracking_timeout_s", "setpoint_ramp_rate"):
@@ -105,6 +111,10 @@ class LoopConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 0.2):
                 raise BalanceInputError(f"{name} must be in [0, 0.2] s, got {v!r}")
+        if not (math.isfinite(self.release_age_s)
+                and 0.0 <= self.release_age_s < self.state_timeout_s):
+            raise BalanceInputError(f"release_age_s must be in [0, state_timeout_s "
+                                    f"{self.state_timeout_s}) s, got {self.release_age_s!r}")
         if not 0.0 < self.age_smoothing <= 1.0:
             raise BalanceInputError("age_smoothing must be in (0, 1]")
         if self.trigger not in TRIGGERS:
@@ -240,12 +250,20 @@ class BalanceLoop:
 
     def on_state(self, sample: StateSample, now_ns: int, finite: bool = True,
                  valid: bool = True, fallen: bool = False) -> Command | None:
-        """Gate a state and, with the event trigger, return the command answering it."""
+        """Gate a state and, with the event trigger, return the command answering it.
+
+        With ``release_age_s`` > 0 the command is computed for its release time
+        :meth:`release_ns` (the caller publishes it then, not before)."""
         if not self.accept_state(sample, now_ns, finite, valid, fallen):
             return None
         if self.cfg.trigger != "event":
             return None
-        return self._control(now_ns)
+        return self._control(max(now_ns, self.release_ns(sample.stamp_ns)))
+
+    def release_ns(self, state_stamp_ns: int) -> int:
+        """When the command answering the state stamped ``state_stamp_ns`` is due (node clock,
+        ns): the stamp plus ``release_age_s`` (the stamp itself when that is 0)."""
+        return state_stamp_ns + int(round(self.cfg.release_age_s * 1e9))
 
     # ------------------------------------------------------------------ periodic
     def tick(self, now_ns: int) -> Command | None:
@@ -299,7 +317,8 @@ class BalanceLoop:
             state = STATE_NO_TRACKING
         phi = s.phi
         if cfg.latency_compensation:
-            horizon = min(cfg.max_compensation_s, (self.age_s or 0.0) + cfg.actuation_delay_s)
+            age = max(self.age_s or 0.0, cfg.release_age_s)   # the state's age at publish
+            horizon = min(cfg.max_compensation_s, age + cfg.actuation_delay_s)
             self.compensation_s = horizon
             phi = s.phi + s.phi_dot * horizon
         try:

@@ -8,7 +8,9 @@ Timing (``trigger``, default ``event``): each used state is answered at once in 
 (the command is published before anything else is done), and a timer at ``rate_hz`` is the
 watchdog that commands zero steer rate (``enable`` false) once the newest used state is older
 than ``state_timeout_s``. With ``trigger:=timer`` the timer also runs the PID on the newest
-state (the periodic design, for comparison; see docs/balance.md). Ages are node-clock time
+state (the periodic design, for comparison; see docs/balance.md). With ``release_age_s`` > 0 (event
+trigger, wall time) the callback holds each command until its state is that old, so commands
+leave at the sensor's period rather than with the chain's varying latency. Ages are node-clock time
 minus header stamps, so ``use_sim_time`` works. Nothing is published on /bike/cmd/steer_rate
 before the first used state (the plant's launcher holds the bike until the first command).
 """
@@ -103,11 +105,14 @@ PARAMS = (
     ParamSpec("actuation_delay_s", 0.003, "expected command publish -> motor delay [s]",
               0.0, 0.2),
     ParamSpec("max_compensation_s", 0.03, "cap of the prediction horizon [s]", 0.0, 0.2),
+    ParamSpec("release_age_s", 0.0, "event trigger: hold each command until its state is this "
+              "old, then publish (fixed delay instead of the chain's varying one; 0 = at once; "
+              "off with use_sim_time) [s]", 0.0, 0.02),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate [Hz]", 0.1, 10.0),
 )
 PARAM_NAMES = frozenset(s.name for s in PARAMS)
 #: Changing these at runtime would need new timers: refused.
-RESTART_ONLY = frozenset(("rate_hz", "diagnostics_rate_hz", "trigger"))
+RESTART_ONLY = frozenset(("rate_hz", "diagnostics_rate_hz", "trigger", "release_age_s"))
 
 
 def _derivative(text: str):
@@ -139,6 +144,9 @@ def build(p: dict) -> tuple[BalancePid, LoopConfig]:
                        tracking_time=p["tracking_time"] or None))
     if p["trigger"] not in TRIGGERS:
         raise BalanceInputError(f"trigger must be one of {TRIGGERS}, got {p['trigger']!r}")
+    if p["release_age_s"] > 0.0 and p["trigger"] != "event":
+        raise BalanceInputError("release_age_s applies to trigger event only (the timer "
+                                "trigger publishes on its own period)")
     cfg = LoopConfig(Ts=Ts, state_timeout_s=p["state_timeout_s"],
                      tracking_timeout_s=p["tracking_timeout_s"],
                      setpoint_ramp_rate=p["setpoint_ramp_rate"],
@@ -146,7 +154,8 @@ def build(p: dict) -> tuple[BalancePid, LoopConfig]:
                      steer_protection=p["steer_protection"], trigger=p["trigger"],
                      latency_compensation=p["latency_compensation"],
                      actuation_delay_s=p["actuation_delay_s"],
-                     max_compensation_s=p["max_compensation_s"])
+                     max_compensation_s=p["max_compensation_s"],
+                     release_age_s=p["release_age_s"])
     return pid, cfg
 
 
@@ -160,6 +169,9 @@ class BalanceNode(Node):
         p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_balance",
                                                                           CONFIG_FILE),
                                                            NODE_NAME))
+        if p["release_age_s"] > 0.0 and self.get_parameter("use_sim_time").value:
+            self.get_logger().warn("release_age_s is wall time: off with use_sim_time")
+            p["release_age_s"] = 0.0
         try:
             pid, cfg = build(p)
         except BalanceInputError as exc:
@@ -183,6 +195,8 @@ class BalanceNode(Node):
         self._status.header.frame_id = topics.BASE_FRAME
         self.commands = 0
         self.commands_disabled = 0
+        self.released_held = 0     # release_age_s: commands held to their release time
+        self.released_late = 0     # ... computed after it (published at once)
         # latency budget (bike_common.latency): state age at callback entry / at publish
         self.age_entry = AgeStats()
         self.age_publish = AgeStats()
@@ -211,7 +225,21 @@ class BalanceNode(Node):
         self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6)
         cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen)
         if cmd is not None:
+            if self.loop.cfg.release_age_s > 0.0:
+                self._hold(sample.stamp_ns)
             self.publish_command(cmd, t0)
+
+    def _hold(self, stamp_ns: int) -> None:
+        """Sleep until the release time of the command answering the state ``stamp_ns`` (at
+        most ``release_age_s``: a stamp ahead of this node's clock is not waited for). The
+        node has nothing else due within a few ms: the watchdog and the tracking command
+        wait that long at most."""
+        wait = (self.loop.release_ns(stamp_ns) - self._clock.now().nanoseconds) * 1e-9
+        if wait > 0.0:
+            time.sleep(min(wait, self.loop.cfg.release_age_s))
+            self.released_held += 1
+        else:
+            self.released_late += 1
 
     def on_tracking(self, msg: TrackingCommand) -> None:
         st = msg.header.stamp
@@ -332,6 +360,8 @@ class BalanceNode(Node):
         summary = {"commands": self.commands, "commands_disabled": self.commands_disabled,
                    "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
                    "stale_tracking": lp.stale_tracking,
+                   "release_age_s": lp.cfg.release_age_s,
+                   "released_held": self.released_held, "released_late": self.released_late,
                    "state_age_at_entry": self.age_entry.summary(),
                    "state_age_at_publish": self.age_publish.summary()}
         print("balance_node summary " + json.dumps(summary), flush=True)

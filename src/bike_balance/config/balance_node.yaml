@@ -27,6 +27,7 @@ balance_node:
     max_lean_setpoint: 0.5235987755982988    # rad (pi/6, Table III)
     # timing
     trigger: event                  # event: answer each state at once; timer: at rate_hz
+    release_age_s: 0.0              # s: event trigger, hold each command until its state is this old
     diagnostics_rate_hz: 1.0        # Hz
     # latency compensation: PID fed phi + phi_dot * (smoothed state age + actuation_delay_s)
     latency_compensation: true

@@ -55,3 +55,34 @@ def test_nan_lean_rate_rejected_and_bad_config_refused():
         LoopConfig(actuation_delay_s=-0.001)
     with pytest.raises(BalanceInputError):
         LoopConfig(age_smoothing=0.0)
+
+
+def test_release_time_is_the_stamp_plus_the_release_age_and_the_pid_predicts_to_it():
+    cfg = LoopConfig(actuation_delay_s=0.003, release_age_s=0.004)
+    loop, cmd = _first_command(cfg, 0.01, 0.5, age_ms=1)
+    assert loop.release_ns(1000 * MS) == 1004 * MS
+    # the command leaves 4 ms after the stamp, not at the 1 ms arrival: predicted over 4 + 3
+    assert loop.compensation_s == pytest.approx(0.007)
+    ref, ref_cmd = _first_command(LoopConfig(latency_compensation=False),
+                                  0.01 + 0.5 * 0.007, 0.0, age_ms=1)
+    assert cmd.steer_rate == pytest.approx(ref_cmd.steer_rate, rel=1e-12)
+    # a state that arrives after its release time: published at once, predicted over its age
+    late, _ = _first_command(cfg, 0.01, 0.5, age_ms=6)
+    assert late.compensation_s == pytest.approx(0.009)
+
+
+def test_loop_period_is_counted_between_release_times():
+    loop = BalanceLoop(config=LoopConfig(release_age_s=0.004))
+    loop.on_tracking(0.0, 0)
+    periods = []
+    for k, arrival_ms in enumerate([1.0, 3.5, 0.5, 2.0]):   # varying chain latency
+        stamp = (1000 + 10 * k) * MS
+        periods.append(loop.on_state(StateSample(stamp, 0.0, 0.0, 0.0),
+                                     stamp + int(arrival_ms * MS)).loop_period)
+    assert periods[1:] == pytest.approx([0.01] * 3)
+
+
+@pytest.mark.parametrize("bad", [-0.001, math.nan, 0.05, 0.2])
+def test_release_age_out_of_range_is_refused(bad):
+    with pytest.raises(BalanceInputError, match="release_age_s"):
+        LoopConfig(release_age_s=bad, state_timeout_s=0.05)

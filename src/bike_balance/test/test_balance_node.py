@@ -141,6 +141,8 @@ def test_build_refuses_inconsistent_values_the_ranges_cannot_catch():
     assert build(dict(p, derivative="-0.3"))[0].options.derivative == -0.3
     assert build(dict(p, tracking_time=0.0))[0].options.tracking_time is None
     for bad in ({"derivative": "fast"}, {"derivative": "1.5"}, {"anti_windup": "maybe"},
-                {"trigger": "often"}, {"steer_margin": 0.2, "steer_limit": 0.1}):
+                {"trigger": "often"}, {"steer_margin": 0.2, "steer_limit": 0.1},
+                {"release_age_s": 0.004, "trigger": "timer"},
+                {"release_age_s": 0.02, "state_timeout_s": 0.01}):
         with pytest.raises(BalanceInputError):
             build(dict(p, **bad))

@@ -234,7 +234,8 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
                   f"{med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "
                   f"{med.get('balance_jitter_p99_ms', 0):.2f} ms; plant latency p50 "
                   f"{med.get('plant_latency_p50_ms', 0):.2f} ms, p99 "
-                  f"{med.get('plant_latency_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
+                  f"{med.get('plant_latency_p99_ms', 0):.2f} ms; command arrival jitter p99 "
+                  f"{med.get('plant_arrival_jitter_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
                   f"{med.get('mpc_missed_cycles_max')}; goals met {sec['goals_met']}")
     return 0
 

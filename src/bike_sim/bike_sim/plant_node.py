@@ -109,6 +109,9 @@ class PlantNode(Node):
         self.clamped = 0
         self.latencies = AgeStats()     # actuation latency (first 10 skipped), ms
         self.publish_lag = AgeStats()   # IMU sample time -> its publish (plant clock), ms
+        # what the actuator sees: |arrival period of the balance commands - sensor period|, ms
+        self.arrival_jitter = AgeStats()
+        self._last_arrival_ns: int | None = None
         self.last_latency = 0.0
         self.fall_reported = False
         # the longest time one publish call took, per topic [ms], and the calls over 5 ms: a
@@ -122,6 +125,7 @@ class PlantNode(Node):
         self.wall0 = time.monotonic()
         self.sim_t = 0.0
         period = 1.0 / p["imu_rate_hz"]
+        self._period_ms = period * 1e3
         if p["sim_time"]:
             period /= p["real_time_factor"]
         self.tick_period = 1.0 / p["imu_rate_hz"]
@@ -209,6 +213,10 @@ class PlantNode(Node):
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)
             self.last_latency = (now_ns - stamp_to_ns(msg.state_stamp)) * 1e-9
             self.latencies.add(self.last_latency * 1e3)
+            if self._last_arrival_ns is not None:
+                self.arrival_jitter.add(abs((now_ns - self._last_arrival_ns) * 1e-6
+                                            - self._period_ms))
+            self._last_arrival_ns = now_ns
 
     def on_tracking(self, msg: TrackingCommand) -> None:
         if not math.isfinite(msg.speed) or msg.speed < 0.0:
@@ -243,6 +251,7 @@ class PlantNode(Node):
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
                    "actuation_latency": self.latencies.summary(),
+                   "command_arrival_jitter": self.arrival_jitter.summary(),
                    "publish_max_ms": {self._topic_names[pub]: round(ms, 3)
                                       for pub, ms in self.publish_max_ms.items()},
                    "publish_over_5ms": self.publish_slow}

@@ -157,7 +157,8 @@ def timing(run: RunData, figures: dict | None = None) -> dict:
     if figures is not None:
         f = figures
         keep = ("balance_period_p50_ms", "balance_jitter_p99_ms", "balance_rx_jitter_p99_ms",
-                "plant_latency_p50_ms", "plant_latency_p99_ms", "recorder_latency_p50_ms",
+                "plant_latency_p50_ms", "plant_latency_p99_ms", "plant_arrival_jitter_p99_ms",
+                "recorder_latency_p50_ms",
                 "recorder_latency_p99_ms", "mpc_period_max_ms", "mpc_missed_cycles",
                 "balance_rx_period_p50_ms", "mpc_rx_period_max_ms", "mpc_rx_missed_cycles")
         out = {k: f[k] for k in keep if k in f}
@@ -312,7 +313,8 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
       (what a subscriber sees); jitter = |period - 10 ms|;
     - sensor-to-actuator latency at the plant: plant_node's own summary (command arrival minus
       the IMU stamp the command answers; the plant drops the first 10), and the same at the
-      recorder (``timing``: receive time minus state_stamp);
+      recorder (``timing``: receive time minus state_stamp); ``plant_arrival_jitter_*``: the
+      commands' arrival period at the plant minus 10 ms (what the actuator sees);
     - MPC missed cycles: gaps > 150 ms between the header stamps of /bike/tracking_cmd (the
       MPC's own cycle times); ``mpc_rx_*`` the same from the recorder's receive times, which
       include the recorder's scheduling (it runs without real-time priority).
@@ -355,6 +357,9 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     out["plant_latency_p50_ms"] = pl.get("p50_ms", math.nan)
     out["plant_latency_p99_ms"] = pl.get("p99_ms", math.nan)
     out["plant_latency_max_ms"] = pl.get("max_ms", math.nan)
+    aj = (plant or {}).get("command_arrival_jitter", {})
+    out["plant_arrival_jitter_p50_ms"] = aj.get("p50_ms", math.nan)
+    out["plant_arrival_jitter_p99_ms"] = aj.get("p99_ms", math.nan)
     out.update(latency_budget(log_dir) if log_dir else {})
     return out
 

@@ -1,0 +1,76 @@
+"""bench_figures: the graph benchmark's timing figures from a recording and the nodes' exit
+summaries (synthetic, so every figure has a known value)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bike_bag.bagfile import BagWriter
+from bike_bag.qos import METADATA_KEY, profiles_to_yaml
+from bike_bag.synthetic import RELIABLE, T0, encoder, stamp
+from bike_common import topics
+from bike_sim.run_analysis import bench_figures, bench_goals
+
+MS = 1_000_000
+
+
+def _recording(path, steer_pub_ms, state_ms, track_ms):
+    w = BagWriter(path, chunk_seconds=1.0, clock=lambda: 0.0, overwrite=True)
+    enc_s, txt_s = encoder("bike_msgs/msg/SteerRateCommand")
+    enc_t, txt_t = encoder("bike_msgs/msg/TrackingCommand")
+    meta = {METADATA_KEY: profiles_to_yaml(RELIABLE)}
+    cs = w.add_topic(topics.STEER_RATE_CMD, "bike_msgs/msg/SteerRateCommand", txt_s, meta)
+    ct = w.add_topic(topics.TRACKING_CMD, "bike_msgs/msg/TrackingCommand", txt_t, meta)
+    events = []
+    for pub, st in zip(steer_pub_ms, state_ms, strict=True):
+        t = int(pub * MS)
+        events.append((t + MS // 2, cs, enc_s({"header": {"stamp": stamp(T0 + t),
+                                                         "frame_id": "base_link"},
+                                              "steer_rate": 0.0, "enable": True,
+                                              "state_stamp": stamp(T0 + int(st * MS))})))
+    for tr in track_ms:
+        t = int(tr * MS)
+        events.append((t + MS, ct, enc_t({"header": {"stamp": stamp(T0 + t),
+                                                    "frame_id": "base_link"},
+                                          "state_stamp": stamp(T0 + t)})))
+    for t, cid, data in sorted(events, key=lambda e: e[0]):
+        w.write(cid, T0 + t, bytes(data))
+    w.finish()
+
+
+def test_figures_from_stamps_receive_times_and_the_plant_summary(tmp_path):
+    n = 400
+    state = np.arange(n) * 10.0
+    latency = np.full(n, 2.0)
+    latency[100] = 5.0           # one late command: periods of 13 and 7 ms around it
+    pub = state + latency
+    track = list(np.arange(0, 4000, 100.0))
+    track.remove(2000.0)         # one missed MPC cycle: a 200 ms gap
+    _recording(tmp_path / "run.mcap", pub, state, track)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    plant = {"actuation_latency": {"n": 390, "p50_ms": 2.5, "p99_ms": 4.5, "max_ms": 6.0},
+             "command_arrival_jitter": {"n": 389, "p50_ms": 0.1, "p99_ms": 1.2, "max_ms": 3.0}}
+    (logs / "plant.log").write_text("[INFO] up\nplant_node summary " + json.dumps(plant) + "\n")
+    f = bench_figures(tmp_path / "run.mcap", logs)
+    assert f["steer_commands"] == n and f["tracking_commands"] == len(track)
+    assert f["balance_period_p50_ms"] == pytest.approx(10.0, abs=1e-3)
+    assert f["balance_period_max_ms"] == pytest.approx(13.0, abs=1e-3)
+    jitter = np.abs(np.diff(pub) - 10.0)
+    assert f["balance_jitter_p99_ms"] == pytest.approx(np.percentile(jitter, 99), abs=1e-3)
+    assert f["recorder_latency_p50_ms"] == pytest.approx(2.5, abs=1e-3)  # log = pub + 0.5
+    assert f["mpc_missed_cycles"] == 1
+    assert f["mpc_period_max_ms"] == pytest.approx(200.0, abs=1e-3)
+    assert f["plant_latency_p99_ms"] == 4.5
+    assert f["plant_arrival_jitter_p99_ms"] == 1.2
+    goals = bench_goals(f)
+    assert goals["plant_latency_p99_under_5ms"] and not goals["mpc_never_missed"]
+
+
+def test_missing_plant_summary_gives_nan_not_an_error(tmp_path):
+    _recording(tmp_path / "run.mcap", [2.0, 12.0, 22.0], [0.0, 10.0, 20.0], [0.0, 100.0])
+    (tmp_path / "logs").mkdir()
+    f = bench_figures(tmp_path / "run.mcap", tmp_path / "logs")
+    assert np.isnan(f["plant_latency_p99_ms"]) and np.isnan(f["plant_arrival_jitter_p99_ms"])
+    assert f["mpc_missed_cycles"] == 0
