@@ -44,7 +44,7 @@ from bike_balance.pid import (
     Gains,
 )
 from bike_common import topics
-from bike_common.latency import AgeStats
+from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_PUB_QOS,
     CONTROL_QOS,
@@ -222,7 +222,7 @@ class BalanceNode(Node):
                   and _isfinite(msg.x) and _isfinite(msg.y) and _isfinite(msg.psi)
                   and _isfinite(msg.v_dot))
         now_ns = self._clock.now().nanoseconds
-        self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6)
+        self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6, sample.stamp_ns)
         cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen)
         if cmd is not None:
             if self.loop.cfg.release_age_s > 0.0:
@@ -265,7 +265,7 @@ class BalanceNode(Node):
         self.pub_cmd.publish(m)
         compute = time.perf_counter() - t0
         if cmd.state_stamp_ns > 0:
-            self.age_publish.add((now_ns - cmd.state_stamp_ns) * 1e-6)
+            self.age_publish.add((now_ns - cmd.state_stamp_ns) * 1e-6, cmd.state_stamp_ns)
         self.commands += 1
         self.commands_disabled += not cmd.enable
         # ---- after the command is out: status and state changes
@@ -365,6 +365,8 @@ class BalanceNode(Node):
                    "state_age_at_entry": self.age_entry.summary(),
                    "state_age_at_publish": self.age_publish.summary()}
         print("balance_node summary " + json.dumps(summary), flush=True)
+        write_trace(NODE_NAME, {"state_age_at_entry": self.age_entry,
+                                "state_age_at_publish": self.age_publish})
 
 
 def main(args=None):

@@ -5,15 +5,25 @@ starts and when it publishes (the wall clock minus the sample's header stamp, in
 runs), and prints the percentiles in its exit summary. Together they are the latency budget:
 plant publish lag -> estimator entry -> state published -> balance entry -> command published
 -> command at the plant (docs/graph.md, "Latency budget").
+
+With ``$BIKE_LATENCY_TRACE`` set to a directory, each node also writes every sample of its
+stages, keyed by the sensor stamp, to ``<dir>/<node>.json`` at exit (:func:`write_trace`), so
+one slow cycle can be followed through the chain (:func:`merge_traces`).
 """
 
 from __future__ import annotations
 
+import json
+import os
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["AgeStats"]
+__all__ = ["TRACE_ENV", "AgeStats", "merge_traces", "write_trace"]
+
+#: Environment variable: directory for the per-sample stage traces (unset: none written).
+TRACE_ENV = "BIKE_LATENCY_TRACE"
 
 
 class AgeStats:
@@ -21,13 +31,20 @@ class AgeStats:
 
     def __init__(self, maxlen: int = 20000, skip: int = 10):
         self._values: deque[float] = deque(maxlen=maxlen)
+        self._stamps: deque[int] = deque(maxlen=maxlen)
         self._skip = skip
 
-    def add(self, ms: float) -> None:
+    def add(self, ms: float, stamp_ns: int = 0) -> None:
+        """One age [ms]; ``stamp_ns``: the sensor stamp it belongs to (for the trace)."""
         if self._skip > 0:
             self._skip -= 1
             return
         self._values.append(ms)
+        self._stamps.append(stamp_ns)
+
+    def trace(self) -> dict:
+        """``{"stamp_ns": [...], "ms": [...]}``: the kept samples, oldest first."""
+        return {"stamp_ns": list(self._stamps), "ms": [round(v, 4) for v in self._values]}
 
     def __len__(self) -> int:
         return len(self._values)
@@ -40,3 +57,33 @@ class AgeStats:
         return {"n": int(a.size), "p50_ms": round(float(np.percentile(a, 50)), 4),
                 "p99_ms": round(float(np.percentile(a, 99)), 4),
                 "max_ms": round(float(a.max()), 4)}
+
+
+def write_trace(node: str, stages: dict, directory: str | None = None) -> Path | None:
+    """Write ``{stage: AgeStats.trace()}`` to ``<directory>/<node>.json`` (directory default
+    ``$BIKE_LATENCY_TRACE``; nothing written, None returned, when neither is set)."""
+    directory = directory or os.environ.get(TRACE_ENV)
+    if not directory:
+        return None
+    path = Path(directory) / f"{node}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({k: v.trace() for k, v in stages.items()}))
+    return path
+
+
+def merge_traces(directory: str | Path, stages) -> dict:
+    """Join the traces of a run by sensor stamp.
+
+    ``stages``: ``(name, node, stage)`` in chain order. Returns ``{"stamp_ns": array,
+    name: array (ms, NaN where that stage has no sample of that stamp), ...}`` over the
+    stamps every stage has."""
+    cols = []
+    for _name, node, stage in stages:
+        path = Path(directory) / f"{node}.json"
+        tr = json.loads(path.read_text()).get(stage, {}) if path.exists() else {}
+        cols.append(dict(zip(tr.get("stamp_ns", []), tr.get("ms", []), strict=True)))
+    common = sorted(set.intersection(*(set(c) for c in cols))) if cols else []
+    out: dict = {"stamp_ns": np.asarray(common, dtype=np.int64)}
+    for (name, _node, _stage), c in zip(stages, cols, strict=True):
+        out[name] = np.asarray([c[k] for k in common], float)
+    return out

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 
 from bike_common import topics
-from bike_common.latency import AgeStats
+from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_PUB_QOS,
     CONTROL_QOS,
@@ -364,7 +364,8 @@ class EstimatorNode(Node):
         if t is None:
             return
         now_ns = self._node_clock.now().nanoseconds
-        self.age_entry.add((now_ns - stamp_to_ns(msg.header.stamp)) * 1e-6)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        self.age_entry.add((now_ns - stamp_ns) * 1e-6, stamp_ns)
         try:
             av, la = msg.angular_velocity, msg.linear_acceleration
             self.est.on_imu(t, (av.x, av.y, av.z), (la.x, la.y, la.z))
@@ -383,7 +384,8 @@ class EstimatorNode(Node):
             return
         self._last_imu_t = self._last_pub_t
         self._proc_ms.append((time.monotonic() - wall) * 1e3)
-        self.age_publish.add((self._node_clock.now().nanoseconds - self._pub_stamp_ns) * 1e-6)
+        self.age_publish.add((self._node_clock.now().nanoseconds - self._pub_stamp_ns) * 1e-6,
+                             self._pub_stamp_ns)
 
     def on_joints(self, msg: JointState) -> None:
         c = self.counts["joints"]
@@ -660,6 +662,8 @@ class EstimatorNode(Node):
                                 "rejected_stamp": c.rejected_stamp}
                             for k, c in self.counts.items()}}
         print("estimator_node summary " + json.dumps(summary, default=str), flush=True)
+        write_trace("estimator_node", {"imu_age_at_entry": self.age_entry,
+                                       "state_age_at_publish": self.age_publish})
 
 
 def main(args=None):

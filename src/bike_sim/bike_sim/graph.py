@@ -266,6 +266,7 @@ def _say(cfg: RunConfig, text: str) -> None:
 
 def run_graph(cfg: RunConfig) -> RunResult:
     """Run the whole graph once; always stops and reaps every process it started."""
+    from bike_common.latency import TRACE_ENV
     from bike_model.track import load_track
 
     traj = load_track(cfg.track)
@@ -274,6 +275,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
     out.mkdir(parents=True, exist_ok=True)
     mcap_path = out / "run.mcap"
     env = dds_env(pick_domain_id())
+    # every chain node writes its per-sample stage ages here at exit (bike_common.latency)
+    env[TRACE_ENV] = str(out / "trace")
     timeout = cfg.timeout_s or (traj.length / (cfg.speed_kmh / 3.6) * 2.0 + 30.0)
     expect = dict(MATCHES)
     if cfg.plant == "can":

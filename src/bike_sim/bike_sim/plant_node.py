@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from bike_common import topics
-from bike_common.latency import AgeStats
+from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_PUB_QOS,
@@ -109,6 +109,7 @@ class PlantNode(Node):
         self.clamped = 0
         self.latencies = AgeStats()     # actuation latency (first 10 skipped), ms
         self.publish_lag = AgeStats()   # IMU sample time -> its publish (plant clock), ms
+        self.publish_done = AgeStats()  # ... -> that publish call returned, ms
         # what the actuator sees: |arrival period of the balance commands - sensor period|, ms
         self.arrival_jitter = AgeStats()
         self._last_arrival_ns: int | None = None
@@ -143,8 +144,11 @@ class PlantNode(Node):
             return self.sim_t
         return time.monotonic() - self.wall0
 
+    def _ns(self, t: float) -> int:
+        return self.t0_ns + int(round(t * 1e9))
+
     def stamp(self, t: float):
-        return Time(nanoseconds=self.t0_ns + int(round(t * 1e9))).to_msg()
+        return Time(nanoseconds=self._ns(t)).to_msg()
 
     # ------------------------------------------------------------------ callbacks
     def on_tick(self) -> None:
@@ -179,10 +183,13 @@ class PlantNode(Node):
         for ev in events:
             st = self.stamp(ev.t)
             if ev.kind == "imu":
-                if not self.sim.held:  # the ride: after the launcher's release
-                    self.publish_lag.add((self.plant_now() - ev.t) * 1e3)
+                ride = not self.sim.held  # the ride: after the launcher's release
+                if ride:
+                    self.publish_lag.add((self.plant_now() - ev.t) * 1e3, self._ns(ev.t))
                 self._publish(self.pub_imu, msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
                                                             self.gyro_var, self.accel_var))
+                if ride:
+                    self.publish_done.add((self.plant_now() - ev.t) * 1e3, self._ns(ev.t))
                 self._publish(self.pub_truth, msgconv.state_msg(
                     st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
             elif ev.kind == "joints":
@@ -212,7 +219,7 @@ class PlantNode(Node):
         if stamp_to_ns(msg.state_stamp) > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)
             self.last_latency = (now_ns - stamp_to_ns(msg.state_stamp)) * 1e-9
-            self.latencies.add(self.last_latency * 1e3)
+            self.latencies.add(self.last_latency * 1e3, stamp_to_ns(msg.state_stamp))
             if self._last_arrival_ns is not None:
                 self.arrival_jitter.add(abs((now_ns - self._last_arrival_ns) * 1e-6
                                             - self._period_ms))
@@ -250,12 +257,16 @@ class PlantNode(Node):
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
+                   "imu_publish_done": self.publish_done.summary(),
                    "actuation_latency": self.latencies.summary(),
                    "command_arrival_jitter": self.arrival_jitter.summary(),
                    "publish_max_ms": {self._topic_names[pub]: round(ms, 3)
                                       for pub, ms in self.publish_max_ms.items()},
                    "publish_over_5ms": self.publish_slow}
         print("plant_node summary " + json.dumps(summary), flush=True)
+        write_trace("plant_node", {"imu_publish_lag": self.publish_lag,
+                                   "imu_publish_done": self.publish_done,
+                                   "actuation_latency": self.latencies})
 
 
 def main(args=None):

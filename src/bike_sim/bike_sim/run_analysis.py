@@ -361,6 +361,9 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     out["plant_arrival_jitter_p50_ms"] = aj.get("p50_ms", math.nan)
     out["plant_arrival_jitter_p99_ms"] = aj.get("p99_ms", math.nan)
     out.update(latency_budget(log_dir) if log_dir else {})
+    trace_dir = Path(log_dir).parent / "trace" if log_dir else None
+    if trace_dir is not None and trace_dir.is_dir():
+        out.update(slow_cycles(trace_dir))
     return out
 
 
@@ -379,6 +382,50 @@ BUDGET_STAGES = (
     ("budget_plant_arrival", "plant", "plant_node", "actuation_latency",
      "command applied at the plant"),
 )
+
+
+#: The stages of the per-sample trace (bike_common.latency.write_trace), in chain order:
+#: (name, node, stage); each step between two is one hop or one node's own work.
+TRACE_STAGES = (
+    ("plant_tick", "plant_node", "imu_publish_lag"),
+    ("plant_published", "plant_node", "imu_publish_done"),
+    ("estimator_entry", "estimator_node", "imu_age_at_entry"),
+    ("estimator_published", "estimator_node", "state_age_at_publish"),
+    ("balance_entry", "balance_node", "state_age_at_entry"),
+    ("balance_published", "balance_node", "state_age_at_publish"),
+    ("plant_arrival", "plant_node", "actuation_latency"),
+)
+
+
+def slow_cycles(trace_dir: str | Path, over_ms: float | None = None) -> dict:
+    """Where the cycles slower than ``over_ms`` (default: the latency goal) lost their time.
+
+    From the nodes' per-sample traces (joined by sensor stamp): ``trace_cycles`` (cycles
+    every stage saw), ``slow_cycles`` (actuation latency > ``over_ms``), and for each step
+    between two stages (``step_<from>_to_<to>``) its p50 over all cycles and over the slow
+    ones, and in how many slow cycles it was the longest step (``slow_worst_step``)."""
+    from bike_common.latency import merge_traces
+
+    over = BENCH_GOALS["plant_latency_p99_ms"] if over_ms is None else over_ms
+    m = merge_traces(trace_dir, TRACE_STAGES)
+    n = len(m["stamp_ns"])
+    out: dict = {"trace_cycles": n}
+    if n == 0:
+        return out
+    names = [s[0] for s in TRACE_STAGES]
+    steps = {f"{a}_to_{b}": m[b] - m[a] for a, b in zip(names[:-1], names[1:], strict=True)}
+    slow = m[names[-1]] > over
+    out["slow_cycles"] = int(slow.sum())
+    worst = {k: 0 for k in steps}
+    if slow.any():
+        mat = np.vstack(list(steps.values()))[:, slow]
+        for i in np.argmax(mat, axis=0):
+            worst[list(steps)[i]] += 1
+    for k, v in steps.items():
+        out[f"step_{k}_p50_ms"] = _pct(v, 50)
+        out[f"step_{k}_slow_p50_ms"] = _pct(v[slow], 50)
+    out["slow_worst_step"] = worst
+    return out
 
 
 def latency_budget(log_dir: str | Path) -> dict:

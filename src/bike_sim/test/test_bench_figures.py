@@ -74,3 +74,25 @@ def test_missing_plant_summary_gives_nan_not_an_error(tmp_path):
     f = bench_figures(tmp_path / "run.mcap", tmp_path / "logs")
     assert np.isnan(f["plant_latency_p99_ms"]) and np.isnan(f["plant_arrival_jitter_p99_ms"])
     assert f["mpc_missed_cycles"] == 0
+
+
+def test_slow_cycles_name_the_step_that_took_the_time(tmp_path):
+    from bike_common.latency import AgeStats, write_trace
+    from bike_sim.run_analysis import TRACE_STAGES, slow_cycles
+
+    base = [0.2, 0.4, 1.0, 1.8, 2.1, 2.2, 2.7]    # one cycle's ages along TRACE_STAGES
+    stats = {(node, stage): AgeStats(skip=0) for _n, node, stage in TRACE_STAGES}
+    for k in range(100):
+        ages = list(base)
+        if k % 10 == 0:             # every tenth cycle: the estimator takes 3 ms more
+            ages = ages[:3] + [a + 3.0 for a in ages[3:]]
+        for (_n, node, stage), age in zip(TRACE_STAGES, ages, strict=True):
+            stats[(node, stage)].add(age, 1000 + k)
+    for node in {n for _x, n, _s in TRACE_STAGES}:
+        write_trace(node, {st: a for (nd, st), a in stats.items() if nd == node}, tmp_path)
+    out = slow_cycles(tmp_path)
+    assert out["trace_cycles"] == 100 and out["slow_cycles"] == 10
+    assert out["slow_worst_step"]["estimator_entry_to_estimator_published"] == 10
+    key = "step_estimator_entry_to_estimator_published"
+    assert out[f"{key}_p50_ms"] == pytest.approx(0.8)
+    assert out[f"{key}_slow_p50_ms"] == pytest.approx(3.8)
