@@ -88,7 +88,9 @@ def imu_model(k: ModelConstants, x: np.ndarray, v_cmd=None, imu_xz=(0.0, 0.0),
     """
     s = lean_sign
     xi, zi = imu_xz
-    v, phi, phid, delta, deld = x[V], x[PHI], x[PHI_DOT], x[DELTA], x[DELTA_DOT]
+    # Python floats: scalar arithmetic on numpy scalars is several times slower
+    xl = np.asarray(x, float).tolist()
+    v, phi, phid, delta, deld = xl[V], xl[PHI], xl[PHI_DOT], xl[DELTA], xl[DELTA_DOT]
     g = k.g
     pb = k.p / k.b
     T = math.tan(delta)
@@ -104,63 +106,70 @@ def imu_model(k: ModelConstants, x: np.ndarray, v_cmd=None, imu_xz=(0.0, 0.0),
             vdot, vdot_v = math.copysign(k.max_accel, a_raw), 0.0
         else:
             vdot, vdot_v = a_raw, -1.0 / k.drive_tau
-    # yaw rate (Eq. 5) and gradient over _LOC = (v, phi, phid, delta, deld)
+    # Every Jacobian row below is a combination of seven gradients over _LOC = (v, phi, phid,
+    # delta, deld): those of r, rho, rhod, rhodd, v, vdot and rd (rows of G). The rows are
+    # built as scalar coefficients C (6 x 7) and Hl = C @ G: one small product instead of
+    # some sixty 5-vector operations (this runs on every IMU sample, in the control loop).
+    # yaw rate (Eq. 5) and its gradient
     r = v * pb * T / cphi
-    gr = np.array([pb * T / cphi, r * tphi, 0.0, v * pb * S / cphi, 0.0])
-    # yaw acceleration
+    gr = (pb * T / cphi, r * tphi, 0.0, v * pb * S / cphi, 0.0)
+    # yaw acceleration rd = pb * B / cos(phi)
     B = vdot * T + v * S * deld + v * T * tphi * phid
-    gB = np.array([
-        vdot_v * T + S * deld + T * tphi * phid,
-        v * T * (1.0 + tphi * tphi) * phid,
-        v * T * tphi,
-        vdot * S + 2.0 * v * T * S * deld + v * S * tphi * phid,
-        v * S,
-    ])
     rd = pb * B / cphi
-    grd = (pb / cphi) * gB
-    grd[1] += rd * tphi
+    q = pb / cphi
+    grd = (q * (vdot_v * T + S * deld + T * tphi * phid),
+           q * v * T * (1.0 + tphi * tphi) * phid + rd * tphi,
+           q * v * T * tphi,
+           q * (vdot * S + 2.0 * v * T * S * deld + v * S * tphi * phid),
+           q * v * S)
     # lean acceleration (Eq. 7)
     acc = roll_acceleration(k, phi, phid, delta, v, vdot, deld)
     a_phi, a_phid, a_d, a_v, a_vd, a_dd = roll_acceleration_grad(k, phi, phid, delta, v, vdot,
                                                                  deld)
-    gacc = np.array([a_v + a_vd * vdot_v, a_phi, a_phid, a_d, a_dd])
-    # body roll rho = s*phi
+    # body roll rho = s*phi and its derivatives
     rho = s * phi
     rhod = s * phid
     rhodd = s * acc
     sr, cr = math.sin(rho), math.cos(rho)
-    # gradients of rho, rhod, rhodd, v, vdot over _LOC
-    grho = np.array([0.0, s, 0.0, 0.0, 0.0])
-    grhod = np.array([0.0, 0.0, s, 0.0, 0.0])
-    grhodd = s * gacc
-    gv = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
-    gvdot = np.array([vdot_v, 0.0, 0.0, 0.0, 0.0])
-
-    z = np.empty(6)
-    Hl = np.empty((6, 5))
-    # gyro
-    z[0] = rhod + x[BGX]
-    Hl[0] = grhod
-    z[1] = r * sr
-    Hl[1] = gr * sr + r * cr * grho
-    z[2] = r * cr + x[BGZ]
-    Hl[2] = gr * cr - r * sr * grho
-    # accel x
-    z[3] = vdot + 2.0 * r * zi * cr * rhod + rd * zi * sr - r * r * xi
-    Hl[3] = (gvdot + 2.0 * zi * (gr * cr * rhod - r * sr * rhod * grho + r * cr * grhod)
-             + zi * (grd * sr + rd * cr * grho) - 2.0 * r * xi * gr)
-    # accel y
-    z[4] = (v * r * cr + g * sr - zi * rhodd + rd * xi * cr + r * r * zi * sr * cr)
-    Hl[4] = ((gv * r + v * gr) * cr - v * r * sr * grho + g * cr * grho - zi * grhodd
-             + xi * (grd * cr - rd * sr * grho)
-             + zi * (2.0 * r * gr * sr * cr + r * r * (cr * cr - sr * sr) * grho))
-    # accel z
-    z[5] = (-v * r * sr + g * cr - zi * rhod * rhod - rd * xi * sr - r * r * zi * sr * sr)
-    Hl[5] = (-(gv * r + v * gr) * sr - v * r * cr * grho - g * sr * grho
-             - 2.0 * zi * rhod * grhod - xi * (grd * sr + rd * cr * grho)
-             - zi * (2.0 * r * gr * sr * sr + r * r * 2.0 * sr * cr * grho))
+    G = np.array((
+        gr,
+        (0.0, s, 0.0, 0.0, 0.0),                                         # rho
+        (0.0, 0.0, s, 0.0, 0.0),                                         # rhod
+        (s * (a_v + a_vd * vdot_v), s * a_phi, s * a_phid, s * a_d, s * a_dd),  # rhodd
+        (1.0, 0.0, 0.0, 0.0, 0.0),                                       # v
+        (vdot_v, 0.0, 0.0, 0.0, 0.0),                                    # vdot
+        grd,
+    ))
+    rr = r * r
+    #     r                     rho                                          rhod
+    #     rhodd  v        vdot  rd
+    C = np.array((
+        # gyro x, y, z
+        (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+        (sr, r * cr, 0.0, 0.0, 0.0, 0.0, 0.0),
+        (cr, -r * sr, 0.0, 0.0, 0.0, 0.0, 0.0),
+        # accel x
+        (2.0 * zi * cr * rhod - 2.0 * r * xi, zi * (rd * cr - 2.0 * r * sr * rhod),
+         2.0 * zi * r * cr, 0.0, 0.0, 1.0, zi * sr),
+        # accel y
+        (v * cr + 2.0 * zi * r * sr * cr,
+         -v * r * sr + g * cr - xi * rd * sr + zi * rr * (cr * cr - sr * sr),
+         0.0, -zi, r * cr, 0.0, xi * cr),
+        # accel z
+        (-v * sr - 2.0 * zi * r * sr * sr,
+         -v * r * cr - g * sr - xi * rd * cr - 2.0 * zi * rr * sr * cr,
+         -2.0 * zi * rhod, 0.0, -r * sr, 0.0, -xi * sr),
+    ))
+    z = np.array((
+        rhod + xl[BGX],
+        r * sr,
+        r * cr + xl[BGZ],
+        vdot + 2.0 * r * zi * cr * rhod + rd * zi * sr - rr * xi,
+        v * r * cr + g * sr - zi * rhodd + rd * xi * cr + rr * zi * sr * cr,
+        -v * r * sr + g * cr - zi * rhod * rhod - rd * xi * sr - rr * zi * sr * sr,
+    ))
     H = np.zeros((6, N_STATE))
-    H[:, _LOC] = Hl
+    H[:, _LOC] = C @ G
     H[0, BGX] = 1.0
     H[2, BGZ] = 1.0
     return z, H

@@ -252,7 +252,9 @@ def step(k: ModelConstants, x: np.ndarray, h: float, u=None, v_cmd=None):
         Jacobian of the discrete map (exact for the motor/drive blocks and first order in ``h``
         plus the leading ``h^2`` lean term for the rest).
     """
-    phi, phid, delta, deld, v, psi = x[PHI], x[PHI_DOT], x[DELTA], x[DELTA_DOT], x[V], x[PSI]
+    # Python floats: scalar arithmetic on numpy scalars is several times slower
+    xl = np.asarray(x, float).tolist()
+    phi, phid, delta, deld, v, psi = xl[PHI], xl[PHI_DOT], xl[DELTA], xl[DELTA_DOT], xl[V], xl[PSI]
     F = np.eye(N_STATE)
     # --- motor block (exact) ---
     if u is None:
