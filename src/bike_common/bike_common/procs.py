@@ -1,7 +1,10 @@
 """Start and stop node processes by pid, and always reap them (no rclpy import).
 
 A :class:`ProcessGroup` is a context manager: every process it started is stopped on exit
-(SIGINT, then SIGKILL after a timeout) and reaped, also when the body raised.
+(SIGINT, then SIGKILL after a timeout) and reaped, also when the body raised. On Linux each
+child also gets SIGTERM when the thread that started it dies (``PR_SET_PDEATHSIG``), so a
+starter that is itself SIGKILLed (a test runner's timeout, ``kill -9`` of ``bike run``) does
+not leave its nodes running.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -64,6 +68,24 @@ class NodeProcess:
         return False
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int):
+    """A ``preexec_fn``: SIGTERM to the child when its parent (thread) dies; if the parent is
+    already gone by then, SIGTERM at once."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def preexec() -> None:
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
+
+
 class ProcessGroup:
     """Processes started together and stopped together, in reverse start order."""
 
@@ -74,7 +96,10 @@ class ProcessGroup:
 
     def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None,
               cwd: str | os.PathLike | None = None) -> NodeProcess:
-        """Start ``argv`` with stdout and stderr into ``<log_dir>/<name>.log``."""
+        """Start ``argv`` with stdout and stderr into ``<log_dir>/<name>.log``.
+
+        The child gets SIGTERM when the calling *thread* ends (Linux): call it from the
+        thread that outlives the processes (the main thread everywhere in this project)."""
         log_path = None
         out = subprocess.DEVNULL
         if self.log_dir is not None:
@@ -86,6 +111,8 @@ class ProcessGroup:
                 [str(a) for a in argv], stdout=out, stderr=subprocess.STDOUT,
                 env=env if env is not None else self.env, cwd=cwd,
                 start_new_session=True,
+                preexec_fn=(_die_with_parent(os.getpid()) if sys.platform.startswith("linux")
+                            else None),
             )
         finally:
             if out is not subprocess.DEVNULL:

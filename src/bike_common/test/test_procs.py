@@ -45,3 +45,49 @@ def test_a_process_ignoring_sigint_is_killed_and_everything_is_reaped_on_error(t
     assert all(_gone(pid) for pid in pids)
     assert stubborn.returncode == -9          # SIGINT ignored -> SIGKILL
     assert other.returncode not in (None, 0)  # stopped by SIGINT (KeyboardInterrupt)
+
+
+STARTER = """
+import sys, time
+from pathlib import Path
+from bike_common.procs import ProcessGroup
+group = ProcessGroup(log_dir=Path(sys.argv[1]))
+child = group.start("child", [sys.executable, "-c", "import time; time.sleep(60)"])
+print(child.pid, flush=True)
+time.sleep(60)
+"""
+
+
+def _dead(pid: int) -> bool:
+    """Gone, or a zombie waiting for whoever adopted it."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux")
+def test_children_end_when_their_starter_is_killed(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    starter = subprocess.Popen([sys.executable, "-c", STARTER, str(tmp_path)],
+                               stdout=subprocess.PIPE, text=True)
+    child = None
+    try:
+        child = int(starter.stdout.readline())
+        assert not _dead(child)
+        starter.send_signal(signal.SIGKILL)     # no chance to stop its group
+        starter.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while not _dead(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _dead(child), "the child outlived its SIGKILLed starter"
+    finally:
+        if starter.poll() is None:
+            starter.kill()
+            starter.wait(timeout=10)
+        if child is not None and not _dead(child):
+            os.kill(child, signal.SIGKILL)
