@@ -80,7 +80,11 @@ def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
                                         "-p", "topics_regex:=^/bike/state$"], env=ros_env)
     estimator = procs.start("estimator_node",
                             [executable("bike_estimation", "estimator_node")], env=ros_env)
-    time.sleep(2.0)  # the recorder's graph poll finds /bike/state once the estimator is up
+    # the recorder's graph poll subscribes /bike/state once the estimator's publisher is up; the
+    # fixed 2 s wait that was here could lose the first replayed states on a slow start (a
+    # suspect for the one retry of this test in CI, whose first failure was not printed)
+    assert recorder.wait_for_log(f"recording {topics.STATE} ", timeout=60.0), \
+        recorder.log_text()[-3000:] + estimator.log_text()[-3000:]
     play = subprocess.run([executable("bike_bag", "replayer"), str(recorded_mcap),
                            "--topics", *REPLAYED, "--wait-subscribers", "20", "--delay", "1.0"],
                           capture_output=True, text=True, timeout=120, env=ros_env)
