@@ -54,6 +54,7 @@ def ekf_times(kind: str, events, x0) -> list[float]:
 
     from bike_estimation.config import EstimatorConfig
     from bike_estimation.ekf import BikeEstimator
+    from bike_estimation.scenario import deliver
 
     est = BikeEstimator(None, EstimatorConfig(), x0=x0, P0=np.eye(10) * 1e-3, t0=0.0)
     out = []
@@ -64,12 +65,8 @@ def ekf_times(kind: str, events, x0) -> list[float]:
             t0 = pc()
             est.on_imu(t, data[0], data[1])
             out.append(pc() - t0)
-        elif what == "steer":
-            est.on_steer(t, data)
-        elif what == "wheel":
-            est.on_wheel(t, data)
-        elif what == "command":
-            est.on_command(t, *data)
+        else:
+            deliver(est, t, what, data)
     return out[SKIP:]
 
 

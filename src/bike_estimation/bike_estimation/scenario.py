@@ -322,21 +322,30 @@ def run_filter(run: Run, est, use_commands=True, transform=None) -> FilterTrace:
 
     for t, kind, data in ev_iter:
         sample_until(t)
-        if kind == "imu":
-            est.on_imu(t, data[0], data[1])
-        elif kind == "steer":
-            est.on_steer(t, data)
-        elif kind == "wheel":
-            est.on_wheel(t, data)
-        elif kind == "gnss":
-            if len(data) == 3:
-                est.on_gnss_enu(t, data[0], data[1], data[2])
-            else:
-                est.on_gnss(t, *data)
-        elif kind == "command" and use_commands:
-            est.on_command(t, *data)
+        if kind != "command" or use_commands:
+            deliver(est, t, kind, data)
     sample_until(math.inf)
     return FilterTrace(t=run.t.copy(), x=xs, P=Ps)
+
+
+def deliver(est, t, kind, data) -> None:
+    """Hand one ``Run.events`` entry ``(t, kind, data)`` to the matching ``on_*`` of ``est``
+    (GNSS: ``(east, north, cov)`` in ENU, or ``(lat, lon, alt[, cov])``)."""
+    if kind == "imu":
+        est.on_imu(t, data[0], data[1])
+    elif kind == "steer":
+        est.on_steer(t, data)
+    elif kind == "wheel":
+        est.on_wheel(t, data)
+    elif kind == "gnss":
+        if len(data) == 3:
+            est.on_gnss_enu(t, data[0], data[1], data[2])
+        else:
+            est.on_gnss(t, *data)
+    elif kind == "command":
+        est.on_command(t, *data)
+    else:
+        raise ValueError(f"unknown event kind {kind!r}")
 
 
 def wrap(a):

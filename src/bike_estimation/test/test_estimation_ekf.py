@@ -8,7 +8,7 @@ import pytest
 
 from bike_estimation import BikeEstimator, Estimate, EstimatorConfig
 from bike_estimation.model import N_STATE, STATE_NAMES
-from bike_estimation.scenario import Run, run_filter, simulate, wrap
+from bike_estimation.scenario import Run, deliver, run_filter, simulate, wrap
 
 
 @functools.cache
@@ -131,17 +131,8 @@ def test_gnss_outage_dead_reckons_with_growing_covariance():
 
 
 def _feed(est, events):
-    for t, kind, data in events:
-        if kind == "imu":
-            est.on_imu(t, *data)
-        elif kind == "steer":
-            est.on_steer(t, data)
-        elif kind == "wheel":
-            est.on_wheel(t, data)
-        elif kind == "gnss":
-            est.on_gnss_enu(t, *data)
-        else:
-            est.on_command(t, *data)
+    for ev in events:
+        deliver(est, *ev)
 
 
 def test_delayed_messages_within_window_equal_in_order_processing():
