@@ -113,6 +113,10 @@ class PlantNode(Node):
         # what the actuator sees: |arrival period of the balance commands - sensor period|, ms
         self.arrival_jitter = AgeStats()
         self._last_arrival_ns: int | None = None
+        # the plant's own timer: |tick-to-tick interval - period|, ms (wall time; the sensor
+        # stamps follow the tick, so this is part of the command period jitter downstream)
+        self.tick_jitter = AgeStats()
+        self._last_tick: float | None = None
         self.last_latency = 0.0
         self.fall_reported = False
         # the longest time one publish call took, per topic [ms], and the calls over 5 ms: a
@@ -157,6 +161,12 @@ class PlantNode(Node):
             clk = Clock()
             clk.clock = self.stamp(self.sim_t)
             self.pub_clock.publish(clk)
+        else:
+            now = self.plant_now()
+            if self._last_tick is not None and not self.sim.held:
+                self.tick_jitter.add(abs(now - self._last_tick - self.tick_period) * 1e3,
+                                     self._ns(now))
+            self._last_tick = now
         self.advance()
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
@@ -260,11 +270,13 @@ class PlantNode(Node):
                    "imu_publish_done": self.publish_done.summary(),
                    "actuation_latency": self.latencies.summary(),
                    "command_arrival_jitter": self.arrival_jitter.summary(),
+                   "tick_jitter": self.tick_jitter.summary(),
                    "publish_max_ms": {self._topic_names[pub]: round(ms, 3)
                                       for pub, ms in self.publish_max_ms.items()},
                    "publish_over_5ms": self.publish_slow}
         print("plant_node summary " + json.dumps(summary), flush=True)
-        write_trace("plant_node", {"imu_publish_lag": self.publish_lag,
+        write_trace("plant_node", {"tick_jitter": self.tick_jitter,
+                                   "imu_publish_lag": self.publish_lag,
                                    "imu_publish_done": self.publish_done,
                                    "actuation_latency": self.latencies})
 

@@ -315,6 +315,7 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
       the IMU stamp the command answers; the plant drops the first 10), and the same at the
       recorder (``timing``: receive time minus state_stamp); ``plant_arrival_jitter_*``: the
       commands' arrival period at the plant minus 10 ms (what the actuator sees);
+      ``plant_tick_jitter_*``: the plant's own 100 Hz timer, |tick interval - 10 ms|;
     - MPC missed cycles: gaps > 150 ms between the header stamps of /bike/tracking_cmd (the
       MPC's own cycle times); ``mpc_rx_*`` the same from the recorder's receive times, which
       include the recorder's scheduling (it runs without real-time priority).
@@ -360,6 +361,9 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     aj = (plant or {}).get("command_arrival_jitter", {})
     out["plant_arrival_jitter_p50_ms"] = aj.get("p50_ms", math.nan)
     out["plant_arrival_jitter_p99_ms"] = aj.get("p99_ms", math.nan)
+    tj = (plant or {}).get("tick_jitter", {})
+    out["plant_tick_jitter_p99_ms"] = tj.get("p99_ms", math.nan)
+    out["plant_tick_jitter_max_ms"] = tj.get("max_ms", math.nan)
     out.update(latency_budget(log_dir) if log_dir else {})
     trace_dir = Path(log_dir).parent / "trace" if log_dir else None
     if trace_dir is not None and trace_dir.is_dir():

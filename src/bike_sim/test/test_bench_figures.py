@@ -51,7 +51,8 @@ def test_figures_from_stamps_receive_times_and_the_plant_summary(tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
     plant = {"actuation_latency": {"n": 390, "p50_ms": 2.5, "p99_ms": 4.5, "max_ms": 6.0},
-             "command_arrival_jitter": {"n": 389, "p50_ms": 0.1, "p99_ms": 1.2, "max_ms": 3.0}}
+             "command_arrival_jitter": {"n": 389, "p50_ms": 0.1, "p99_ms": 1.2, "max_ms": 3.0},
+             "tick_jitter": {"n": 389, "p50_ms": 0.05, "p99_ms": 0.7, "max_ms": 4.0}}
     (logs / "plant.log").write_text("[INFO] up\nplant_node summary " + json.dumps(plant) + "\n")
     f = bench_figures(tmp_path / "run.mcap", logs)
     assert f["steer_commands"] == n and f["tracking_commands"] == len(track)
@@ -64,6 +65,7 @@ def test_figures_from_stamps_receive_times_and_the_plant_summary(tmp_path):
     assert f["mpc_period_max_ms"] == pytest.approx(200.0, abs=1e-3)
     assert f["plant_latency_p99_ms"] == 4.5
     assert f["plant_arrival_jitter_p99_ms"] == 1.2
+    assert f["plant_tick_jitter_p99_ms"] == 0.7 and f["plant_tick_jitter_max_ms"] == 4.0
     goals = bench_goals(f)
     assert goals["plant_latency_p99_under_5ms"] and not goals["mpc_never_missed"]
 
