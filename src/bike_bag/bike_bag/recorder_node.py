@@ -196,9 +196,9 @@ class Recorder(Node):
         writer = self.writer
         cid = rec.channel
 
-        def callback(data, info, rec=rec):
+        def callback(data, info, rec=rec, log_time=None):
             # Cheap on purpose: a clock read, two counters and an append to the chunk.
-            now = time.time_ns()
+            now = log_time or time.time_ns()
             rec.received += 1
             self.received += 1
             if writer.finished:
@@ -262,10 +262,35 @@ class Recorder(Node):
                f"{c['received']} received")
         self._diag_pub.publish(diagnostic_array(self, level, msg, c, name="bike_bag/recorder"))
 
+    def drain(self, budget_s: float = 2.0) -> int:
+        """Record what the subscriptions still hold and return how many messages.
+
+        A stop can come while this node is behind (it runs without real-time priority): the
+        messages are then waiting in its reader queues (up to ``depth`` per topic), and
+        taking them still works after a signal has shut the context down. Each is recorded
+        with its DDS reception time as log time."""
+        n = 0
+        end = time.monotonic() + budget_s
+        for rec in list(self.topics.values()):
+            sub = rec.sub
+            while time.monotonic() < end:
+                try:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - a destroyed handle: nothing more here
+                    break
+                if taken is None:
+                    break
+                data, info = taken
+                sub.callback(data, info, log_time=info.get("received_timestamp") or None)
+                n += 1
+        return n
+
     def on_shutdown(self) -> None:
         if self.writer.finished:
             return
+        drained = 0
         try:
+            drained = self.drain()
             self.writer.finish()
         finally:
             c = self.counters()
@@ -274,7 +299,7 @@ class Recorder(Node):
                     f"{c['written']}, dropped {c['dropped']}, write errors "
                     f"{c['write_errors']}, {c['topics']} topics, {c['chunks']} chunks "
                     f"(closed at most {c['max_chunk_age_s']} s after their first message), "
-                    f"{c['seconds']} s; "
+                    f"{c['seconds']} s, {drained} taken from the queues at the stop; "
                     f"per topic: {per_topic}")
             if self.context.ok():
                 self.get_logger().info(line)

@@ -194,3 +194,46 @@ def test_recorder_status_on_diagnostics(scenario):
     assert seen, "no recorder status recorded"
     assert {"received", "written", "dropped", "chunks"} <= set(seen[-1])
     assert all(v["dropped"] == "0" for v in seen)
+
+
+def test_messages_still_queued_at_a_stop_are_recorded(tmp_path, ros_env, monkeypatch):
+    """A stop while the recorder is behind: what waits in its reader queue still lands in the
+    file (in process: 200 messages published while the recorder does not spin, then the
+    context shut down as SIGINT does, then the node's shutdown path)."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    from bike_bag.recorder_node import Recorder
+
+    for k, v in ros_env.items():
+        monkeypatch.setenv(k, v)
+    out = tmp_path / "queued.mcap"
+    rclpy.init(args=["--ros-args", "-p", f"output:={out}", "-p", "topics_regex:=^/queued$",
+                     "-p", "poll_period:=0.05"])
+    try:
+        rec = Recorder()
+        other = rclpy.create_node("queued_pub")
+        pub = other.create_publisher(String, "/queued", QoSProfile(depth=500))
+        ex = SingleThreadedExecutor()
+        ex.add_node(rec)
+        deadline = time.monotonic() + 20
+        while ("/queued" not in rec.topics or pub.get_subscription_count() == 0) and \
+                time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert "/queued" in rec.topics
+        for i in range(200):
+            pub.publish(String(data=str(i)))
+        time.sleep(0.5)          # delivered to the recorder's queue, not taken
+        rclpy.shutdown()         # what the signal handler does
+        rec.on_shutdown()
+        ex.shutdown()
+        rec.destroy_node()
+        other.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    _header, _summary, counts = _read(out)
+    assert counts.get("/queued") == 200, counts
