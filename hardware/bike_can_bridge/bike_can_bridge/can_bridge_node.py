@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
 from bike_can_bridge.canlog import open_writer
-from bike_can_bridge.protocol import Codec, delay_summary, load_dbc, open_bus
+from bike_can_bridge.protocol import Codec, close_bus, delay_summary, load_dbc, open_bus
 from bike_common import topics
 from bike_common.node import (
     CONTROL_QOS,
@@ -176,9 +176,11 @@ class CanBridgeNode(LifecycleNode):
     def _close(self) -> None:
         if self.bus is not None:
             try:
-                self.bus.shutdown()
-            except Exception as exc:  # noqa: BLE001
-                self.get_logger().warn(f"bus shutdown: {exc}")
+                err = close_bus(self.bus)
+            except Exception as exc:  # noqa: BLE001 - an interface's own failure: report it
+                err = repr(exc)
+            if err is not None:
+                self.get_logger().warn(f"bus shutdown: {err}")
             self.bus = None
         self.core = None
 

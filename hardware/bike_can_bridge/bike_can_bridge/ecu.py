@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import can
 
-from .protocol import TX_NAMES, Codec, RxValidator, delay_summary, open_bus, safe_send
+from .protocol import TX_NAMES, Codec, RxValidator, close_bus, delay_summary, open_bus, safe_send
 
 __all__ = ["EcuConfig", "VirtualEcu", "main"]
 
@@ -393,10 +393,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         ecu.run(duration=args.duration)
     finally:
         print("virtual_ecu summary " + json.dumps(ecu.summary()), flush=True)
-        try:
-            bus.shutdown()
-        except (OSError, can.CanError) as exc:  # the server went first (graph teardown)
-            print(f"virtual_ecu: bus shutdown: {exc!r}", flush=True)
+        err = close_bus(bus)
+        if err is not None:   # the server went first (graph teardown)
+            print(f"virtual_ecu: bus shutdown: {err}", flush=True)
     return 0
 
 

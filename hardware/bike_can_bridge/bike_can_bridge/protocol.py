@@ -371,6 +371,20 @@ def open_bus(interface: str, channel: str, bitrate: int = 500000) -> can.BusABC:
     return can.Bus(interface=interface, channel=channel, bitrate=bitrate, **kwargs)
 
 
+def close_bus(bus: can.BusABC) -> str | None:
+    """Shut ``bus`` down; the error text if its interface could not (e.g. python-can-remote
+    when the server went first: "Transport endpoint is not connected"), None otherwise.
+
+    Either way the bus is marked shut down (``BusABC.shutdown``), so its ``__del__`` does not
+    try again and print a traceback at interpreter exit."""
+    try:
+        bus.shutdown()
+        return None
+    except (OSError, can.CanError) as exc:
+        can.BusABC.shutdown(bus)
+        return repr(exc)
+
+
 def delay_summary(delays_s, skip: int = 10) -> dict:
     """``{"n", "p50_ms", "p99_ms", "max_ms"}`` of delays in seconds (the first ``skip``
     dropped: start-up)."""

@@ -138,3 +138,39 @@ def test_error_frames_interpreted():
     assert back.restarted and back.back_to_active
     generic = interpret_error_frame(can.Message(is_error_frame=True))
     assert generic.classes == ("bus_error",)
+
+
+def test_close_bus_reports_a_failed_shutdown_and_marks_the_bus_shut_down(monkeypatch):
+    """As python-can-remote's bus when the server went first: its shutdown raises before the
+    base class marks it shut down, and its __del__ then printed a traceback at exit."""
+    import gc
+    import sys
+
+    import can
+
+    from bike_can_bridge.protocol import close_bus
+
+    class GoneRemote(can.BusABC):
+        def __init__(self):
+            super().__init__(channel="gone")
+
+        def send(self, msg, timeout=None):
+            raise can.CanOperationError("gone")
+
+        def _recv_internal(self, timeout):
+            return None, False
+
+        def shutdown(self):
+            if self._is_shutdown:
+                return
+            raise OSError(107, "Transport endpoint is not connected")
+
+    unraisable = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    bus = GoneRemote()
+    assert "Transport endpoint is not connected" in close_bus(bus)
+    del bus
+    gc.collect()
+    assert unraisable == []
+    ok = can.Bus(interface="virtual", channel="close_bus_test")
+    assert close_bus(ok) is None
