@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections import deque
 from pathlib import Path
 
@@ -61,13 +62,19 @@ class AgeStats:
 
 def write_trace(node: str, stages: dict, directory: str | None = None) -> Path | None:
     """Write ``{stage: AgeStats.trace()}`` to ``<directory>/<node>.json`` (directory default
-    ``$BIKE_LATENCY_TRACE``; nothing written, None returned, when neither is set)."""
+    ``$BIKE_LATENCY_TRACE``; nothing written, None returned, when neither is set). A trace that
+    cannot be written is reported on stderr and None returned: it is a diagnostic, the node's
+    stop goes on."""
     directory = directory or os.environ.get(TRACE_ENV)
     if not directory:
         return None
     path = Path(directory) / f"{node}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({k: v.trace() for k, v in stages.items()}))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({k: v.trace() for k, v in stages.items()}))
+    except OSError as exc:
+        print(f"error: latency trace not written to {path}: {exc}", file=sys.stderr, flush=True)
+        return None
     return path
 
 
@@ -75,12 +82,16 @@ def merge_traces(directory: str | Path, stages) -> dict:
     """Join the traces of a run by sensor stamp.
 
     ``stages``: ``(name, node, stage)`` in chain order. Returns ``{"stamp_ns": array,
-    name: array (ms, NaN where that stage has no sample of that stamp), ...}`` over the
-    stamps every stage has."""
+    name: array of ms, ...}`` over the stamps that every stage has (a sample lost anywhere
+    drops that cycle). A missing file counts as an empty trace; an unreadable one raises
+    ValueError naming it."""
     cols = []
     for _name, node, stage in stages:
         path = Path(directory) / f"{node}.json"
-        tr = json.loads(path.read_text()).get(stage, {}) if path.exists() else {}
+        try:
+            tr = json.loads(path.read_text()).get(stage, {}) if path.exists() else {}
+        except (ValueError, AttributeError) as exc:   # truncated (a killed node) or not ours
+            raise ValueError(f"{path}: not a latency trace ({exc})") from exc
         cols.append(dict(zip(tr.get("stamp_ns", []), tr.get("ms", []), strict=True)))
     common = sorted(set.intersection(*(set(c) for c in cols))) if cols else []
     out: dict = {"stamp_ns": np.asarray(common, dtype=np.int64)}

@@ -43,3 +43,17 @@ def test_merge_joins_the_nodes_by_stamp(tmp_path):
     assert m["c"][2] == 5.0
     # a node without a trace file: no common stamps
     assert len(merge_traces(tmp_path, (("a", "one", "x"), ("q", "missing", "x")))["stamp_ns"]) == 0
+
+
+def test_a_truncated_trace_is_named_in_the_error(tmp_path):
+    (tmp_path / "one.json").write_text('{"x": {"stamp_ns": [1, 2')
+    with pytest.raises(ValueError, match="one.json"):
+        merge_traces(tmp_path, (("a", "one", "x"),))
+
+
+def test_an_unwritable_trace_is_reported_not_raised(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    a = AgeStats(skip=0)
+    a.add(1.0, 1)
+    assert write_trace("n", {"s": a}, tmp_path / "file" / "sub") is None
+    assert "latency trace not written" in capsys.readouterr().err

@@ -367,7 +367,10 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     out.update(latency_budget(log_dir) if log_dir else {})
     trace_dir = Path(log_dir).parent / "trace" if log_dir else None
     if trace_dir is not None and trace_dir.is_dir():
-        out.update(slow_cycles(trace_dir))
+        try:
+            out.update(slow_cycles(trace_dir))
+        except ValueError as exc:   # the figures above stand without it
+            out["trace_error"] = str(exc)
     return out
 
 

@@ -98,3 +98,13 @@ def test_slow_cycles_name_the_step_that_took_the_time(tmp_path):
     key = "step_estimator_entry_to_estimator_published"
     assert out[f"{key}_p50_ms"] == pytest.approx(0.8)
     assert out[f"{key}_slow_p50_ms"] == pytest.approx(3.8)
+
+
+def test_a_broken_trace_does_not_cost_the_other_figures(tmp_path):
+    _recording(tmp_path / "run.mcap", [2.0, 12.0, 22.0], [0.0, 10.0, 20.0], [0.0, 100.0])
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "trace").mkdir()
+    (tmp_path / "trace" / "plant_node.json").write_text("{")
+    f = bench_figures(tmp_path / "run.mcap", tmp_path / "logs")
+    assert "plant_node.json" in f["trace_error"]
+    assert f["steer_commands"] == 3
