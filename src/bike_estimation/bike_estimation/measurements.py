@@ -141,8 +141,7 @@ def imu_model(k: ModelConstants, x: np.ndarray, v_cmd=None, imu_xz=(0.0, 0.0),
         grd,
     ))
     rr = r * r
-    #     r                     rho                                          rhod
-    #     rhodd  v        vdot  rd
+    # C's columns multiply the rows of G: r, rho, rhod, rhodd, v, vdot, rd
     C = np.array((
         # gyro x, y, z
         (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
