@@ -85,13 +85,19 @@ def merge_traces(directory: str | Path, stages) -> dict:
     name: array of ms, ...}`` over the stamps that every stage has (a sample lost anywhere
     drops that cycle). A missing file counts as an empty trace; an unreadable one raises
     ValueError naming it."""
+    files: dict = {}   # node -> its trace (each file read once)
     cols = []
     for _name, node, stage in stages:
-        path = Path(directory) / f"{node}.json"
+        if node not in files:
+            path = Path(directory) / f"{node}.json"
+            try:
+                files[node] = json.loads(path.read_text()) if path.exists() else {}
+            except ValueError as exc:   # truncated (a killed node) or not JSON
+                raise ValueError(f"{path}: not a latency trace ({exc})") from exc
         try:
-            tr = json.loads(path.read_text()).get(stage, {}) if path.exists() else {}
-        except (ValueError, AttributeError) as exc:   # truncated (a killed node) or not ours
-            raise ValueError(f"{path}: not a latency trace ({exc})") from exc
+            tr = files[node].get(stage, {})
+        except AttributeError as exc:   # JSON, but not ours
+            raise ValueError(f"{Path(directory) / f'{node}.json'}: not a latency trace") from exc
         cols.append(dict(zip(tr.get("stamp_ns", []), tr.get("ms", []), strict=True)))
     common = sorted(set.intersection(*(set(c) for c in cols))) if cols else []
     out: dict = {"stamp_ns": np.asarray(common, dtype=np.int64)}

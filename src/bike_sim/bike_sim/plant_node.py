@@ -130,7 +130,6 @@ class PlantNode(Node):
         self.wall0 = time.monotonic()
         self.sim_t = 0.0
         period = 1.0 / p["imu_rate_hz"]
-        self._period_ms = period * 1e3
         if p["sim_time"]:
             period /= p["real_time_factor"]
         self.tick_period = 1.0 / p["imu_rate_hz"]
@@ -167,17 +166,18 @@ class PlantNode(Node):
                 self.tick_jitter.add(abs(now - self._last_tick - self.tick_period) * 1e3,
                                      self._ns(now))
             self._last_tick = now
-        self.advance()
+        self.advance(None if self.p["sim_time"] else now)
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
             self.get_logger().error(
                 f"FALL at t = {self.sim.t:.2f} s: |phi| = "
                 f"{math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant stopped")
 
-    def advance(self) -> None:
-        """Integrate to now and publish the samples that fell due; in wall time the sensors
-        are read at this instant (SimPlant.advance_to, exact)."""
-        self.publish_events(self.sim.advance_to(self.plant_now(), exact=not self.p["sim_time"],
+    def advance(self, now: float | None = None) -> None:
+        """Integrate to ``now`` (default: the plant clock now) and publish the samples that fell
+        due; in wall time the sensors are read at this instant (SimPlant.advance_to, exact)."""
+        self.publish_events(self.sim.advance_to(self.plant_now() if now is None else now,
+                                                exact=not self.p["sim_time"],
                                                 imu_first=self.p["imu_first"]))
 
     def _publish(self, pub, msg) -> None:
@@ -191,15 +191,16 @@ class PlantNode(Node):
 
     def publish_events(self, events) -> None:
         for ev in events:
-            st = self.stamp(ev.t)
+            ns = self._ns(ev.t)
+            st = Time(nanoseconds=ns).to_msg()
             if ev.kind == "imu":
                 ride = not self.sim.held  # the ride: after the launcher's release
                 if ride:
-                    self.publish_lag.add((self.plant_now() - ev.t) * 1e3, self._ns(ev.t))
+                    self.publish_lag.add((self.plant_now() - ev.t) * 1e3, ns)
                 self._publish(self.pub_imu, msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
                                                             self.gyro_var, self.accel_var))
                 if ride:
-                    self.publish_done.add((self.plant_now() - ev.t) * 1e3, self._ns(ev.t))
+                    self.publish_done.add((self.plant_now() - ev.t) * 1e3, ns)
                 self._publish(self.pub_truth, msgconv.state_msg(
                     st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
             elif ev.kind == "joints":
@@ -226,13 +227,14 @@ class PlantNode(Node):
         # apply at arrival: integrate up to now with the previous command first
         self.advance()
         self.sim.command(steer_rate=rate)
-        if stamp_to_ns(msg.state_stamp) > 0:
+        state_ns = stamp_to_ns(msg.state_stamp)
+        if state_ns > 0:
             now_ns = self.t0_ns + int(self.plant_now() * 1e9)
-            self.last_latency = (now_ns - stamp_to_ns(msg.state_stamp)) * 1e-9
-            self.latencies.add(self.last_latency * 1e3, stamp_to_ns(msg.state_stamp))
+            self.last_latency = (now_ns - state_ns) * 1e-9
+            self.latencies.add(self.last_latency * 1e3, state_ns)
             if self._last_arrival_ns is not None:
                 self.arrival_jitter.add(abs((now_ns - self._last_arrival_ns) * 1e-6
-                                            - self._period_ms))
+                                            - self.tick_period * 1e3))
             self._last_arrival_ns = now_ns
 
     def on_tracking(self, msg: TrackingCommand) -> None:

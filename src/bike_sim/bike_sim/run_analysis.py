@@ -423,11 +423,11 @@ def slow_cycles(trace_dir: str | Path, over_ms: float | None = None) -> dict:
     steps = {f"{a}_to_{b}": m[b] - m[a] for a, b in zip(names[:-1], names[1:], strict=True)}
     slow = m[names[-1]] > over
     out["slow_cycles"] = int(slow.sum())
-    worst = {k: 0 for k in steps}
+    keys = list(steps)
+    worst = dict.fromkeys(keys, 0)
     if slow.any():
-        mat = np.vstack(list(steps.values()))[:, slow]
-        for i in np.argmax(mat, axis=0):
-            worst[list(steps)[i]] += 1
+        for i in np.argmax(np.vstack(list(steps.values()))[:, slow], axis=0):
+            worst[keys[i]] += 1
     for k, v in steps.items():
         out[f"step_{k}_p50_ms"] = _pct(v, 50)
         out[f"step_{k}_slow_p50_ms"] = _pct(v[slow], 50)
