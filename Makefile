@@ -44,8 +44,10 @@ endif
 setup: $(VENV)/.stamp-reqs
 	@$(MAKE) --no-print-directory build
 
+# colcon, then the Whipple bicycle's generated and compiled code (cached; bike_model.whipple_codegen)
 build:
 	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build"
+	$(ENV) && python -m bike_model.whipple_codegen
 
 lint: setup
 	$(ENV) && ruff check .

@@ -14,9 +14,14 @@
   <depend>python3-numpy</depend>
   <depend>python3-scipy</depend>
   <depend>python3-yaml</depend>
+  <!-- the Whipple bicycle: derivation and code generation (run once, cached); its C back end
+       needs a C compiler, which every machine that builds bike_msgs has -->
+  <depend>python3-sympy</depend>
   <!-- pymap3d (pip) is imported lazily by bike_model.geo only; not a rosdep key here. -->
 
   <test_depend>python3-pytest</test_depend>
+  <!-- Basu-Mandal et al. 2007 reference values (dtk.bicycle); PyPI only -->
+  <test_depend>python3-dynamicisttoolkit-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -97,8 +97,50 @@ def _model_closed_loop(args) -> int:
     return 0
 
 
+def _model_eigen(args) -> int:
+    import math
+
+    from .whipple import WhippleModel
+    from .whipple_codegen import CodegenError
+    from .whipple_linear import benchmark_matrices, eigenvalues, stability_speeds
+    from .whipple_params import WhippleParamsError
+
+    try:
+        speeds = [float(s) for s in args.speeds.split(",") if s.strip()]
+    except ValueError:
+        return _err(f"--speeds must be comma-separated numbers (m/s), got {args.speeds!r}")
+    if not speeds or not all(math.isfinite(v) and v >= 0 for v in speeds):
+        return _err(f"--speeds must be finite speeds >= 0 (m/s), got {args.speeds!r}")
+    try:
+        mats = benchmark_matrices(WhippleModel(args.params))
+    except WhippleParamsError as exc:
+        return _err(exc)
+    except CodegenError as exc:
+        return _err(exc)
+    weave, capsize = stability_speeds(mats, v_max=max(10.0, max(speeds)))
+    out = {
+        "params": args.params,
+        "speeds": speeds,
+        "eigenvalues": [[[float(z.real), float(z.imag)] for z in eigenvalues(mats, v)]
+                        for v in speeds],
+        "weave_speed": weave,
+        "capsize_speed": capsize,
+        "M": mats.M.tolist(), "C1": mats.C1.tolist(), "K0": mats.K0.tolist(),
+        "K2": mats.K2.tolist(),
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    fmt = lambda v: "none in 0-10 m/s" if v is None else f"{v:.6f} m/s"  # noqa: E731
+    print(f"Whipple bicycle '{args.params}', free steer, upright straight running")
+    print(f"  weave speed {fmt(weave)}, capsize speed {fmt(capsize)}")
+    for v, ev in zip(speeds, out["eigenvalues"], strict=True):
+        print(f"  v = {v:g} m/s: " + ", ".join(f"{re:.6f}{im:+.6f}j" for re, im in ev))
+    return 0
+
+
 def register(subparsers) -> None:
-    """Add ``track`` (``import``, ``info``) and ``model`` (``closed-loop``) subcommands."""
+    """Add ``track`` (``import``, ``info``) and ``model`` (``closed-loop``, ``eigen``)."""
     tp = subparsers.add_parser("track", help="reference tracks: import, info")
     tsub = tp.add_subparsers(dest="track_cmd", metavar="{import,info}")
     tsub.required = True
@@ -117,13 +159,21 @@ def register(subparsers) -> None:
     tn.set_defaults(func=_track_info)
 
     mp = subparsers.add_parser("model", help="linear model analysis")
-    msub = mp.add_subparsers(dest="model_cmd", metavar="{closed-loop}")
+    msub = mp.add_subparsers(dest="model_cmd", metavar="{closed-loop,eigen}")
     msub.required = True
     mc = msub.add_parser("closed-loop", help="eigenvalues of the closed loop Eq. 19")
     mc.add_argument("--speed-kmh", type=float, required=True, metavar="V")
     mc.add_argument("--params", default=None, metavar="FILE", help="bike parameter YAML")
     mc.add_argument("--json", action="store_true", help="print JSON")
     mc.set_defaults(func=_model_closed_loop)
+    me = msub.add_parser("eigen", help="Whipple bicycle: free-steer eigenvalues, weave and "
+                         "capsize speeds (Meijaard et al. 2007)")
+    me.add_argument("--params", default="benchmark", metavar="benchmark|paper|FILE",
+                    help="Whipple parameter set (default benchmark)")
+    me.add_argument("--speeds", default="0,2,4,6,8,10", metavar="V1,V2,...",
+                    help="forward speeds, m/s (default 0,2,4,6,8,10)")
+    me.add_argument("--json", action="store_true", help="print JSON")
+    me.set_defaults(func=_model_eigen)
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,123 @@
+"""Linearisation of the Whipple bicycle about upright straight running (free steer).
+
+The nonlinear model (:class:`bike_model.whipple.WhippleModel`, both actuators free: roll torque
+``T_phi`` and steer torque ``T_delta`` as inputs, the rear wheel free) is linearised numerically
+by complex-step differentiation, ``df/dx = Im f(x + i h) / h`` (exact to rounding, no step-size
+trade-off), through the whole evaluation: pitch from the holonomic constraint, dependent
+speeds, constrained accelerations. In the benchmark's form (Meijaard et al. 2007, Eq. 10)::
+
+    M q'' + v C1 q' + (g K0 + v^2 K2) q = f,   q = [phi, delta],  f = [T_phi, T_delta]
+
+with ``q'' = G(q, q', f)`` from the model: ``M = (dG/df)^-1``, ``v C1 = -M dG/dq'`` and
+``g K0 + v^2 K2 = -M dG/dq``, evaluated at ``v = 0`` (``K0``) and ``v = 1`` (``C1``, ``K2``).
+Signs and axes are the benchmark's (roll and steer to the right positive).
+
+The weave speed is where the oscillatory (weave) pair becomes stable, the capsize speed
+where the largest real eigenvalue becomes positive above it; both are bracketed on a speed
+grid and refined with Brent's method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .whipple import WhippleModel
+
+__all__ = ["BenchmarkMatrices", "benchmark_matrices", "eigenvalues", "state_matrix",
+           "stability_speeds"]
+
+_H = 1e-30
+
+
+@dataclass(frozen=True)
+class BenchmarkMatrices:
+    """``M, C1, K0, K2`` (2x2 each) and ``g`` of Meijaard et al. 2007, Eq. 10."""
+
+    M: np.ndarray
+    C1: np.ndarray
+    K0: np.ndarray
+    K2: np.ndarray
+    g: float
+
+
+def _jacobians(model: WhippleModel, v: float):
+    """``dG/df``, ``dG/dq``, ``dG/dq'`` (2x2 each) at upright straight running, speed ``v``."""
+    x0 = model.state_from_upright(v).astype(complex)
+    cfg0 = WhippleModel.config().astype(complex)
+    out = {}
+    # inputs: roll torque, steer torque; coordinates: roll x[3], steer x[6]; rates x[8], x[10]
+    for name, kind, idx in (("f_phi", "cfg", "roll_torque"), ("f_delta", "cfg", "steer_torque"),
+                            ("q_phi", "x", 3), ("q_delta", "x", 6),
+                            ("qd_phi", "x", 8), ("qd_delta", "x", 10)):
+        x = x0.copy()
+        cfg = cfg0.copy()
+        if kind == "cfg":
+            from .whipple import CFG
+            cfg[CFG.index(idx)] += 1j * _H
+        else:
+            x[idx] += 1j * _H
+        _, _, _, dx = model.evaluate(x, cfg, complex_=True)
+        out[name] = np.array([dx[8].imag, dx[10].imag]) / _H
+    col = np.column_stack
+    return (col([out["f_phi"], out["f_delta"]]), col([out["q_phi"], out["q_delta"]]),
+            col([out["qd_phi"], out["qd_delta"]]))
+
+
+def benchmark_matrices(model: WhippleModel) -> BenchmarkMatrices:
+    """Linearise ``model`` into the benchmark's ``M, C1, K0, K2``."""
+    g = model.values["g"]
+    dgdf0, dgdq0, _ = _jacobians(model, 0.0)
+    m = np.linalg.inv(dgdf0)
+    k0 = -m @ dgdq0 / g
+    dgdf1, dgdq1, dgdqd1 = _jacobians(model, 1.0)
+    m1 = np.linalg.inv(dgdf1)
+    c1 = -m1 @ dgdqd1
+    k2 = -m1 @ dgdq1 - g * k0
+    return BenchmarkMatrices(M=m, C1=c1, K0=k0, K2=k2, g=g)
+
+
+def state_matrix(mats: BenchmarkMatrices, v: float) -> np.ndarray:
+    """The 4x4 state matrix of ``[phi, delta, phi', delta']`` at speed ``v``."""
+    minv = np.linalg.inv(mats.M)
+    k = mats.g * mats.K0 + v**2 * mats.K2
+    return np.block([[np.zeros((2, 2)), np.eye(2)], [-minv @ k, -minv @ (v * mats.C1)]])
+
+
+def eigenvalues(mats: BenchmarkMatrices, v: float) -> np.ndarray:
+    """The four eigenvalues at speed ``v``, sorted by real part (largest first), then imag."""
+    ev = np.linalg.eigvals(state_matrix(mats, v))
+    return np.array(sorted(ev, key=lambda z: (-z.real, -z.imag)))
+
+
+def _weave_re(mats, v):
+    ev = eigenvalues(mats, v)
+    osc = [z for z in ev if abs(z.imag) > 1e-9]
+    return max(z.real for z in osc) if osc else np.nan
+
+
+def _max_real(mats, v):
+    ev = eigenvalues(mats, v)
+    real = [z.real for z in ev if abs(z.imag) <= 1e-9]
+    return max(real) if real else np.nan
+
+
+def stability_speeds(mats: BenchmarkMatrices, v_max: float = 10.0, step: float = 0.01):
+    """``(weave_speed, capsize_speed)`` in m/s; ``None`` where no crossing is in range."""
+    grid = np.arange(0.0, v_max + step / 2, step)
+    weave = None
+    wr = [_weave_re(mats, v) for v in grid]
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], wr[:-1], wr[1:], strict=True):
+        if np.isfinite(fa) and np.isfinite(fb) and fa > 0 >= fb:
+            weave = brentq(lambda v: _weave_re(mats, v), a, b, xtol=1e-14, rtol=1e-15)
+            break
+    capsize = None
+    if weave is not None:
+        mr = [(v, _max_real(mats, v)) for v in grid if v > weave]
+        for (a, fa), (b, fb) in zip(mr[:-1], mr[1:], strict=True):
+            if np.isfinite(fa) and np.isfinite(fb) and fa < 0 <= fb:
+                capsize = brentq(lambda v: _max_real(mats, v), a, b, xtol=1e-14, rtol=1e-15)
+                break
+    return weave, capsize
