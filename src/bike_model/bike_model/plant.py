@@ -257,6 +257,11 @@ class Plant:
         """Assigning the state is ``reset(value, t)`` (keeps ``t``, clears fallen/odometer)."""
         self.reset(value, self.t)
 
+    @property
+    def fall_reason(self) -> str | None:
+        """``lean`` once fallen (``|phi|`` beyond ``fall_angle_rad``), else ``None``."""
+        return "lean" if self.fallen else None
+
     def _check_fall(self) -> None:
         if abs(self._s[PHI]) > self._fall:
             self.fallen = True

@@ -131,11 +131,15 @@ class SensorSuite:
                    + sig * math.tan(phi) * state[PHI_DOT])
         return v * sig / b, (v_dot * sig + v * sig_dot) / b
 
-    def imu_true(self, state, v_dot=0.0, phi_ddot=0.0) -> ImuSample:
-        """Noise-free IMU reading (see the module docstring for the formulas)."""
+    def imu_true(self, state, v_dot=0.0, phi_ddot=0.0, psi_rates=None) -> ImuSample:
+        """Noise-free IMU reading (see the module docstring for the formulas).
+
+        ``psi_rates`` ``(psi_dot, psi_ddot)``: the heading's rate and acceleration where the
+        plant knows them (the Whipple plant's rear frame); by default they follow from the
+        point-mass kinematics Eq. 1-5 of the state."""
         s = np.asarray(state, dtype=float)
         v, phi, phid = s[V], s[PHI], s[PHI_DOT]
-        psid, psidd = self._psi_rates(s, v_dot)
+        psid, psidd = self._psi_rates(s, v_dot) if psi_rates is None else psi_rates
         sf, cf = math.sin(phi), math.cos(phi)
         g = self.params.g
         gyro = np.array([-phid, -psid * sf, psid * cf])
@@ -148,9 +152,9 @@ class SensorSuite:
         return ImuSample(gyro, acc)
 
     # ---------------------------------------------------------------- sensors
-    def imu(self, state, v_dot=0.0, phi_ddot=0.0) -> ImuSample:
+    def imu(self, state, v_dot=0.0, phi_ddot=0.0, psi_rates=None) -> ImuSample:
         """IMU sample with white noise and bias (body axes, REP-145 specific force)."""
-        t = self.imu_true(state, v_dot, phi_ddot)
+        t = self.imu_true(state, v_dot, phi_ddot, psi_rates)
         gyro = t.gyro + self.gyro_bias + self.rng.normal(0.0, self.gyro_noise_std, 3)
         acc = t.accel + self.accel_bias + self.rng.normal(0.0, self.accel_noise_std, 3)
         return ImuSample(gyro, acc)
@@ -197,12 +201,12 @@ class SensorSuite:
         self._next[key] = nxt if nxt > t + 1e-9 else t + 1.0 / rate
         return True
 
-    def poll(self, t: float, state, v_dot=0.0, distance=0.0) -> dict:
+    def poll(self, t: float, state, v_dot=0.0, distance=0.0, psi_rates=None) -> dict:
         """Samples due at time ``t`` by rate: keys ``imu``, ``steer``, ``wheel_speed``,
         ``wheel_angle`` (IMU rate) and ``gnss`` (GNSS rate)."""
         out = {}
         if self._due("imu", t, self.imu_rate_hz):
-            out["imu"] = self.imu(state, v_dot)
+            out["imu"] = self.imu(state, v_dot, psi_rates=psi_rates)
             out["steer"] = self.steer_encoder(state)
             out["wheel_speed"] = self.wheel_speed(state)
             out["wheel_angle"] = self.wheel_angle(distance)

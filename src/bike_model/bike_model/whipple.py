@@ -54,19 +54,25 @@ from .whipple_derive import GRIP_HALF_WIDTH_M, PARAM_NAMES
 from .whipple_params import as_array, resolve
 
 __all__ = ["WhippleModel", "WhipplePlant", "WhippleError", "CFG", "OUT", "FALL_REASONS",
+           "TYRE_RELAXATION_M",
            "GRIP_HALF_WIDTH_M", "PARAM_NAMES"]
 
 CFG = ("steer_mode", "drive_mode", "roll_torque", "steer_torque", "drive_torque", "steer_cmd",
        "motor_a", "motor_b", "v_cmd", "drive_tau", "max_accel", "mu", "steer_limit",
-       "rate_limit", "friction_check", "lean_check")
+       "rate_limit", "friction_check", "lean_check", "relax")
 OUT = ("steps", "status", "fu_rear", "fu_front", "n_rear", "n_front", "lat_rear", "lat_front",
        "long_rear", "long_front", "steer_torque", "drive_torque", "distance", "input", "v_dot",
-       "grip_min")
+       "grip_min", "raw_rear", "raw_front", "yaw_acc", "roll_acc")
 _CI = {k: i for i, k in enumerate(CFG)}
 _OI = {k: i for i, k in enumerate(OUT)}
 #: status codes of an advance -> fall reason
 FALL_REASONS = {1: "lean", 2: "slide-out", 3: "slide-out", 4: "numerical"}
 _FU_LIFT_OFF = 1.0e3
+#: Lateral relaxation length of the tyres, m: the distance a tyre rolls before its lateral
+#: force reaches 63 % of a new demand (Pacejka 2006). VTI Rapport 952 (2017) estimates
+#: 0.2-0.3 m for a bicycle tyre and reports the one earlier measurement 2-3 times lower; the
+#: lower figure is used (the tyre passes demand spikes on sooner: the stricter check).
+TYRE_RELAXATION_M = 0.1
 _DEP = (0, 1, 2, 4, 7, 8)
 _IND = (3, 5, 6)
 
@@ -139,10 +145,12 @@ class WhippleModel:
     @staticmethod
     def config(**kw) -> np.ndarray:
         """A configuration vector (:data:`CFG`); defaults: free (torque) actuators, zero
-        torques, Eq. 11 motor constants, mu 0.7, no fall checks."""
+        torques, Eq. 11 motor constants, mu 0.7, no fall checks, tyre relaxation length
+        :data:`TYRE_RELAXATION_M`."""
         base = {"steer_mode": 0.0, "drive_mode": 0.0, "motor_a": -100.0, "motor_b": 100.0,
                 "drive_tau": 0.5, "max_accel": 1.5, "mu": 0.7, "steer_limit": math.pi,
-                "rate_limit": 1e9, "friction_check": 0.0, "lean_check": 0.0}
+                "rate_limit": 1e9, "friction_check": 0.0, "lean_check": 0.0,
+                "relax": TYRE_RELAXATION_M}
         for k, v in kw.items():
             if k not in _CI:
                 raise KeyError(f"unknown config key {k!r}")
@@ -223,10 +231,11 @@ class WhippleModel:
         return np.linalg.solve(k, z)
 
     def evaluate(self, x, cfg, complex_: bool = False):
-        """Reference evaluation at the integrated state ``x`` (11): ``(q, u, z, dx)``."""
+        """Reference evaluation at the integrated state ``x`` (its first 11 entries):
+        ``(q, u, z, dx)``, ``dx`` the rates of those 11."""
         g = self._gen(complex_)
         dt = complex if complex_ else float
-        x = np.asarray(x, dtype=dt)
+        x = np.asarray(x, dtype=dt)[:11]
         cfg = np.asarray(cfg, dtype=dt)
         q = np.zeros(9, dtype=dt)
         q[:8] = x[:8]
@@ -270,7 +279,7 @@ class WhippleModel:
         """The same steps as ``wh_advance`` in C (fallback back end)."""
         cmd = cfg[_CI["steer_cmd"]]
         lim = cfg[_CI["rate_limit"]]
-        fu = [0.0, 0.0]
+        peak = {"fu_rear": 0.0, "fu_front": 0.0, "raw_rear": 0.0, "raw_front": 0.0}
         distance = 0.0
         status = 0
         inp = max(-lim, min(lim, cmd))
@@ -283,27 +292,28 @@ class WhippleModel:
                 inp = d_i
             cfg[_CI["steer_cmd"]] = d_i
             try:
-                q, u, z, k1 = self.evaluate(x, cfg)
+                q, u, z, k1 = self.evaluate(x[:11], cfg)
             except (WhippleError, np.linalg.LinAlgError):
                 status = 4
                 break
             x[4] = q[4]
-            status = self._forces(q, z, cfg, out, fu)
-            if status:
-                break
+            self._forces(q, z, out)
             if i == n:
+                break
+            status = self._tyres(x, u, cfg, h, out, peak)
+            if status:
                 break
             v1 = -self.rR * (u[4] + u[5])
             ks, vs = [k1], [v1]
             try:
                 for frac in (0.5, 0.5, 1.0):
-                    _, uu, _, kk = self.evaluate(x + frac * h * ks[-1], cfg)
+                    _, uu, _, kk = self.evaluate(x[:11] + frac * h * ks[-1], cfg)
                     ks.append(kk)
                     vs.append(-self.rR * (uu[4] + uu[5]))
             except (WhippleError, np.linalg.LinAlgError):
                 status = 4
                 break
-            x += h / 6.0 * (ks[0] + 2.0 * (ks[1] + ks[2]) + ks[3])
+            x[:11] += h / 6.0 * (ks[0] + 2.0 * (ks[1] + ks[2]) + ks[3])
             distance += h / 6.0 * (vs[0] + 2.0 * (vs[1] + vs[2]) + vs[3])
             sl = cfg[_CI["steer_limit"]]
             if x[6] > sl:
@@ -315,14 +325,14 @@ class WhippleModel:
         cfg[_CI["steer_cmd"]] = cmd
         out[_OI["steps"]] = min(i, n)
         out[_OI["status"]] = status
-        out[_OI["fu_rear"]], out[_OI["fu_front"]] = fu
+        for k, v in peak.items():
+            out[_OI[k]] = v
         out[_OI["distance"]] = distance
         out[_OI["input"]] = inp
         return out, u
 
-    def _forces(self, q, z, cfg, out, fu) -> int:
+    def _forces(self, q, z, out) -> None:
         aux = self.aux(q)
-        grip = min(aux[0], aux[1])
         c3, s3 = math.cos(q[2]), math.sin(q[2])
         out[_OI["n_rear"]] = -z[11]
         out[_OI["lat_rear"]] = -s3 * z[9] + c3 * z[10]
@@ -332,33 +342,55 @@ class WhippleModel:
         out[_OI["n_front"]] = -z[14]
         out[_OI["lat_front"]] = lx * z[12] + ly * z[13]
         out[_OI["long_front"]] = ly * z[12] - lx * z[13]
-        mu = cfg[_CI["mu"]]
-        uses = []
-        for lat, nn in (("lat_rear", "n_rear"), ("lat_front", "n_front")):
-            nv = out[_OI[nn]]
-            uses.append(abs(out[_OI[lat]]) / (mu * nv) if nv > 0 else _FU_LIFT_OFF)
-        fu[0] = max(fu[0], uses[0])
-        fu[1] = max(fu[1], uses[1])
         out[_OI["steer_torque"]] = z[16]
         out[_OI["drive_torque"]] = z[15]
-        out[_OI["grip_min"]] = grip
+        out[_OI["grip_min"]] = min(aux[0], aux[1])
         out[_OI["v_dot"]] = -self.rR * (z[4] + z[5])
-        if cfg[_CI["lean_check"]] > 0.5 and grip <= 0.0:
+        out[_OI["yaw_acc"]] = z[2]
+        out[_OI["roll_acc"]] = z[3]
+
+    def _tyres(self, x, u, cfg, h, out, peak) -> int:
+        """Tyre lag over one step and the fall checks (status code)."""
+        mu = cfg[_CI["mu"]]
+        demand = []
+        for lat, nn in (("lat_rear", "n_rear"), ("lat_front", "n_front")):
+            nv = out[_OI[nn]]
+            lv = out[_OI[lat]]
+            if nv > 0:
+                demand.append(lv / (mu * nv))
+            else:
+                demand.append(-_FU_LIFT_OFF if lv < 0 else _FU_LIFT_OFF)
+        peak["raw_rear"] = max(peak["raw_rear"], abs(demand[0]))
+        peak["raw_front"] = max(peak["raw_front"], abs(demand[1]))
+        v0 = -self.rR * (u[4] + u[5])
+        relax = cfg[_CI["relax"]]
+        alpha = 1.0 - math.exp(-abs(v0) * h / relax) if relax > 0 else 1.0
+        x[11] += alpha * (demand[0] - x[11])
+        x[12] += alpha * (demand[1] - x[12])
+        peak["fu_rear"] = max(peak["fu_rear"], abs(x[11]))
+        peak["fu_front"] = max(peak["fu_front"], abs(x[12]))
+        if cfg[_CI["lean_check"]] > 0.5 and out[_OI["grip_min"]] <= 0.0:
             return 1
         if cfg[_CI["friction_check"]] > 0.5:
-            if uses[0] > 1.0:
+            if abs(x[11]) > 1.0:
                 return 2
-            if uses[1] > 1.0:
+            if abs(x[12]) > 1.0:
                 return 3
         return 0
 
     # --------------------------------------------------------------- helpers
     def state_from_upright(self, v: float, roll=0.0, steer=0.0, roll_rate=0.0,
                            steer_rate=0.0, x=0.0, y=0.0, yaw=0.0) -> np.ndarray:
-        """An integrated state ``x`` (11) with forward speed ``v`` of the rear contact."""
-        s = np.zeros(11)
+        """An integrated state ``x`` (13) with forward speed ``v`` of the rear contact (tyre
+        lag states zero)."""
+        s = np.zeros(13)
         s[0], s[1], s[2], s[3], s[6] = x, y, yaw, roll, steer
         s[8], s[10] = roll_rate, steer_rate
+        if roll == 0.0 and steer == 0.0 and roll_rate == 0.0 and steer_rate == 0.0:
+            # upright and straight: the nominal configuration (pitch 0 by construction of the
+            # geometry) with the rear wheel rolling at v (the launch rig's every step)
+            s[9] = -v / self.rR
+            return s
         q = np.zeros(9)
         q[:8] = s[:8]
         self.pitch(q)
@@ -377,7 +409,8 @@ class WhippleModel:
 
 @dataclass
 class ContactReport:
-    """Contact forces of the last step (N) and friction use over the run."""
+    """Contact forces of the last step (N); over the run, the friction use the tyres
+    transmitted (lagged) and the rigid-contact demand's peak, both ``|F_lat| / (mu N)``."""
 
     normal_rear: float = 0.0
     normal_front: float = 0.0
@@ -385,6 +418,8 @@ class ContactReport:
     lateral_front: float = 0.0
     friction_use_rear: float = 0.0
     friction_use_front: float = 0.0
+    demand_peak_rear: float = 0.0
+    demand_peak_front: float = 0.0
 
 
 class WhipplePlant:
@@ -403,16 +438,22 @@ class WhipplePlant:
         The Whipple parameter set (default ``paper``).
     mu : float
         Tyre-road friction coefficient (0.7, the paper's Adams model).
+    tyre_relaxation_m : float
+        Lateral relaxation length of the tyres (:data:`TYRE_RELAXATION_M`); 0 checks the
+        rigid-contact demand itself.
     """
 
     def __init__(self, params: BikeParams | None = None, dt: float = 1e-3, disturbance=None,
                  whipple="paper", mu: float = 0.7, backend: str = "auto",
-                 model: WhippleModel | None = None):
+                 model: WhippleModel | None = None,
+                 tyre_relaxation_m: float = TYRE_RELAXATION_M):
         self.params = params if params is not None else BikeParams()
         if not dt > 0:
             raise ValueError("dt must be > 0")
         if not (math.isfinite(mu) and mu > 0):
             raise ValueError(f"mu must be > 0, got {mu}")
+        if not (math.isfinite(tyre_relaxation_m) and tyre_relaxation_m >= 0):
+            raise ValueError(f"tyre_relaxation_m must be >= 0, got {tyre_relaxation_m}")
         self.dt = float(dt)
         self.disturbance = disturbance
         self.model = model if model is not None else WhippleModel(whipple, backend=backend)
@@ -420,7 +461,8 @@ class WhipplePlant:
         self.cfg = WhippleModel.config(
             steer_mode=1, drive_mode=1, mu=mu, drive_tau=self.params.drive_tau_s,
             max_accel=self.params.max_accel_m_s2, steer_limit=self.params.steer_limit_rad,
-            rate_limit=self.params.steer_rate_limit_rad_s, friction_check=1, lean_check=1)
+            rate_limit=self.params.steer_rate_limit_rad_s, friction_check=1, lean_check=1,
+            relax=tyre_relaxation_m)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -448,6 +490,8 @@ class WhipplePlant:
         self.contact = ContactReport()
         self.steer_torque = 0.0
         self.drive_torque = 0.0
+        self._yaw_acc = 0.0
+        self.phi_ddot = 0.0
         self._v = v
         self._u = np.zeros(9)
         self._evaluate()
@@ -478,6 +522,12 @@ class WhipplePlant:
         return -float(self._x[9]), -float(self._u[7])
 
     @property
+    def psi_rates(self) -> tuple[float, float]:
+        """Yaw rate and yaw acceleration of the rear frame (ENU, counter-clockwise > 0): what
+        the IMU's kinematics take from the multibody state (:mod:`bike_model.sensors`)."""
+        return -float(self._u[2]), -float(self._yaw_acc)
+
+    @property
     def friction_use(self) -> dict:
         """Max ``|F_lat| / (mu N)`` per wheel since the last reset."""
         return {"rear": self.contact.friction_use_rear, "front": self.contact.friction_use_front}
@@ -492,9 +542,13 @@ class WhipplePlant:
         c.lateral_rear, c.lateral_front = o["lat_rear"], o["lat_front"]
         c.friction_use_rear = max(c.friction_use_rear, o["fu_rear"])
         c.friction_use_front = max(c.friction_use_front, o["fu_front"])
+        c.demand_peak_rear = max(c.demand_peak_rear, o["raw_rear"])
+        c.demand_peak_front = max(c.demand_peak_front, o["raw_front"])
         self.steer_torque = -o["steer_torque"]
         self.drive_torque = -o["drive_torque"]
         self.v_dot = o["v_dot"]
+        self._yaw_acc = o["yaw_acc"]
+        self.phi_ddot = -o["roll_acc"]
         self.distance += o["distance"]
         if steps:
             self.last_input = -o["input"]

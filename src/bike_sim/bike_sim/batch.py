@@ -289,14 +289,24 @@ class SimResult:
     mpc_status: list
     est_error_rms: dict = field(default_factory=dict)
     mpc_solve_ms_p50: float = math.nan
+    plant: str = "pointmass"
+    fall_reason: str | None = None
+    friction_use: dict | None = None
+    est_nees: float = math.nan
 
     def summary(self) -> dict:
         """The ``bike sim --json`` object."""
         m = self.metrics
-        return {"completed": bool(m.completed), "fell": bool(m.fell), "mse": float(m.mse),
-                "hausdorff_m": float(m.hausdorff_m),
-                "cross_track_rms_m": float(m.cross_track_rms_m),
-                "sim_time_s": float(m.sim_time_s), "wall_time_s": float(m.wall_time_s)}
+        out = {"completed": bool(m.completed), "fell": bool(m.fell), "mse": float(m.mse),
+               "hausdorff_m": float(m.hausdorff_m),
+               "cross_track_rms_m": float(m.cross_track_rms_m),
+               "sim_time_s": float(m.sim_time_s), "wall_time_s": float(m.wall_time_s),
+               "plant": self.plant, "fall_reason": self.fall_reason,
+               "friction_use": self.friction_use}
+        if self.est_error_rms:
+            out["estimator_error_rms"] = dict(self.est_error_rms)
+            out["estimator_nees"] = float(self.est_nees)
+        return out
 
 
 def _trajectory(track):
@@ -309,7 +319,8 @@ def _trajectory(track):
 
 
 def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
-             estimator: bool = False, t_max: float | None = None) -> SimResult:
+             estimator: bool = False, t_max: float | None = None, plant: str = "pointmass",
+             whipple_params="paper", mu: float = 0.7) -> SimResult:
     """Run one closed loop until the goal, a fall or ``t_max``.
 
     Parameters
@@ -328,6 +339,12 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         Controllers see the EKF estimate (True) or the true state with lean noise (False).
     t_max : float, optional
         Simulated time limit; default ``2.5 length / v + 20`` s.
+    plant : {"pointmass", "whipple"}
+        The plant model (:mod:`bike_model.plants`).
+    whipple_params : str or path
+        The Whipple parameter set (``paper``, ``benchmark`` or a YAML file).
+    mu : float
+        Tyre-road friction coefficient of the Whipple plant (0.7).
     """
     from bike_model.params import BikeParams, load_params
     from bike_model.units import kmh_to_ms
@@ -360,9 +377,11 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     if t_max is None:
         t_max = 2.5 * traj.length / v + 20.0
 
-    sim_cfg = SimPlantConfig(dt=PLANT_DT, seed=int(seed), disturbance=setup.disturbance_std > 0)
+    sim_cfg = SimPlantConfig(dt=PLANT_DT, seed=int(seed), disturbance=setup.disturbance_std > 0,
+                             plant_model=plant, whipple_params=whipple_params, mu=mu)
     x0 = (float(traj.xy[0, 0]), float(traj.xy[0, 1]), float(traj.psi[0]))
     sim = SimPlant(params, sim_cfg, x0=x0, v0=v)
+    plant_name = plant
     noise = sim.noise
     noise.disturbance_std = setup.disturbance_std  # PaperNoise scales its unit samples
     noise.lean_noise_std_rad = math.radians(setup.lean_noise_std_deg)
@@ -391,6 +410,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     v_cmds = np.empty(n_ticks + 1)
     mpc_t, bike_xy, ref_xy, statuses, solve_ms = [], [], [], [], []
     est_err = []
+    est_nees = []
     phi_ref, v_cmd = 0.0, v
     goal = False
     n = 0
@@ -398,7 +418,8 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         t = i * BALANCE_TS
         s = plant.state
         if est is not None:
-            samples = sim.sensors.poll(t, s, plant.v_dot if i else 0.0, plant.distance)
+            samples = sim.sensors.poll(t, s, plant.v_dot if i else 0.0, plant.distance,
+                                       psi_rates=getattr(plant, "psi_rates", None))
             if "imu" in samples:
                 imu = samples["imu"]
                 est.on_imu(t, imu.gyro, imu.accel)
@@ -412,6 +433,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
             phi_meas, delta_meas = float(seen[4]), float(seen[6])
             if i % _TICKS_PER_MPC == 0:
                 est_err.append(seen - s)
+                est_nees.append(_nees(e, s))
         else:
             seen = s
             phi_meas = float(s[4]) + noise.lean_noise()
@@ -459,13 +481,42 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     if est_err:
         ea = np.array(est_err)
         err = {"pos_m": float(np.sqrt(np.mean(ea[:, 0] ** 2 + ea[:, 1] ** 2))),
-               "phi_deg": float(np.degrees(np.sqrt(np.mean(ea[:, 4] ** 2))))}
+               "phi_deg": float(np.degrees(np.sqrt(np.mean(ea[:, 4] ** 2)))),
+               "delta_deg": float(np.degrees(np.sqrt(np.mean(ea[:, 6] ** 2)))),
+               "psi_deg": float(np.degrees(np.sqrt(np.mean(ea[:, 2] ** 2)))),
+               "v_m_s": float(np.sqrt(np.mean(ea[:, 3] ** 2)))}
     return SimResult(track=track_name, speed_kmh=float(speed_kmh), seed=int(seed),
                      setup=setup.name, estimator=bool(estimator), metrics=m,
                      goal_reached=goal, fell=fell, t=ts[:n], truth=truth[:n].copy(),
                      phi_ref=phi_refs[:n], v_cmd=v_cmds[:n], mpc_t=np.array(mpc_t),
                      ref_xy=rxy, mpc_status=statuses, est_error_rms=err,
-                     mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan)
+                     mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan,
+                     plant=plant_name, fall_reason=plant.fall_reason if fell else None,
+                     friction_use=_friction_use(plant),
+                     est_nees=float(np.mean(est_nees)) if est_nees else math.nan)
+
+
+def _friction_use(plant) -> dict | None:
+    fu = getattr(plant, "friction_use", None)
+    if fu is None:
+        return None
+    return {k: float(v) for k, v in fu.items()}
+
+
+def _nees(estimate, truth) -> float:
+    """Normalised estimation error squared of the plant-state part of an estimate (the 8
+    states of ``truth``); its mean is 8 for a consistent filter."""
+    P = getattr(estimate, "cov", None)
+    x = getattr(estimate, "plant_state", None)
+    if P is None or x is None:
+        return math.nan
+    err = np.asarray(x, dtype=float) - np.asarray(truth, dtype=float)
+    err[2] = (err[2] + math.pi) % (2.0 * math.pi) - math.pi
+    Pp = np.asarray(P, dtype=float)[:8, :8]
+    try:
+        return float(err @ np.linalg.solve(Pp, err))
+    except np.linalg.LinAlgError:
+        return math.nan
 
 
 # ---------------------------------------------------------------------------------------

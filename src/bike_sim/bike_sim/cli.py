@@ -68,6 +68,32 @@ def _load_sim_inputs(args):
     return traj, params, setup
 
 
+def _check_plant_args(args) -> None:
+    """Raise ValueError (one line) for a bad ``--mu`` or ``--whipple-params``."""
+    import math
+
+    if not (math.isfinite(args.mu) and args.mu > 0):
+        raise ValueError(f"--mu must be > 0, got {args.mu}")
+    if args.plant == "whipple":
+        from bike_model.whipple_params import WhippleParamsError, resolve
+
+        try:
+            resolve(args.whipple_params)
+        except WhippleParamsError as exc:
+            raise ValueError(f"--whipple-params: {exc}") from None
+
+
+def add_plant_arguments(p: argparse.ArgumentParser) -> None:
+    """``--plant pointmass|whipple``, ``--whipple-params``, ``--mu`` (in-process runs)."""
+    p.add_argument("--plant", choices=("pointmass", "whipple"), default="pointmass",
+                   help="plant model: pointmass (Eq. 5-7, what the controllers were designed "
+                   "on) or whipple (Carvallo-Whipple multibody bicycle, docs/whipple.md)")
+    p.add_argument("--whipple-params", default="paper", metavar="paper|benchmark|FILE",
+                   help="Whipple parameter set (default paper)")
+    p.add_argument("--mu", type=float, default=0.7,
+                   help="tyre-road friction coefficient of the Whipple plant (default 0.7)")
+
+
 def _one_line(msg) -> str:
     return " ".join(str(msg).split())
 
@@ -78,6 +104,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     try:
         if not (math.isfinite(args.speed_kmh) and args.speed_kmh > 0):
             raise ValueError(f"--speed-kmh must be > 0, got {args.speed_kmh}")
+        _check_plant_args(args)
         traj, params, setup = _load_sim_inputs(args)
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
@@ -86,7 +113,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     try:
         res = simulate(traj, args.speed_kmh, args.seed, setup, params,
-                       estimator=args.estimator == "on")
+                       estimator=args.estimator == "on", plant=args.plant,
+                       whipple_params=args.whipple_params, mu=args.mu)
     except ValueError as exc:  # e.g. parameters the linear model cannot use
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -97,10 +125,14 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         m = res.metrics
+        fell = f" (fell: {res.fall_reason})" if m.fell else ""
+        fu = (f", friction use rear {res.friction_use['rear']:.2f} front "
+              f"{res.friction_use['front']:.2f}" if res.friction_use else "")
         print(f"{args.track} {args.speed_kmh:g} km/h seed {args.seed} config {setup.name} "
-              f"estimator {args.estimator}: {'completed' if m.completed else 'NOT completed'}"
-              f"{' (fell)' if m.fell else ''}, MSE {m.mse:.5f} m^2, Hausdorff "
-              f"{m.hausdorff_m:.3f} m, cross-track rms {m.cross_track_rms_m:.3f} m, "
+              f"plant {args.plant} estimator {args.estimator}: "
+              f"{'completed' if m.completed else 'NOT completed'}{fell}{fu}, "
+              f"MSE {m.mse:.5f} m^2, Hausdorff {m.hausdorff_m:.3f} m, "
+              f"cross-track rms {m.cross_track_rms_m:.3f} m, "
               f"{m.sim_time_s:.1f} s simulated in {m.wall_time_s:.2f} s")
         if args.plot:
             print(f"wrote {args.plot}")
@@ -152,6 +184,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--plot", default=None, metavar="OUT.png",
                    help="draw paths, lean, steer and speed to this PNG")
+    add_plant_arguments(p)
     p.set_defaults(func=_cmd_sim)
 
     p = subparsers.add_parser(
@@ -177,6 +210,7 @@ def register(subparsers) -> None:
         q.add_argument("--params", default=None, help="bike parameter YAML")
         q.add_argument("--estimator", choices=("on", "off"), default="off")
         q.add_argument("--no-progress", action="store_true", help="no progress bar")
+        add_plant_arguments(q)
         q.set_defaults(func=_cmd_experiment)
 
 

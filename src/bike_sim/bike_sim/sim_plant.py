@@ -1,6 +1,7 @@
 """The simulated bike as the graph sees it: plant + paper noise + sensors + launcher (no rclpy).
 
-:class:`SimPlant` integrates :class:`bike_model.plant.Plant` at its fixed step with the latest
+:class:`SimPlant` integrates the chosen plant (:mod:`bike_model.plants`: the point-mass
+model or the Whipple bicycle) at its fixed step with the latest
 commands held (zero-order hold), adds the Sec. V-A steer-rate disturbance, and yields the sensor
 samples that fall due on the way (IMU, steering and wheel encoders at ``imu_rate_hz``, GNSS at
 ``gnss_rate_hz``). The plant node wraps it with wall or sim time; the in-process batch runner
@@ -21,7 +22,8 @@ import numpy as np
 
 from bike_model.noise import PaperNoise
 from bike_model.params import BikeParams
-from bike_model.plant import PHI, PSI, Plant, V, X, Y, upright_state
+from bike_model.plant import PHI, PSI, V, X, Y, upright_state
+from bike_model.plants import make_plant
 from bike_model.sensors import SensorSuite
 
 
@@ -48,6 +50,11 @@ class SimPlantConfig:
     min_hold_s: float = 0.0
     initial_lean_rad: float = 0.0
     sensor_kwargs: dict = field(default_factory=dict)
+    #: ``pointmass`` (Eq. 5-7) or ``whipple`` (bike_model.whipple), see bike_model.plants
+    plant_model: str = "pointmass"
+    #: Whipple parameter set (name or YAML file) and tyre-road friction coefficient
+    whipple_params: str = "paper"
+    mu: float = 0.7
 
 
 class SimPlant:
@@ -61,7 +68,9 @@ class SimPlant:
         noise_seq, sensor_seq = seq.spawn(2)
         self.noise = PaperNoise(noise_seq)
         dist = self.noise.disturbance if self.cfg.disturbance else None
-        self.plant = Plant(self.params, dt=self.cfg.dt, disturbance=dist)
+        self.plant = make_plant(self.cfg.plant_model, self.params, dt=self.cfg.dt,
+                                disturbance=dist, whipple=self.cfg.whipple_params,
+                                mu=self.cfg.mu)
         self.sensors = SensorSuite(self.params, np.random.default_rng(sensor_seq),
                                    imu_rate_hz=self.cfg.imu_rate_hz,
                                    gnss_rate_hz=self.cfg.gnss_rate_hz,
@@ -183,7 +192,8 @@ class SimPlant:
                 "wheel_rate": self.sensors.wheel_speed(state) / self.sensors.wheel_radius_m,
             })
             vdot = 0.0 if self.held else self.plant.v_dot
-            imu = SensorEvent(t, "imu", self.sensors.imu(state, vdot))
+            rates = None if self.held else getattr(self.plant, "psi_rates", None)
+            imu = SensorEvent(t, "imu", self.sensors.imu(state, vdot, psi_rates=rates))
         if gnss_due:
             self._next_gnss += self._gnss_period
             gnss = SensorEvent(t, "gnss", _LazyFix(self.sensors, *self.sensors.gnss_enu(state)))

@@ -15,7 +15,8 @@ from bike_sim import cli as sim_cli
 from bike_sim.batch import SimSetupError, load_setup, simulate, speed_profile_points
 
 JSON_KEYS = {"completed": bool, "fell": bool, "mse": float, "hausdorff_m": float,
-             "cross_track_rms_m": float, "sim_time_s": float, "wall_time_s": float}
+             "cross_track_rms_m": float, "sim_time_s": float, "wall_time_s": float,
+             "plant": str, "fall_reason": (str, type(None)), "friction_use": (dict, type(None))}
 
 
 def _bike(argv):
@@ -64,6 +65,8 @@ def test_sim_json_output_keys_and_types(capsys, tmp_path):
     for k, t in JSON_KEYS.items():
         assert isinstance(out[k], t), k
     assert out["completed"] and not out["fell"]
+    assert out["plant"] == "pointmass" and out["fall_reason"] is None
+    assert out["friction_use"] is None  # the point-mass plant has no tyres
     assert 0 < out["mse"] < 0.01
     assert out["sim_time_s"] > 30 and out["wall_time_s"] < out["sim_time_s"]
     assert png.stat().st_size > 10_000

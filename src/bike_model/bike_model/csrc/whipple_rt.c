@@ -6,7 +6,9 @@
  *
  * Coordinates q[0..8] = q1..q9 and speeds u[0..8] (u = dq/dt), see whipple_derive.py.
  * Integrated state x[0..10] = q1..q8, u4, u6, u7 (q9 = 0: the rear contact stays on the ground;
- * x[4], the pitch, is solved from the holonomic constraint at every evaluation).
+ * x[4], the pitch, is solved from the holonomic constraint at every evaluation); x[11], x[12]:
+ * the friction use F_lat / (mu N) the rear and front tyre transmit, the rigid-contact demand
+ * lagged over the tyre's relaxation length sigma (time constant sigma / |v|).
  *
  * Unknowns of the constrained accelerations, z[0..16]: du/dt (9), the contact forces on the
  * wheels in N (rear x, y, z, front x, y, z), the drive torque (rear wheel on rear frame, about
@@ -28,13 +30,14 @@ void wh_aux(const double *p, const double *q, double *aux);
 enum {
     CFG_STEER_MODE, CFG_DRIVE_MODE, CFG_ROLL_TORQUE, CFG_STEER_TORQUE, CFG_DRIVE_TORQUE,
     CFG_STEER_CMD, CFG_MOTOR_A, CFG_MOTOR_B, CFG_V_CMD, CFG_DRIVE_TAU, CFG_MAX_ACCEL, CFG_MU,
-    CFG_STEER_LIMIT, CFG_RATE_LIMIT, CFG_FRICTION_CHECK, CFG_LEAN_CHECK, CFG_N
+    CFG_STEER_LIMIT, CFG_RATE_LIMIT, CFG_FRICTION_CHECK, CFG_LEAN_CHECK, CFG_RELAX, CFG_N
 };
 
 enum {
     OUT_STEPS, OUT_STATUS, OUT_FU_REAR, OUT_FU_FRONT, OUT_N_REAR, OUT_N_FRONT, OUT_LAT_REAR,
     OUT_LAT_FRONT, OUT_LONG_REAR, OUT_LONG_FRONT, OUT_STEER_TORQUE, OUT_DRIVE_TORQUE,
-    OUT_DISTANCE, OUT_INPUT, OUT_VDOT, OUT_GRIP_MIN, OUT_N
+    OUT_DISTANCE, OUT_INPUT, OUT_VDOT, OUT_GRIP_MIN, OUT_RAW_REAR, OUT_RAW_FRONT, OUT_YAW_ACC, OUT_ROLL_ACC,
+    OUT_N
 };
 
 enum { ST_OK = 0, ST_LEAN = 1, ST_SLIDE_REAR = 2, ST_SLIDE_FRONT = 3, ST_NUMERIC = 4 };
@@ -197,16 +200,17 @@ static void contact_split(const double *p, const double *q, const double *z, dou
     out[OUT_LONG_FRONT] = ly * z[12] - lx * z[13];
 }
 
-static double friction_use(double lat, double n, double mu)
+/* signed demand F_lat / (mu N); a lifted wheel (N <= 0) demands FU_LIFT_OFF */
+static double friction_demand(double lat, double n, double mu)
 {
-    if (!(n > 0.0)) return FU_LIFT_OFF;
-    return fabs(lat) / (mu * n);
+    if (!(n > 0.0)) return lat < 0.0 ? -FU_LIFT_OFF : FU_LIFT_OFF;
+    return lat / (mu * n);
 }
 
 /*
- * Advance n fixed steps of length h. dist[i] is added to the steer-rate command of step i
- * (may be NULL). u_out (9) gets the speeds of the last state evaluated. Forces and the fall checks are evaluated at the start of every step and at
- * the end of the last one. Returns the number of steps taken; out[] as the enum above.
+ * Advance n fixed steps of length h (x has 13 entries, see the top). dist[i] is added to the steer-rate command of step i
+ * (may be NULL). u_out (9) gets the speeds of the last state evaluated. The contact forces are
+ * evaluated at the start of every step and drive the tyre lag over it; the fall checks follow. Returns the number of steps taken; out[] as the enum above.
  */
 int wh_advance(const double *p, double *cfg, double *x, int n, double h, const double *dist,
                double *out, double *u_out)
@@ -214,7 +218,7 @@ int wh_advance(const double *p, double *cfg, double *x, int n, double h, const d
     double q[9], u[9], z[NZ], k1[11], k2[11], k3[11], k4[11], xs[11];
     double cmd = cfg[CFG_STEER_CMD];
     double lim = cfg[CFG_RATE_LIMIT];
-    double fu_r = 0.0, fu_f = 0.0, grip = 0.0;
+    double fu_r = 0.0, fu_f = 0.0, raw_r = 0.0, raw_f = 0.0, grip = 0.0;
     double distance = 0.0;
     double input = cmd > lim ? lim : (cmd < -lim ? -lim : cmd);
     int status = ST_OK, i;
@@ -226,21 +230,29 @@ int wh_advance(const double *p, double *cfg, double *x, int n, double h, const d
         if (wh_eval_state(p, cfg, x, q, u, z, k1)) { status = ST_NUMERIC; break; }
         x[4] = q[4];
         contact_split(p, q, z, out, &grip);
-        double r = friction_use(out[OUT_LAT_REAR], out[OUT_N_REAR], cfg[CFG_MU]);
-        double fr = friction_use(out[OUT_LAT_FRONT], out[OUT_N_FRONT], cfg[CFG_MU]);
-        if (r > fu_r) fu_r = r;
-        if (fr > fu_f) fu_f = fr;
         out[OUT_STEER_TORQUE] = z[16];
         out[OUT_DRIVE_TORQUE] = z[15];
         out[OUT_GRIP_MIN] = grip;
         out[OUT_VDOT] = -p[4] * (z[4] + z[5]);
-        if (cfg[CFG_LEAN_CHECK] > 0.5 && grip <= 0.0) { status = ST_LEAN; break; }
-        if (cfg[CFG_FRICTION_CHECK] > 0.5) {
-            if (r > 1.0) { status = ST_SLIDE_REAR; break; }
-            if (fr > 1.0) { status = ST_SLIDE_FRONT; break; }
-        }
+        out[OUT_YAW_ACC] = z[2];
+        out[OUT_ROLL_ACC] = z[3];
         memcpy(u_out, u, 9 * sizeof(double));
         if (i == n) break;
+        double dr = friction_demand(out[OUT_LAT_REAR], out[OUT_N_REAR], cfg[CFG_MU]);
+        double df = friction_demand(out[OUT_LAT_FRONT], out[OUT_N_FRONT], cfg[CFG_MU]);
+        if (fabs(dr) > raw_r) raw_r = fabs(dr);
+        if (fabs(df) > raw_f) raw_f = fabs(df);
+        double v0 = -p[4] * (u[4] + u[5]);
+        double alpha = cfg[CFG_RELAX] > 0.0 ? 1.0 - exp(-fabs(v0) * h / cfg[CFG_RELAX]) : 1.0;
+        x[11] += alpha * (dr - x[11]);
+        x[12] += alpha * (df - x[12]);
+        if (fabs(x[11]) > fu_r) fu_r = fabs(x[11]);
+        if (fabs(x[12]) > fu_f) fu_f = fabs(x[12]);
+        if (cfg[CFG_LEAN_CHECK] > 0.5 && grip <= 0.0) { status = ST_LEAN; break; }
+        if (cfg[CFG_FRICTION_CHECK] > 0.5) {
+            if (fabs(x[11]) > 1.0) { status = ST_SLIDE_REAR; break; }
+            if (fabs(x[12]) > 1.0) { status = ST_SLIDE_FRONT; break; }
+        }
         double v1 = -p[4] * (u[4] + u[5]);
         for (int j = 0; j < 11; ++j) xs[j] = x[j] + 0.5 * h * k1[j];
         if (wh_eval_state(p, cfg, xs, q, u, z, k2)) { status = ST_NUMERIC; break; }
@@ -263,6 +275,8 @@ int wh_advance(const double *p, double *cfg, double *x, int n, double h, const d
     out[OUT_STATUS] = (double)status;
     out[OUT_FU_REAR] = fu_r;
     out[OUT_FU_FRONT] = fu_f;
+    out[OUT_RAW_REAR] = raw_r;
+    out[OUT_RAW_FRONT] = raw_f;
     out[OUT_DISTANCE] = distance;
     out[OUT_INPUT] = input;
     return i < n ? i : n;
