@@ -82,6 +82,7 @@ DERIVATIVE_METHODS = ("lead", "tustin", "backward", "ramp_invariant")
 LEAD_POLE = -0.5
 
 ANTI_WINDUP_MODES = ("conditional", "back_calculation", "none")
+DERIVATIVE_INPUTS = ("lean", "lean_rate")
 
 
 class BalanceInputError(ValueError):
@@ -163,6 +164,16 @@ class BalanceOptions:
         ``"conditional"``, ``"back_calculation"`` or ``"none"``.
     tracking_time : float or None
         Back-calculation time constant ``Tt``, s; None means ``sqrt(Kd / Ki)`` (= sqrt(Ti Td)).
+    derivative_input : str
+        ``"lean"``: D differentiates the measured lean (above); ``"lean_rate"``: D acts on the
+        measured lean rate (the IMU gyro's roll rate or the estimate's ``phi_dot``, passed to
+        :meth:`BalancePid.update` as ``phi_rate_meas``), filtered by ``N / (s + N)``
+        discretised with its zero-order-hold pole ``exp(-N Ts)``: the same ``Kd N s/(s + N)``
+        on ``c phi* - phi`` without differencing a noisy angle (``derivative`` is then unused).
+    setpoint_slew : float or None
+        Largest rate of change of the setpoint the controller acts on, rad/s: a jump of
+        ``phi*`` (the MPC's new setpoint every 0.1 s) becomes a ramp, so its P term does not
+        kick the steer (whose acceleration the tyres must carry). None: no limit.
     """
 
     Ts: float = 0.01
@@ -171,6 +182,8 @@ class BalanceOptions:
     setpoint_weight_d: float = 0.0
     anti_windup: str = "conditional"
     tracking_time: float | None = None
+    derivative_input: str = "lean"
+    setpoint_slew: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.Ts) and self.Ts > 0):
@@ -192,6 +205,12 @@ class BalanceOptions:
         if self.tracking_time is not None and not (
                 math.isfinite(self.tracking_time) and self.tracking_time > 0):
             raise BalanceInputError("options.tracking_time must be None or finite and > 0")
+        if self.setpoint_slew is not None and not (
+                math.isfinite(self.setpoint_slew) and self.setpoint_slew > 0):
+            raise BalanceInputError("options.setpoint_slew must be None or finite and > 0")
+        if self.derivative_input not in DERIVATIVE_INPUTS:
+            raise BalanceInputError(f"options.derivative_input must be one of "
+                                    f"{DERIVATIVE_INPUTS}, got {self.derivative_input!r}")
 
 
 @dataclass(frozen=True)
@@ -386,8 +405,12 @@ class BalancePid:
 
     def _coefficients(self, dt: float) -> tuple[float, float]:
         if dt != self._coef_dt:
-            a = derivative_pole(self.options.derivative, self.gains.N, dt)
-            self._coef = (a, self.gains.Kd * (1.0 - a) / dt)
+            if self.options.derivative_input == "lean_rate":
+                a = math.exp(-self.gains.N * dt)
+                self._coef = (a, self.gains.Kd * (1.0 - a))
+            else:
+                a = derivative_pole(self.options.derivative, self.gains.N, dt)
+                self._coef = (a, self.gains.Kd * (1.0 - a) / dt)
             self._coef_dt = dt
         return self._coef
 
@@ -412,6 +435,7 @@ class BalancePid:
         pm = 0.0 if phi_meas is None else _finite("phi_meas", phi_meas)
         self._e_prev = pr - pm
         self._y_prev = self.options.setpoint_weight_d * pr - pm
+        self._r_prev = pr
         self._step = 0
         self.diagnostics = BalanceDiagnostics(i=self._i)
 
@@ -422,7 +446,7 @@ class BalancePid:
 
     # ----------------------------------------------------------------- update
     def update(self, phi_ref: float, phi_meas: float, delta_meas: float | None = None,
-               dt: float = 0.01) -> float:
+               dt: float = 0.01, phi_rate_meas: float | None = None) -> float:
         """One controller sample: lean setpoint and measurements in, steer-rate command out.
 
         Parameters
@@ -435,6 +459,8 @@ class BalancePid:
             Measured steer angle, rad; enables the steer-angle protection.
         dt : float
             Time since the previous sample, s (nominal ``options.Ts``).
+        phi_rate_meas : float, optional
+            Measured lean rate, rad/s; required with ``derivative_input = "lean_rate"``.
 
         Returns
         -------
@@ -454,14 +480,28 @@ class BalancePid:
             raise BalanceInputError(f"dt must be > 0, got {dt!r}")
         g, lim, opt = self.gains, self.limits, self.options
         a, kd_gain = self._coefficients(dt)
+        if opt.setpoint_slew is not None and self._primed:
+            step = opt.setpoint_slew * dt  # a ramp from the setpoint of the last sample
+            r = min(max(r, self._r_prev - step), self._r_prev + step)
 
+        rate = None
+        if opt.derivative_input == "lean_rate":
+            if phi_rate_meas is None:
+                raise BalanceInputError("phi_rate_meas is required with derivative_input "
+                                        "'lean_rate'")
+            rate = _finite("phi_rate_meas", phi_rate_meas)
         e = r - y
         yd = opt.setpoint_weight_d * r - y
         if not self._primed:
             self._e_prev, self._y_prev, self._primed = e, yd, True
+            self._r_prev = r
 
         p = g.Kp * (opt.setpoint_weight_p * r - y)
-        d = a * self._d + kd_gain * (yd - self._y_prev)
+        if rate is None:
+            d = a * self._d + kd_gain * (yd - self._y_prev)
+        else:  # c dphi*/dt - dphi/dt, the setpoint's rate by difference (0 for c = 0)
+            ydot = opt.setpoint_weight_d * (r - self._r_prev) / dt - rate
+            d = a * self._d + kd_gain * ydot
         di = g.Ki * dt * 0.5 * (e + self._e_prev)
         i_tent = self._i + di
 
@@ -497,6 +537,7 @@ class BalancePid:
 
         self._i, self._d = i_new, d
         self._e_prev, self._y_prev = e, yd
+        self._r_prev = r
         self._step += 1
         self.diagnostics = BalanceDiagnostics(
             step=self._step, phi_ref=r, phi_meas=y,

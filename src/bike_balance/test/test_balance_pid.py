@@ -350,3 +350,46 @@ def test_core_never_imports_rclpy():
         if f.name.endswith("_node.py"):  # the thin ROS wrappers
             continue
         assert "import rclpy" not in f.read_text() and "from rclpy" not in f.read_text()
+
+
+def test_lean_rate_derivative_is_filtered_kd_times_rate():
+    """derivative_input 'lean_rate': d_k = a d_{k-1} - Kd (1 - a) rate_k with a = exp(-N Ts),
+    the zero-order-hold discretisation of Kd N s / (s + N) driven by the measured rate."""
+    pid = BalancePid(G, WIDE, BalanceOptions(derivative_input="lean_rate", anti_windup="none"))
+    pid.reset()
+    a = math.exp(-G.N * TS)
+    d = 0.0
+    rng = np.random.default_rng(11)
+    for rate in rng.normal(size=50):
+        pid.update(0.0, 0.0, None, TS, phi_rate_meas=float(rate))
+        d = a * d - G.Kd * (1 - a) * rate
+        assert pid.diagnostics.d == pytest.approx(d, rel=1e-12, abs=1e-15)
+    # a constant rate settles at -Kd * rate, the continuous D term's steady state
+    for _ in range(2000):
+        pid.update(0.0, 0.0, None, TS, phi_rate_meas=0.3)
+    assert pid.diagnostics.d == pytest.approx(-G.Kd * 0.3, rel=1e-9)
+    with pytest.raises(BalanceInputError, match="phi_rate_meas"):
+        pid.update(0.0, 0.0, None, TS)
+    with pytest.raises(BalanceInputError, match="phi_rate_meas"):
+        pid.update(0.0, 0.0, None, TS, phi_rate_meas=math.nan)
+
+
+def test_setpoint_slew_ramps_a_jump():
+    """setpoint_slew 0.5 rad/s: a 5 deg setpoint jump reaches the P term as a 0.005 rad/sample
+    ramp (phi* - phi)."""
+    pid = BalancePid(G, WIDE, BalanceOptions(setpoint_slew=0.5, anti_windup="none"))
+    pid.reset()
+    pid.update(0.0, 0.0)
+    jump = math.radians(5)
+    refs = []
+    for _ in range(25):
+        pid.update(jump, 0.0)
+        refs.append(pid.diagnostics.phi_ref)
+    steps = np.diff([0.0] + refs)
+    n_ramp = int(jump // 0.005)
+    np.testing.assert_allclose(steps[:n_ramp], 0.005, rtol=1e-12)
+    assert refs[-1] == pytest.approx(jump)
+    with pytest.raises(BalanceInputError, match="setpoint_slew"):
+        BalanceOptions(setpoint_slew=-1.0)
+    with pytest.raises(BalanceInputError, match="derivative_input"):
+        BalanceOptions(derivative_input="rate")

@@ -459,7 +459,23 @@ def short_track(ds=0.1) -> Trajectory:
     return tb.build(ds, closed=False, name="short")
 
 
-BUILTIN_TRACKS = {"gokart": gokart_track, "short": short_track}
+def tuning_track(ds=0.1) -> Trajectory:
+    """Built-in open tuning track (~170 m): for tuning controllers only, never for evaluating
+    them (evaluation rides ``short`` and ``gokart``; docs/improvements.md).
+
+    25 m - right 75 deg R 9 - 20 m - S-curve: right 90 deg R 6 then left 90 deg R 6 back to
+    back - 20 m - left 120 deg R 11 - 15 m - right 45 deg R 15 - 25 m: curves of the radii the
+    evaluation tracks have (5.5-20 m), in other orders, directions and lengths.
+    """
+    tb = TrackBuilder()
+    tb.straight(25.0).arc(9.0, -math.radians(75)).straight(20.0)
+    tb.arc(6.0, -math.pi / 2).arc(6.0, math.pi / 2)
+    tb.straight(20.0).arc(11.0, math.radians(120)).straight(15.0)
+    tb.arc(15.0, -math.pi / 4).straight(25.0)
+    return tb.build(ds, closed=False, name="tuning")
+
+
+BUILTIN_TRACKS = {"gokart": gokart_track, "short": short_track, "tuning": tuning_track}
 
 
 # ---------------------------------------------------------------------- file I/O

@@ -403,6 +403,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         est = BikeEstimator(params, ecfg_obj, x0=np.concatenate([s0, [0.0, 0.0]]), P0=P0,
                             t0=0.0)
 
+    uses_rate = pid.options.derivative_input == "lean_rate"
+    gyro_std = sim.sensors.gyro_noise_std
+    # its own stream (the others stay as they are for setups that do not use it)
+    gyro_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6759]))
     n_ticks = int(math.ceil(t_max / BALANCE_TS))
     ts = np.empty(n_ticks + 1)
     truth = np.empty((n_ticks + 1, 8))
@@ -453,7 +457,12 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
             ref_xy.append(res.reference_xy[0] if len(res.reference_xy) else s[:2].copy())
             solve_ms.append(res.solve_time_s * 1e3)
             phi_ref, v_cmd = res.phi_ref, res.v_cmd
-        u = pid.update(phi_ref, phi_meas, delta_meas, BALANCE_TS)
+        rate_meas = None
+        if uses_rate:
+            # the gyro's roll rate: the estimate's, or the truth with the IMU's gyro noise
+            rate_meas = (float(seen[5]) if est is not None
+                         else float(s[5]) + gyro_std * gyro_rng.standard_normal())
+        u = pid.update(phi_ref, phi_meas, delta_meas, BALANCE_TS, phi_rate_meas=rate_meas)
         ts[n], truth[n], phi_refs[n], v_cmds[n] = t, s, phi_ref, v_cmd
         n += 1
         if est is not None:
