@@ -23,8 +23,8 @@ def pytest_collection_modifyitems(config, items):
     ride = [item for item in items if item.get_closest_marker("ride") is not None]
     if not ride or os.environ.get("BIKE_RIDE_TESTS", "") == "always":
         return
+    from bike_bringup.graph import RT_PRIORITIES
     from bike_common.realtime import realtime_permitted
-    from bike_sim.graph import RT_PRIORITIES
 
     # the highest priority bike run asks for (the plant), not just any real-time priority
     ok, why = realtime_permitted(max(RT_PRIORITIES.values()))

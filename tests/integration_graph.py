@@ -25,8 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+from bike_bringup.graph import RunConfig, evaluate, parse_node_params, run_graph
 from bike_common import topics
-from bike_sim.graph import RunConfig, evaluate, parse_node_params, run_graph
 
 #: Bounds for the short track at 14 km/h. They catch a broken graph, not tracking quality
 #: (which `bike sim` measures with exact timing: MSE ~5e-4 m^2, Hausdorff ~0.07 m). With the

@@ -13,13 +13,15 @@
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>bike_common</exec_depend>
   <exec_depend>bike_model</exec_depend>
-  <exec_depend>bike_sim</exec_depend>
   <exec_depend>bike_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-cantools</exec_depend>
+  <exec_depend>python3-cantools-pip</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-can-remote-pip</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

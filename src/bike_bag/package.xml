@@ -19,6 +19,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
   <!-- mcap and mcap-ros2-support come from requirements/python.txt (pip) -->
 
   <test_depend>python3-pytest</test_depend>

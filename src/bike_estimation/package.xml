@@ -20,6 +20,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>bike_balance</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>python3-filterpy-pip</exec_depend>
+  <exec_depend>python3-pymap3d</exec_depend>
   <!-- filterpy and pymap3d come from pip (requirements.txt); rosdep keys may be missing on apt -->
 
   <test_depend>python3-pytest</test_depend>

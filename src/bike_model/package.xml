@@ -14,6 +14,7 @@
   <depend>python3-numpy</depend>
   <depend>python3-scipy</depend>
   <depend>python3-yaml</depend>
+  <exec_depend>python3-pymap3d</exec_depend>
   <!-- pymap3d (pip) is imported lazily by bike_model.geo only; not a rosdep key here. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -22,10 +22,12 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>bike_balance</exec_depend>
+  <exec_depend>python3-cvxpy-pip</exec_depend>
+  <exec_depend>python3-osqp-pip</exec_depend>
   <!-- osqp comes from pip (requirements.txt); cvxpy is only used by the benchmark -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>bike_balance</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

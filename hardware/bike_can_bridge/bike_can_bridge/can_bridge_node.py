@@ -8,7 +8,7 @@ bus. With ``autostart`` the node configures and activates itself once spinning (
 --plant can``).
 
 Publishes /bike/imu, /bike/joint_states, /bike/gnss exactly as the sim plant does (the same
-``bike_sim.msgconv`` builders; stamps are the frames' receive times), /bike/plant/status at
+``bike_common.msgconv`` builders; stamps are the frames' receive times), /bike/plant/status at
 10 Hz and /diagnostics at 1 Hz and on every safety event; subscribes /bike/cmd/steer_rate and
 the speed of /bike/tracking_cmd. Service ``~/reset_estop`` (std_srvs/Trigger) clears a latched
 e-stop.
@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
 from bike_can_bridge.canlog import open_writer
 from bike_can_bridge.protocol import Codec, close_bus, delay_summary, load_dbc, open_bus
-from bike_common import topics
+from bike_common import msgconv, topics
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_PUB_QOS,
@@ -42,7 +42,6 @@ from bike_common.node import (
     stamp_to_ns,
 )
 from bike_msgs.msg import PlantStatus, SteerRateCommand, TrackingCommand
-from bike_sim import msgconv
 
 PARAMS = (
     ParamSpec("autostart", False, "configure and activate at start (bike run --plant can)"),

@@ -53,7 +53,7 @@ def make_ecu(channel: str, ecu_options: list[str]):
     """The VirtualEcu on the in-process virtual bus ``channel`` (sender timestamps kept)."""
     from bike_model.units import kmh_to_ms
 
-    from .cli import ecu_arguments
+    from .args import ecu_arguments
     from .ecu import VirtualEcu
     from .protocol import open_bus
 

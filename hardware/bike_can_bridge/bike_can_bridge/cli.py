@@ -10,25 +10,7 @@ import json
 import sys
 import time
 
-
-def _bus_arguments(p: argparse.ArgumentParser, default_interface: str = "socketcan",
-                   default_channel: str = "can0") -> None:
-    p.add_argument("--interface", default=default_interface,
-                   help="python-can interface: socketcan, remote, virtual")
-    p.add_argument("--channel", default=default_channel,
-                   help="can0, ws://127.0.0.1:PORT/ (remote) or a virtual channel name")
-    p.add_argument("--bitrate", type=int, default=500000)
-
-
-def ecu_arguments(p: argparse.ArgumentParser) -> None:
-    """Options of the virtual ECU (``virtual_ecu`` and ``bike can ecu``)."""
-    _bus_arguments(p, "virtual", "bike")
-    p.add_argument("--track", default="short", help="start pose from this track ('' = origin)")
-    p.add_argument("--speed-kmh", type=float, default=14.0, help="launch speed [km/h]")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-disturbance", action="store_true", help="no Sec. V-A disturbance")
-    p.add_argument("--min-hold", type=float, default=1.0, help="launch rig hold [s]")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many s")
+from bike_can_bridge.args import bus_arguments, ecu_arguments
 
 
 def _cmd_ecu(args) -> int:
@@ -147,7 +129,7 @@ def register(subparsers) -> None:
     ecu.set_defaults(func=_cmd_ecu)
 
     dump = sub.add_parser("dump", help="print frames decoded with the DBC")
-    _bus_arguments(dump)
+    bus_arguments(dump)
     dump.add_argument("--count", type=int, default=None, help="stop after N frames")
     dump.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     dump.add_argument("--only", nargs="*", help="only these frame names")
@@ -157,7 +139,7 @@ def register(subparsers) -> None:
     rep = sub.add_parser("replay", help="replay a log (.log candump, .asc, .blf) onto a bus, "
                          "or --decode it through the bridge's receive path")
     rep.add_argument("log")
-    _bus_arguments(rep, "virtual", "bike")
+    bus_arguments(rep, "virtual", "bike")
     rep.add_argument("--no-timing", action="store_true", help="as fast as possible")
     rep.add_argument("--decode", action="store_true", help="decode and count, no bus")
     rep.set_defaults(func=_cmd_replay)

@@ -6,7 +6,7 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
 * receives ``STEER_CMD`` (applied when ENABLED), ``DRIVE_CMD`` (RUN: speed; STOP: speed 0),
   ``BRIDGE_HEARTBEAT`` and ``ESTOP`` (latched until a RELEASED frame), validated with the same
   length/checksum/counter checks as the bridge;
-* integrates :class:`bike_sim.sim_plant.SimPlant` (the sim plant node's own plant: bike_model
+* integrates :class:`bike_model.sim_plant.SimPlant` (the sim plant node's own plant: bike_model
   plant at 1 kHz, Sec. V-A disturbance, sensors, launch rig) in real time;
 * sends ``STEER_ENC``, ``WHEEL_SPEED``, ``IMU_GYRO``, ``IMU_ACCEL`` per sensor sample
   (100 Hz), ``GNSS_LAT``/``GNSS_LON``/``GNSS_ACC`` per fix (10 Hz) and ``DRIVER_STATUS`` (the
@@ -58,7 +58,7 @@ class VirtualEcu:
     Parameters
     ----------
     bus : can.BusABC
-    sim : bike_sim.sim_plant.SimPlant, optional
+    sim : bike_model.sim_plant.SimPlant, optional
         Default: :meth:`make_sim` with its defaults.
     codec : Codec, optional
     config : EcuConfig, optional
@@ -114,7 +114,7 @@ class VirtualEcu:
         """A SimPlant at the start pose of ``track`` (None: origin, heading +x) rolling at
         ``speed`` [m/s], held by the launch rig until the first ENABLED steer command and at
         least ``min_hold_s``."""
-        from bike_sim.sim_plant import SimPlant, SimPlantConfig
+        from bike_model.sim_plant import SimPlant, SimPlantConfig
 
         x0 = (0.0, 0.0, 0.0)
         if track:
@@ -400,7 +400,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from .cli import ecu_arguments
+    from .args import ecu_arguments
 
     p = argparse.ArgumentParser(prog="virtual_ecu", description=__doc__.splitlines()[0])
     ecu_arguments(p)

@@ -20,7 +20,7 @@ __all__ = ["CanPlant", "free_port", "server_argv", "wait_for_port", "start_serve
 #: SCHED_FIFO priorities (``$BIKE_RT_PRIORITY``, bike_common.realtime) of the CAN side when
 #: ``start_can_plant(realtime=True)``: the processes that emulate hardware (the python-can-remote
 #: server = the wire, the virtual ECU = the bike's microcontrollers) above the bridge, as the
-#: sim plant is above the graph's nodes (bike_sim.graph.RT_PRIORITIES). On the bike they do not
+#: sim plant is above the graph's nodes (bike_bringup.graph.RT_PRIORITIES). On the bike they do not
 #: share the computer's CPU; here a waiting ECU or server adds scheduling delay to every frame in
 #: both directions (measured p99 of the IMU frame age at the bridge 18 ms at nice 0, 9.5 ms at
 #: nice -10, which this replaces). Refused without the privilege: normal scheduling, said on

@@ -37,7 +37,7 @@ GOAL_JITTER_P99_MS = 1.0
 
 
 #: SCHED_FIFO priorities with ``scheduling="realtime"``: balance_node and the relay at the
-#: priority ``bike run`` gives balance_node (bike_sim.graph.RT_PRIORITIES), the driver (the
+#: priority ``bike run`` gives balance_node (bike_bringup.graph.RT_PRIORITIES), the driver (the
 #: stand-in for the estimator and the plant) above them.
 BENCH_RT_PRIORITIES = {"balance_node": 25, "balance_relay": 25, "driver": 30}
 

@@ -30,7 +30,7 @@ def run(tmp_path_factory):
         pytest.fail("the workspace is not built: run `make build`", pytrace=False)
     env = dds_env(pick_domain_id())
     group = ProcessGroup(log_dir=tmp_path_factory.mktemp("bad_input"))
-    # SCHED_FIFO where permitted, as bike run runs the node (bike_sim.graph.RT_PRIORITIES) and
+    # SCHED_FIFO where permitted, as bike run runs the node (bike_bringup.graph.RT_PRIORITIES) and
     # the probe above it: the timing checks (no stale state while states flow at 100 Hz, the
     # zero command within timeout + period) failed once in six fresh-clone runs at normal
     # priority (a >50 ms stall on the shared 2 cores)

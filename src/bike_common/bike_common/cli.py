@@ -15,12 +15,14 @@ import argparse
 import importlib
 import sys
 
-#: Packages asked for subcommands, in help order.
+#: Packages asked for subcommands, in help order (bike_bringup's ``run`` first, as before
+#: ``sim``).
 PACKAGES = (
     "bike_model",
     "bike_balance",
     "bike_mpc",
     "bike_estimation",
+    "bike_bringup",
     "bike_sim",
     "bike_bag",
     "bike_can_bridge",

@@ -2,7 +2,7 @@
 
 One run (:func:`simulate`) composes
 
-* the plant (:class:`bike_sim.sim_plant.SimPlant`: ``bike_model.plant.Plant`` at 1 kHz RK4 with
+* the plant (:class:`bike_model.sim_plant.SimPlant`: ``bike_model.plant.Plant`` at 1 kHz RK4 with
   the Sec. V-A steer-rate disturbance and the ``SensorSuite``), commands zero-order held;
 * the balance PID (``bike_balance.pid.BalancePid``) at 100 Hz;
 * the MPC (``bike_mpc.tracker.MpcTracker``) at 10 Hz, every tenth balance sample;
@@ -330,10 +330,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         Simulated time limit; default ``2.5 length / v + 20`` s.
     """
     from bike_model.params import BikeParams, load_params
+    from bike_model.sim_plant import SimPlant, SimPlantConfig
     from bike_model.units import kmh_to_ms
     from bike_mpc.state import state_from_plant
     from bike_mpc.tracker import MpcTracker
-    from bike_sim.sim_plant import SimPlant, SimPlantConfig
 
     wall0 = time.perf_counter()
     setup = load_setup(setup)

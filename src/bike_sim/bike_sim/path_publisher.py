@@ -15,10 +15,9 @@ from builtin_interfaces.msg import Time as TimeMsg
 from nav_msgs.msg import Path
 from rclpy.node import Node
 
-from bike_common import topics
+from bike_common import msgconv, topics
 from bike_common.node import LATCHED_QOS, ParamSpec, declare_parameters, run_node
 from bike_model.track import TrackError, load_track
-from bike_sim import msgconv
 
 PARAMS = (
     ParamSpec("track", "short", "built-in track name or a track file (csv, geojson, gpx, osm)"),

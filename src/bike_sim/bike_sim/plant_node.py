@@ -22,7 +22,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 
-from bike_common import topics
+from bike_common import msgconv, topics
 from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_QOS,
@@ -40,10 +40,9 @@ from bike_common.node import (
 )
 from bike_model.params import load_params
 from bike_model.plant import PHI, V
+from bike_model.sim_plant import SimPlant, SimPlantConfig
 from bike_model.track import load_track
 from bike_msgs.msg import BikeState, PlantStatus, SteerRateCommand, TrackingCommand
-from bike_sim import msgconv
-from bike_sim.sim_plant import SimPlant, SimPlantConfig
 
 PARAMS = (
     ParamSpec("track", "short", "track whose start pose and heading the bike starts at "

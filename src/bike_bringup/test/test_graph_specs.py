@@ -12,13 +12,13 @@ pytestmark = pytest.mark.ros  # node_specs reads the installed bike_mpc share di
 
 
 def _specs(realtime: bool):
-    from bike_sim.graph import RunConfig, node_specs
+    from bike_bringup.graph import RunConfig, node_specs
 
     return {s.name: s for s in node_specs(RunConfig(realtime=realtime), mcap_path="x.mcap")}
 
 
 def test_control_chain_is_realtime_and_the_rest_is_not():
-    from bike_sim.graph import RT_PRIORITIES, spec_env
+    from bike_bringup.graph import RT_PRIORITIES, spec_env
 
     specs = _specs(True)
     for name in ("plant", "estimator_node", "balance_node", "mpc_node"):
@@ -33,7 +33,7 @@ def test_control_chain_is_realtime_and_the_rest_is_not():
 
 
 def test_no_realtime_gives_every_process_normal_scheduling():
-    from bike_sim.graph import spec_env
+    from bike_bringup.graph import spec_env
 
     for spec in _specs(False).values():
         assert spec.rt_priority is None

@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from bike_sim import cli as sim_cli
-from bike_sim import run_analysis
+from bike_bringup import bench
+from bike_bringup import cli as bringup_cli
 
 
 def _row(i, seed, realtime):
@@ -35,12 +35,12 @@ def fake_runs(monkeypatch):
         calls.append(call)
         return _row(i, seed, realtime)
 
-    monkeypatch.setattr(run_analysis, "_bench_run", fake)
+    monkeypatch.setattr(bench, "_bench_run", fake)
     return calls
 
 
 def test_both_interleaves_the_modes_seed_by_seed(fake_runs):
-    rep = run_analysis.bench_graph(runs=3, seed=5, scheduling="both")
+    rep = bench.bench_graph(runs=3, seed=5, scheduling="both")
     assert fake_runs == [(5, True), (5, False), (6, True), (6, False), (7, True), (7, False)]
     assert rep["scheduling"] == "both"
     assert rep["realtime"]["median"]["plant_latency_p99_ms"] == pytest.approx(8.0)
@@ -50,18 +50,18 @@ def test_both_interleaves_the_modes_seed_by_seed(fake_runs):
                                             "plant_latency_p99_under_5ms": False,
                                             "mpc_never_missed": True}
     with pytest.raises(ValueError, match="scheduling"):
-        run_analysis.bench_graph(runs=1, scheduling="fast")
+        bench.bench_graph(runs=1, scheduling="fast")
     with pytest.raises(ValueError, match="executor"):
-        run_analysis.bench_graph(runs=1, executor="fast")
+        bench.bench_graph(runs=1, executor="fast")
 
 
 def test_executor_both_and_both_by_both(fake_runs):
-    rep = run_analysis.bench_graph(runs=2, seed=1, executor="both")
+    rep = bench.bench_graph(runs=2, seed=1, executor="both")
     assert fake_runs == [(1, True), (1, True, "standard"), (2, True), (2, True, "standard")]
     assert rep["variants"] == ["lean", "standard"] and rep["executor"] == "both"
     assert rep["lean"]["median"]["plant_latency_p99_ms"] == pytest.approx(7.5)
     fake_runs.clear()
-    rep = run_analysis.bench_graph(runs=1, seed=3, scheduling="both", executor="both")
+    rep = bench.bench_graph(runs=1, seed=3, scheduling="both", executor="both")
     assert rep["variants"] == ["realtime-lean", "realtime-standard", "normal-lean",
                                "normal-standard"]
     assert fake_runs == [(3, True), (3, True, "standard"), (3, False), (3, False, "standard")]
@@ -73,17 +73,17 @@ def test_executor_both_and_both_by_both(fake_runs):
 def test_cli_prints_text_and_json(fake_runs, capsys, scheduling, executor, sections):
     ns = argparse.Namespace(runs=2, track="short", speed_kmh=14.0, seed=0, out=None,
                             timeout=None, json=False, scheduling=scheduling, executor=executor)
-    assert sim_cli._cmd_bench_graph(ns) == 0
+    assert bringup_cli._cmd_bench_graph(ns) == 0
     text = capsys.readouterr().out
     assert text.count("plant latency") == sections
     ns.json = True
-    assert sim_cli._cmd_bench_graph(ns) == 0
+    assert bringup_cli._cmd_bench_graph(ns) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["scheduling"] == scheduling
 
 
 def test_ab_over_a_node_parameter_with_common_params(fake_runs):
-    rep = run_analysis.bench_graph(runs=2, seed=1, node_params={"mpc_node": {"x": 1}},
+    rep = bench.bench_graph(runs=2, seed=1, node_params={"mpc_node": {"x": 1}},
                                    ab=("plant", "imu_first", [True, False]))
     both = {"mpc_node": {"x": 1}}
     assert fake_runs == [(1, True, {**both, "plant": {"imu_first": True}}),
@@ -93,7 +93,7 @@ def test_ab_over_a_node_parameter_with_common_params(fake_runs):
     assert rep["variants"] == ["plant.imu_first=True", "plant.imu_first=False"]
     assert rep["ab"] == {"param": "plant.imu_first", "values": [True, False]}
     with pytest.raises(ValueError, match="two values"):
-        run_analysis.bench_graph(runs=1, ab=("plant", "imu_first", [True]))
+        bench.bench_graph(runs=1, ab=("plant", "imu_first", [True]))
 
 
 def test_cli_parses_node_params_and_ab_and_refuses_bad_ones(fake_runs, capsys):
@@ -101,11 +101,11 @@ def test_cli_parses_node_params_and_ab_and_refuses_bad_ones(fake_runs, capsys):
                             timeout=None, json=True, scheduling="realtime", executor="lean",
                             node_param=["estimator_node.watchdog_rate_hz=50.0"],
                             ab="plant.imu_first=true,false")
-    assert sim_cli._cmd_bench_graph(ns) == 0
+    assert bringup_cli._cmd_bench_graph(ns) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["variants"] == ["plant.imu_first=True", "plant.imu_first=False"]
     assert fake_runs[0] == (4, True, {"estimator_node": {"watchdog_rate_hz": 50.0},
                                       "plant": {"imu_first": True}})
     ns.node_param = ["no_dot=3"]
-    assert sim_cli._cmd_bench_graph(ns) == 2
+    assert bringup_cli._cmd_bench_graph(ns) == 2
     assert "PROC.NAME=VALUE" in capsys.readouterr().err

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bike_model.plant import PHI, PSI, V, X, Y
-from bike_sim.sim_plant import SimPlant, SimPlantConfig
+from bike_model.sim_plant import SimPlant, SimPlantConfig
 
 
 def _count(events, kind):

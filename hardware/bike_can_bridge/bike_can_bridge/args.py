@@ -1,0 +1,26 @@
+"""Command-line options shared by ``bike can`` (:mod:`bike_can_bridge.cli`), the virtual ECU's
+console script (:mod:`bike_can_bridge.ecu`) and the CAN server's ``--ecu`` (argparse only)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def bus_arguments(p: argparse.ArgumentParser, default_interface: str = "socketcan",
+                  default_channel: str = "can0") -> None:
+    p.add_argument("--interface", default=default_interface,
+                   help="python-can interface: socketcan, remote, virtual")
+    p.add_argument("--channel", default=default_channel,
+                   help="can0, ws://127.0.0.1:PORT/ (remote) or a virtual channel name")
+    p.add_argument("--bitrate", type=int, default=500000)
+
+
+def ecu_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of the virtual ECU (``virtual_ecu`` and ``bike can ecu``)."""
+    bus_arguments(p, "virtual", "bike")
+    p.add_argument("--track", default="short", help="start pose from this track ('' = origin)")
+    p.add_argument("--speed-kmh", type=float, default=14.0, help="launch speed [km/h]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-disturbance", action="store_true", help="no Sec. V-A disturbance")
+    p.add_argument("--min-hold", type=float, default=1.0, help="launch rig hold [s]")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many s")

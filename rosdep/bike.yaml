@@ -1,0 +1,16 @@
+# The project's own rosdep source: keys the rosdep databases (ros/rosdistro) do not have.
+# On the bike, /etc/ros/rosdep/sources.list.d/50-bike.list holds
+#   yaml file:///<repo>/rosdep/bike.yaml
+# Versions are pinned by requirements/constraints.txt.
+python3-osqp-pip:
+  ubuntu:
+    pip:
+      packages: [osqp]
+python3-mcap-pip:
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-can-remote-pip:
+  ubuntu:
+    pip:
+      packages: [python-can-remote]

@@ -1,0 +1,149 @@
+"""``bike run``: the node graph as separate processes (:mod:`bike_bringup.graph`);
+``bike bench graph``: the graph benchmark (:mod:`bike_bringup.bench`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from bike_bringup.graph import RunConfig, evaluate, run_graph
+    from bike_model.track import TrackError, load_track
+
+    try:
+        load_track(args.track)
+    except TrackError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
+                    out_dir=args.out, plant=args.plant, params_file=args.params or "",
+                    mpc_config=args.mpc_config, timeout_s=args.timeout,
+                    realtime=not args.no_realtime)
+    t0 = time.monotonic()
+    try:
+        result = run_graph(cfg)
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    wall = time.monotonic() - t0
+    if not result.mcap.exists():
+        print(f"error: no recording at {result.mcap}", file=sys.stderr)
+        return 1
+    try:
+        metrics = evaluate(result, args.track, wall)
+    except ValueError as exc:
+        print(f"error: cannot evaluate the run: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(metrics, indent=2))
+    print(f"wrote {result.out_dir}/run.mcap, metrics.json, trajectory.png")
+    ok = (result.reason == "goal" and metrics["completed"]
+          and all(c == 0 for c in result.exit_codes.values()))
+    return 0 if ok else 1
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run", help="run the node graph (each node its own process) and record it to MCAP",
+        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC and "
+        "recorder as separate processes, ride the track, stop cleanly, and write "
+        "run.mcap, metrics.json and trajectory.png to the output directory.")
+    p.add_argument("--track", default="short", help="built-in track name or a track file")
+    p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
+    p.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
+    p.add_argument("--out", default=None, help="output directory (default runs/<time>)")
+    p.add_argument("--plant", choices=("sim", "can"), default="sim",
+                   help="sim plant node, or CAN bridge + virtual ECU")
+    p.add_argument("--params", default=None, help="bike parameter YAML (default Table I)")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="give up after this many seconds of riding")
+    p.add_argument("--mpc-config", default="improved",
+                   help="MPC configuration: paper (Table III, Eq. 17 model), improved "
+                   "(docs/improvements.md; default) or a bike_mpc YAML file")
+    p.add_argument("--no-realtime", action="store_true",
+                   help="run the control chain with normal scheduling (default: plant, "
+                   "estimator, balance and MPC at SCHED_FIFO where permitted)")
+    p.set_defaults(func=_cmd_run)
+
+
+def add_bench_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``bike bench graph`` and ``bench/bench_graph.py``."""
+    p.add_argument("--runs", type=int, default=3, help="graph runs (medians over them)")
+    p.add_argument("--track", default="short", help="built-in track name or a track file")
+    p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
+    p.add_argument("--seed", type=int, default=0, help="plant seed of the first run (+1 each)")
+    p.add_argument("--out", default=None, help="output directory (default runs/bench-graph-*)")
+    p.add_argument("--timeout", type=float, default=None, help="ride at most this long [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--scheduling", choices=("realtime", "normal", "both"), default="realtime",
+                   help="control chain at SCHED_FIFO (default, as bike run), normal, or both "
+                   "interleaved seed by seed (side by side)")
+    p.add_argument("--executor", choices=("lean", "standard", "both"), default="lean",
+                   help="the nodes' executor: lean (bike_common.executor, the default), "
+                   "standard (rclpy's SingleThreadedExecutor), or both side by side")
+    p.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
+                   help="extra parameter of one process in every run, e.g. "
+                   "estimator_node.watchdog_rate_hz=50.0 (value parsed as YAML; repeatable)")
+    p.add_argument("--ab", default=None, metavar="PROC.NAME=V1,V2[,...]",
+                   help="side by side over the values of one parameter, e.g. "
+                   "plant.imu_first=true,false (each seed once per value, interleaved)")
+
+
+def _cmd_bench_graph(args: argparse.Namespace) -> int:
+    from bike_bringup.bench import bench_graph
+    from bike_bringup.graph import parse_node_param_values, parse_node_params
+
+    progress = None if args.json else (lambda line: print(line, file=sys.stderr))
+    try:
+        node_params = parse_node_params(getattr(args, "node_param", []))
+        ab = parse_node_param_values(args.ab) if getattr(args, "ab", None) else None
+        rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
+                          args.timeout, progress, scheduling=args.scheduling,
+                          executor=args.executor, node_params=node_params, ab=ab)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(rep, default=str))
+    else:
+        sections = ({m: rep[m] for m in rep["variants"]} if "variants" in rep
+                    else {"": rep})
+        for mode, sec in sections.items():
+            med = sec["median"]
+            label = mode or f"{rep['scheduling']}-{rep['executor']}"
+            print(f"graph {rep['track']} {rep['speed_kmh']:g} km/h {label}, "
+                  f"{len(sec['runs'])} runs (medians): balance period p50 "
+                  f"{med.get('balance_period_p50_ms', 0):.2f} ms, p99 "
+                  f"{med.get('balance_period_p99_ms', 0):.2f} ms, jitter p99 "
+                  f"{med.get('balance_jitter_p99_ms', 0):.2f} ms; plant latency p50 "
+                  f"{med.get('plant_latency_p50_ms', 0):.2f} ms, p99 "
+                  f"{med.get('plant_latency_p99_ms', 0):.2f} ms; command arrival jitter p99 "
+                  f"{med.get('plant_arrival_jitter_p99_ms', 0):.2f} ms; MPC missed cycles (max) "
+                  f"{med.get('mpc_missed_cycles_max')}; goals met {sec['goals_met']}")
+    return 0
+
+
+def register_bench(bench_subparsers) -> None:
+    """Add ``graph`` to ``bike bench``."""
+    p = bench_subparsers.add_parser(
+        "graph", help="the node graph (sim plant): balance period jitter, sensor-to-actuator "
+        "latency at the plant, MPC missed cycles, metrics",
+        description="Runs the whole graph (bike run) --runs times and reports, from each "
+        "MCAP and the plant's exit summary, the balance command period p50/p99 and jitter "
+        "p99, the actuation latency at the plant p50/p99, MPC missed cycles (gaps > 150 ms) "
+        "and the metrics, with medians and the goals (jitter p99 < 2 ms, latency p99 < 5 ms, "
+        "no MPC cycle missed).")
+    add_bench_arguments(p)
+    p.set_defaults(func=_cmd_bench_graph)
+
+
+def bench_main(argv: list[str] | None = None) -> int:
+    """``bench/bench_graph.py``: the same as ``bike bench graph``."""
+    ap = argparse.ArgumentParser(prog="bench_graph.py", description="node graph benchmark")
+    add_bench_arguments(ap)
+    return _cmd_bench_graph(ap.parse_args(argv))

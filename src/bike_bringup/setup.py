@@ -1,0 +1,19 @@
+from setuptools import find_packages, setup
+
+package_name = "bike_bringup"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Bike control team",
+    maintainer_email="bike@example.com",
+    description="The whole node graph: bike run, bike bench graph, node specs and priorities",
+    license="Apache-2.0",
+)
