@@ -32,6 +32,7 @@ from bike_can_bridge.protocol import (
     Codec,
     error_frame,
 )
+from bike_common.waiting import wait_until
 
 _chan = itertools.count()
 CODEC = Codec()
@@ -274,9 +275,8 @@ def test_every_bad_frame_class_on_the_bus_is_counted_and_reception_continues():
         inject.send(error_frame(CAN_ERR_BUSOFF))
         inject.send(CODEC.encode("IMU_GYRO", {"GyroX": 0.2, "GyroY": 0.0, "GyroZ": 0.0},
                                  counter=(good.data[6] >> 4) + 1))
-        deadline = time.monotonic() + 5
-        while core.counters["rx_total"] < len(bad) + 4 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_until(lambda: core.counters["rx_total"] >= len(bad) + 4, timeout=5.0,
+                   what="every injected frame received")
         c = core.counters
         for reason in {r for r, _ in bad}:
             assert c[reason] == sum(r == reason for r, _ in bad), reason
@@ -314,10 +314,8 @@ def test_raising_listener_and_recv_errors_do_not_kill_reception():
     try:
         for i in range(40):
             inject.send(CODEC.encode("STEER_ENC", {"SteerAngle": 0.01 * i, "SteerRate": 0.0}))
-            time.sleep(0.002)
-        deadline = time.monotonic() + 5
-        while core.counters["rx_decoded"] < 40 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_until(lambda: core.counters["rx_decoded"] >= 40, timeout=5.0,
+                   what="40 frames decoded")
         assert core.counters["rx_decoded"] == 40
         assert core.counters["listener_errors"] >= 40  # every Boom + the recv failures
         assert core.notifier.exception is not None  # it happened, and was handled
@@ -345,34 +343,47 @@ def test_watchdog_latency_measured_with_frame_timestamps():
 
 
 def _watchdog_latencies():
-    latencies = []
-    for _ in range(3):
-        ch = channel()
-        bridge_bus = can.Bus(interface="virtual", channel=ch)
-        mon = can.Bus(interface="virtual", channel=ch)
-        core = BridgeCore(config=BridgeConfig(require_driver=False))
-        core.start_streaming(bridge_bus)
-        try:
-            core.command_speed(3.0)
-            nxt = time.monotonic()
-            for _ in range(20):
-                core.command_steer(0.1)
-                nxt += 0.01
-                time.sleep(max(0.0, nxt - time.monotonic()))
-            time.sleep(0.15)
-        finally:
-            core.stop_streaming(send_disable=False)
-        frames = []
-        while (m := mon.recv(timeout=0)) is not None:
-            frames.append((m.timestamp, CODEC.by_id[m.arbitration_id].name, CODEC.decode(m)))
-        bridge_bus.shutdown()
-        mon.shutdown()
-        last = max(t for t, n, v in frames if n == "STEER_CMD" and v["SteerEnable"] == "ENABLED")
-        stop = min(t for t, n, v in frames if n == "DRIVE_CMD" and v["DriveMode"] == "STOP")
-        assert stop > last
-        latencies.append(stop - last)
+    latencies = [_watchdog_latency() for _ in range(3)]
     assert max(latencies) <= 0.060, latencies
     assert min(latencies) >= 0.050, latencies
+
+
+def _watchdog_latency() -> float:
+    """Last enabled steer frame to the first drive stop frame [s], by frame timestamps."""
+    ch = channel()
+    bridge_bus = can.Bus(interface="virtual", channel=ch)
+    mon = can.Bus(interface="virtual", channel=ch)
+    core = BridgeCore(config=BridgeConfig(require_driver=False))
+    core.start_streaming(bridge_bus)
+    frames = []
+
+    def drive_stopped():
+        while (m := mon.recv(timeout=0)) is not None:
+            frames.append((m.timestamp, CODEC.by_id[m.arbitration_id].name, CODEC.decode(m)))
+        return any(n == "DRIVE_CMD" and v["DriveMode"] == "STOP" for _, n, v in frames)
+
+    try:
+        core.command_speed(3.0)
+        _at_100hz(lambda _: core.command_steer(0.1), 20)
+        wait_until(drive_stopped, timeout=2.0, what="the watchdog's drive stop frame")
+    finally:
+        core.stop_streaming(send_disable=False)
+        bridge_bus.shutdown()
+        mon.shutdown()
+    last = max(t for t, n, v in frames if n == "STEER_CMD" and v["SteerEnable"] == "ENABLED")
+    stop = min(t for t, n, v in frames if n == "DRIVE_CMD" and v["DriveMode"] == "STOP")
+    assert stop > last
+    return stop - last
+
+
+def _at_100hz(action, n: int) -> None:
+    """Call ``action(i)`` for i in 0..n-1 at 100 Hz on absolute deadlines: the command stream
+    the node produces (a stimulus rate, not a wait for the code under test)."""
+    nxt = time.monotonic()
+    for i in range(n):
+        action(i)
+        nxt += 0.01
+        time.sleep(max(0.0, nxt - time.monotonic()))
 
 
 # ------------------------------------------------------------------------- fuzzing
@@ -409,26 +420,24 @@ _remote = st.builds(lambda i, dlc: can.Message(arbitration_id=i, is_extended_id=
                     _frame_ids, st.integers(0, 8))
 _any_frame = st.one_of(_random_frame, _valid_frame(), _error, _remote)
 
-_FUZZ = {"frames": 0}
+def test_fuzz_receive_path_over_10000_frames():
+    """Random, valid, error and remote frames: the receive path never raises and its
+    counters add up; the 120 examples cover at least 10000 frames."""
+    seen = []
 
+    @settings(max_examples=120, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(st.lists(_any_frame, min_size=90, max_size=110))
+    def fuzz(frames):
+        core = BridgeCore(clock=FakeClock(), config=BridgeConfig(require_driver=False))
+        core.start_streaming(Recorder(), notifier=False, thread=False)
+        for f in frames:
+            core.on_message_received(f)  # must never raise
+        seen.append(len(frames))
+        assert core.counters["rx_total"] == len(frames)
+        assert_counts_add_up(core)
 
-@settings(max_examples=120, deadline=None, suppress_health_check=list(HealthCheck))
-@given(st.lists(_any_frame, min_size=90, max_size=110))
-def test_fuzz_receive_path(frames):
-    core = BridgeCore(clock=FakeClock(), config=BridgeConfig(require_driver=False))
-    core.start_streaming(Recorder(), notifier=False, thread=False)
-    for f in frames:
-        core.on_message_received(f)  # must never raise
-    _FUZZ["frames"] += len(frames)
-    assert core.counters["rx_total"] == len(frames)
-    assert_counts_add_up(core)
-
-
-def test_fuzz_covered_10000_frames():
-    # runs after test_fuzz_receive_path in file order (pytest keeps definition order)
-    if _FUZZ["frames"] == 0:
-        pytest.skip("fuzz test not run in this session")
-    assert _FUZZ["frames"] >= 10000, _FUZZ
+    fuzz()
+    assert sum(seen) >= 10000, sum(seen)
 
 
 # ------------------------------------------------------------------------- record / replay
@@ -447,16 +456,16 @@ def test_recorded_log_replays_to_the_same_values_and_counters(tmp_path, suffix):
     ecu.start_thread()
     core.start_streaming(bridge_bus, listeners=(writer,))
     try:
-        nxt = time.monotonic()
-        for i in range(60):
+        def command(i):
             core.command_steer(0.0)
             if i == 20:
-                good, bad = _bad_frames()
-                for _, msg in bad:
+                for _, msg in _bad_frames()[1]:
                     inject.send(msg)
                 inject.send(error_frame(CAN_ERR_CRTL, bytes([0, CAN_ERR_CRTL_RX_PASSIVE])))
-            nxt += 0.01
-            time.sleep(max(0.0, nxt - time.monotonic()))
+
+        _at_100hz(command, 60)
+        wait_until(lambda: core.counters["bad_checksum"] == 1, timeout=2.0,
+                   what="the injected frames received")
     finally:
         core.stop_streaming()
         ecu.stop()
@@ -497,24 +506,25 @@ def test_virtual_ecu_obeys_commands_estop_and_heartbeat():
     ecu.start_thread()
     core.start_streaming(bridge_bus)
     try:
-        deadline = time.monotonic() + 3
-        while not core.driver_seen and time.monotonic() < deadline:
-            time.sleep(0.01)
-        for _ in range(20):
+        wait_until(lambda: core.driver_seen, timeout=3.0, what="the driver's status")
+
+        def steer_left(_):
             core.command_steer(0.5)
             core.command_speed(4.0)
-            time.sleep(0.01)
+
+        _at_100hz(steer_left, 20)
+        wait_until(lambda: sim.plant.state[6] > 0.02 and core.counters["samples_imu"] > 5
+                   and core.counters["samples_joints"] > 5, timeout=2.0,
+                   what="steer moved left, samples arrived")
         assert ecu.first_steer is not None and abs(ecu.first_steer[1] - 0.5) < 1e-9
-        assert not sim.held and sim.plant.state[6] > 0.02  # delta moved left
-        assert core.counters["samples_imu"] > 5 and core.counters["samples_joints"] > 5
+        assert not sim.held
         ecu.press_estop()
-        time.sleep(0.05)
-        assert core.estop_latched and ecu.estop
+        wait_until(lambda: core.estop_latched and ecu.estop, timeout=2.0, what="e-stop latched")
         assert core.command_steer(0.5) == "blocked"
         # the ECU's own watchdog of the bridge heartbeat
         core.stop_streaming(send_disable=False)
-        time.sleep(0.3)
-        assert ecu.bridge_timeout and ecu.counters["bridge_timeouts"] == 1
+        wait_until(lambda: ecu.bridge_timeout, timeout=2.0, what="the ECU's bridge timeout")
+        assert ecu.counters["bridge_timeouts"] == 1
     finally:
         core.stop_streaming(send_disable=False)
         ecu.stop()
@@ -531,5 +541,5 @@ def test_threads_stop_cleanly():
     core.start_streaming(bus)
     core.stop_streaming()
     bus.shutdown()
-    time.sleep(0.1)
-    assert threading.active_count() <= before
+    wait_until(lambda: threading.active_count() <= before, timeout=2.0,
+               what="the bridge's threads ended")
