@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import sys
 import threading
-import time
 from pathlib import Path
 
 import can
@@ -16,6 +15,7 @@ import pytest
 from bike_can_bridge.plant import start_can_plant
 from bike_can_bridge.protocol import Codec
 from bike_common.netcheck import bound_addresses
+from bike_common.waiting import wait_until
 
 HERE = Path(__file__).resolve().parent
 
@@ -69,10 +69,7 @@ def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path, ecu_
     probe = procs.start("probe", [sys.executable, str(HERE / "can_probe.py"), str(out),
                                   "--duration", "7", "--steer-from", "3.0", "--steer-for",
                                   "2.0", "--steer-rate", "0.05"], env=ros_env)
-    deadline = time.monotonic() + 40
-    while probe.alive() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not probe.alive(), "probe did not finish"
+    wait_until(lambda: not probe.alive(), timeout=40.0, what="the probe's end")
     mon.close()
     assert plant.alive(), "a plant-side process died"
     res = json.loads(out.read_text())
@@ -141,10 +138,12 @@ def test_lifecycle_transitions_open_stream_disable_close(ros_env, procs, tmp_pat
     out = tmp_path / "lifecycle.json"
     probe = procs.start("lifecycle_probe", [sys.executable, str(HERE / "lifecycle_probe.py"),
                                             str(out)], env=ros_env)
-    deadline = time.monotonic() + 40
-    while probe.alive() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(0.3)
+    wait_until(lambda: not probe.alive(), timeout=40.0, what="the probe's end")
+    # the probe ends after cleanup closed the bridge's bus: wait for the monitor to receive
+    # the frames still in flight, up to the IDLE heartbeat of the disable triple
+    wait_until(lambda: any(f[1] == "BRIDGE_HEARTBEAT" and f[2]["BridgeState"] == "IDLE"
+                           for f in mon.frames[-3:]), timeout=5.0,
+               what="the IDLE heartbeat at the monitor")
     mon.close()
     steps = json.loads(out.read_text())["steps"]
     assert [s["state"] for s in steps] == ["inactive", "active", "inactive", "unconfigured"]

@@ -2,7 +2,9 @@
 
 ``--topic NAME=pkg/msg/Type[:latched]`` (repeatable) and optionally ``--clock``. Counts the
 messages and the first/last receive times per topic until SIGINT, then writes JSON to
-``--out``. Touches ``--ready`` once the subscriptions exist.
+``--out``. Touches ``--ready`` once the subscriptions exist; with ``--live PATH`` it also
+rewrites the counts so far to PATH whenever they changed (at most every 50 ms), so that a test
+can wait until what it expects has arrived.
 """
 
 import argparse
@@ -24,6 +26,7 @@ def main():
     ap.add_argument("--ready", required=True)
     ap.add_argument("--topic", action="append", default=[])
     ap.add_argument("--clock", action="store_true")
+    ap.add_argument("--live", default=None)
     a = ap.parse_args()
     stop = {"flag": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
@@ -64,8 +67,15 @@ def main():
         node.create_subscription(Clock, "/clock", on_clock,
                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
     Path(a.ready).write_text("ok")
+    written = None
     while not stop["flag"]:
         rclpy.spin_once(node, timeout_sec=0.05)
+        counts = {k: v["count"] for k, v in stats.items()}
+        if a.live and counts != written:
+            tmp = Path(a.live + ".tmp")
+            tmp.write_text(json.dumps(counts))
+            tmp.replace(a.live)
+            written = counts
     Path(a.out).write_text(json.dumps(stats))
     node.destroy_node()
     rclpy.try_shutdown()

@@ -5,7 +5,9 @@ Publishes a latched nav_msgs/Path once at start, then waits until every periodic
 ``--duration`` s: /bike/imu, /bike/joint_states, /bike/state, /bike/cmd/steer_rate at 100 Hz,
 /bike/tracking_cmd, /bike/gnss, /bike/mpc/status at 10 Hz, and a late topic
 /bike/balance/status (100 Hz) created ``--late-after`` s into the run, published once it has
-subscribers. Writes ``{topic: published count}`` to ``--out`` (JSON) and exits 0.
+subscribers. Touches ``--path-published`` once the latched path is out. At the end it waits
+until every reliable sample is acknowledged by every subscriber (in their queues), then writes
+``{topic: published count}`` to ``--out`` (JSON) and exits 0.
 """
 
 import argparse
@@ -16,6 +18,7 @@ from pathlib import Path
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
+from rclpy.duration import Duration
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from bike_common import topics
@@ -27,6 +30,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", required=True)
     ap.add_argument("--ready", required=True)
+    ap.add_argument("--path-published", default=None)
     ap.add_argument("--duration", type=float, default=4.0)
     ap.add_argument("--late-after", type=float, default=1.0)
     ap.add_argument("--subscribers", type=int, default=1)
@@ -47,6 +51,8 @@ def main():
         path.poses.append(ps)
     path_pub.publish(path)
     counts[topics.REFERENCE_PATH] = 1
+    if a.path_published:
+        Path(a.path_published).write_text("ok")
 
     fast = {
         topics.IMU: (node.create_publisher(Imu, topics.IMU, SENSOR_QOS), Imu),
@@ -119,9 +125,11 @@ def main():
     while time.monotonic() - t0 < a.duration:
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_timer(timer)
-    end = time.monotonic() + 1.0  # let reliable samples reach the recorders
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+    # every reliable sample in the recorders' queues (best-effort writers return at once)
+    everyone = [path_pub, *pubs] + ([late["pub"]] if late["pub"] is not None else [])
+    acked = all(p.wait_for_all_acked(Duration(seconds=10)) for p in everyone)
+    if not acked:
+        print("publisher: not every sample was acknowledged within 10 s", flush=True)
     Path(a.out).write_text(json.dumps(counts))
     print(f"publisher: published {counts}", flush=True)
     node.destroy_node()

@@ -25,6 +25,7 @@ from bike_bag.qos import METADATA_KEY, profiles_from_yaml
 from bike_common import topics
 from bike_common.procs import ProcessGroup
 from bike_common.rosenv import dds_env, executable, install_dir, pick_domain_id
+from bike_common.waiting import wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -39,12 +40,12 @@ PUBLISHED_TOPICS = {topics.REFERENCE_PATH, topics.IMU, topics.JOINT_STATES, topi
 
 
 def _wait_file(path: Path, timeout: float, procs=()) -> None:
-    deadline = time.monotonic() + timeout
-    while not path.exists():
+    def there():
         for p in procs:
             assert p.alive(), f"{p.name} exited early:\n{p.log_text()[-3000:]}"
-        assert time.monotonic() < deadline, f"timed out waiting for {path}"
-        time.sleep(0.05)
+        return path.exists()
+
+    wait_until(there, timeout, what=str(path))
 
 
 @pytest.fixture(scope="module")
@@ -59,23 +60,25 @@ def scenario(tmp_path_factory):
         pub = group.start("publisher", [sys.executable, str(PUBLISHER), "--out",
                                         tmp / "published.json", "--ready", tmp / "ready",
                                         "--duration", DURATION, "--subscribers", 3,
-                                        "--late-after", 1.0], env=env)
-        time.sleep(1.0)  # the latched path is published before the recorders exist
+                                        "--late-after", 1.0,
+                                        "--path-published", tmp / "path_published"], env=env)
+        # the latched path is published before the recorders exist
+        _wait_file(tmp / "path_published", 60.0, [pub])
         recs = {}
         for name in ("A", "B", "C"):
             recs[name] = group.start(f"recorder_{name}", [
                 rec, "--ros-args", "-p", f"output:={tmp / (name + '.mcap')}",
                 "-p", "poll_period:=0.1", "-r", f"__node:=recorder_{name}"], env=env)
         _wait_file(tmp / "ready", 60.0, [pub, *recs.values()])
-        ready = time.time()
-        while time.time() < ready + KILL_AFTER:
-            time.sleep(0.02)
+        # C is killed KILL_AFTER s into the publication (a point of the scenario's timeline,
+        # not a wait for the code under test)
+        time.sleep(max(0.0, float((tmp / "ready").read_text()) + KILL_AFTER - time.time()))
         out["kill_time"] = time.time()
         recs["C"].popen.send_signal(signal.SIGKILL)
         recs["C"].popen.wait(timeout=10)
         pub.popen.wait(timeout=DURATION + 30)
         assert pub.popen.returncode == 0, pub.log_text()
-        time.sleep(0.5)
+        # the publisher exits once the recorders acknowledged every reliable sample
         recs["A"].popen.send_signal(signal.SIGINT)
         recs["B"].popen.send_signal(signal.SIGTERM)
         for name in ("A", "B"):
@@ -203,6 +206,7 @@ def test_messages_still_queued_at_a_stop_are_recorded(tmp_path, ros_env, monkeyp
     import time
 
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
@@ -227,7 +231,8 @@ def test_messages_still_queued_at_a_stop_are_recorded(tmp_path, ros_env, monkeyp
         assert "/queued" in rec.topics
         for i in range(200):
             pub.publish(String(data=str(i)))
-        time.sleep(0.5)          # delivered to the recorder's queue, not taken
+        # in the recorder's queue (acknowledged), not taken
+        assert pub.wait_for_all_acked(Duration(seconds=10))
         rclpy.shutdown()         # what the signal handler does
         rec.on_shutdown()
         ex.shutdown()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -13,6 +12,7 @@ import pytest
 from bike_bag.bagfile import BagWriter
 from bike_bag.synthetic import T0, write_synthetic
 from bike_common.rosenv import executable
+from bike_common.waiting import wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -28,25 +28,38 @@ def recording(tmp_path_factory):
     return path, counts
 
 
-def _replay(procs, ros_env, tmp_path, file, replay_args, counter_topics, clock=False):
-    out, ready = tmp_path / "counts.json", tmp_path / "ready"
-    argv = [sys.executable, str(COUNTER), "--out", out, "--ready", ready]
+def _replay(procs, ros_env, tmp_path, file, replay_args, counter_topics, expect,
+            clock=False):
+    """Replay ``file`` to a counter process; ``expect`` ``{topic: count}`` is what the test
+    expects to arrive: the counter is stopped once it has (or 10 s after the replayer ended,
+    and the test's own assertions report the difference)."""
+    out, ready, live = tmp_path / "counts.json", tmp_path / "ready", tmp_path / "live.json"
+    argv = [sys.executable, str(COUNTER), "--out", out, "--ready", ready, "--live", live]
     for t in counter_topics:
         argv += ["--topic", t]
     if clock:
         argv.append("--clock")
     counter = procs.start("counter", argv, env=ros_env)
-    deadline = time.monotonic() + 30
-    while not ready.exists():
+
+    def started():
         assert counter.alive(), counter.log_text()
-        assert time.monotonic() < deadline, "counter did not start"
-        time.sleep(0.05)
+        return ready.exists()
+
+    wait_until(started, timeout=30.0, what="the counter's subscriptions")
     rep = procs.start("replayer", [executable("bike_bag", "replayer"), file,
                                    "--wait-subscribers", "20", "--delay", "0.3",
                                    *replay_args], env=ros_env)
     rep.popen.wait(timeout=60)
     assert rep.popen.returncode == 0, rep.log_text()
-    time.sleep(0.3)
+
+    def arrived():
+        got = json.loads(live.read_text()) if live.exists() else {}
+        return all(got.get(t, 0) >= n for t, n in expect.items())
+
+    try:
+        wait_until(arrived, timeout=10.0, what="the expected messages at the counter")
+    except TimeoutError:
+        pass    # the assertions on the counts say what is missing
     assert counter.stop() == 0, counter.log_text()
     return json.loads(out.read_text()), rep.log_text()
 
@@ -55,7 +68,7 @@ def test_replay_republishes_everything_with_clock(procs, ros_env, tmp_path, reco
     path, counts = recording
     got, log = _replay(procs, ros_env, tmp_path, path, ["--clock"], [
         "/bike/state=bike_msgs/msg/BikeState", "/bike/gnss=sensor_msgs/msg/NavSatFix",
-        "/bike/reference_path=nav_msgs/msg/Path:latched"], clock=True)
+        "/bike/reference_path=nav_msgs/msg/Path:latched"], counts, clock=True)
     assert {t: got[t]["count"] for t in counts} == counts, log
     span = got["/bike/state"]["last"] - got["/bike/state"]["first"]
     assert span == pytest.approx(SPAN, abs=0.3)
@@ -70,7 +83,8 @@ def test_replay_rate_2_halves_the_duration_and_topics_filter(procs, ros_env, tmp
     got, log = _replay(procs, ros_env, tmp_path, path,
                        ["--rate", "2", "--topics", "/bike/state"], [
                            "/bike/state=bike_msgs/msg/BikeState",
-                           "/bike/gnss=sensor_msgs/msg/NavSatFix"])
+                           "/bike/gnss=sensor_msgs/msg/NavSatFix"],
+                       {"/bike/state": counts["/bike/state"]})
     assert got["/bike/state"]["count"] == counts["/bike/state"], log
     assert got["/bike/gnss"]["count"] == 0
     span = got["/bike/state"]["last"] - got["/bike/state"]["first"]
