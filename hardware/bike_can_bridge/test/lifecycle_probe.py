@@ -24,7 +24,9 @@ def main():
             res["error"] = "no change_state service"
             return
         get.wait_for_service(timeout_sec=5.0)
-        for tid, pause in ((Transition.TRANSITION_CONFIGURE, 0.5),
+        # dwell: how long the node stays in each state (the test counts the heartbeats sent
+        # while active), a point of the scenario, not a wait for the node
+        for tid, dwell in ((Transition.TRANSITION_CONFIGURE, 0.5),
                            (Transition.TRANSITION_ACTIVATE, 1.0),
                            (Transition.TRANSITION_DEACTIVATE, 0.5),
                            (Transition.TRANSITION_CLEANUP, 0.2)):
@@ -37,7 +39,7 @@ def main():
             label = sfut.result().current_state.label if sfut.result() else "?"
             res["steps"].append({"transition": tid, "t": t, "t_done": time.time(),
                                  "success": ok, "state": label})
-            time.sleep(pause)
+            time.sleep(dwell)
     finally:
         with open(out, "w") as f:
             json.dump(res, f)

@@ -5,13 +5,13 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from bike_common.netcheck import bound_addresses, non_local
 from bike_common.rosenv import executable, pick_domain_id, release_domain_id
+from bike_common.waiting import wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -41,21 +41,20 @@ def test_every_bike_msgs_type_round_trips_field_exact(ros_env, procs):
 def test_sockets_bound_only_to_loopback_or_wildcard(ros_env, procs):
     echo = procs.start("echo", [_probe(), "echo"], env=ros_env)
     send = procs.start("send", [_probe(), "send", "--rounds", "2", "--hold", "4"], env=ros_env)
-    # wait until the exchange has begun (the sender prints only at the end, so poll sockets)
-    seen = {}
-    t_end = time.monotonic() + 20
-    while time.monotonic() < t_end and send.alive():
+    # every socket either process binds while the sender runs (it prints only at the end, so
+    # the sockets are sampled until it exits)
+    seen = {"echo": set(), "send": set()}
+
+    def sender_done():
         for p in (echo, send):
             try:
-                seen[p.name] = bound_addresses(p.pid)
+                seen[p.name].update(bound_addresses(p.pid))
             except FileNotFoundError:
                 pass
-        if all(len(seen.get(n, [])) >= 2 for n in ("echo", "send")):
-            break
-        time.sleep(0.2)
-    time.sleep(1.0)
-    for p in (echo, send):
-        seen[p.name] = bound_addresses(p.pid)
+        return not send.alive()
+
+    wait_until(sender_done, timeout=30.0, interval=0.1, what="the sender's end")
+    assert all(len(seen[n]) >= 2 for n in ("echo", "send")), seen
     send.popen.wait(timeout=30)
     assert json.loads(send.log_text().strip().splitlines()[-1])["ok"] is True
     for name, addrs in seen.items():

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from bike_common.procs import ProcessGroup
+from bike_common.waiting import wait_until
 
 PRINT_THEN_WAIT = ("import sys, time; time.sleep(float(sys.argv[1])); print('ready', flush=True);"
                    " time.sleep(60)")
@@ -71,7 +72,6 @@ def _dead(pid: int) -> bool:
 def test_children_end_when_their_starter_is_killed(tmp_path):
     import signal
     import subprocess
-    import time
 
     starter = subprocess.Popen([sys.executable, "-c", STARTER, str(tmp_path)],
                                stdout=subprocess.PIPE, text=True)
@@ -81,10 +81,8 @@ def test_children_end_when_their_starter_is_killed(tmp_path):
         assert not _dead(child)
         starter.send_signal(signal.SIGKILL)     # no chance to stop its group
         starter.wait(timeout=10)
-        deadline = time.monotonic() + 10
-        while not _dead(child) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert _dead(child), "the child outlived its SIGKILLed starter"
+        wait_until(lambda: _dead(child), timeout=10.0,
+                   what="the child's end after its starter was SIGKILLed")
     finally:
         if starter.poll() is None:
             starter.kill()
