@@ -1,8 +1,9 @@
 """A graph recording read back by outside tools: the ``mcap`` reader with the
 ``mcap-ros2-support`` DecoderFactory, as Foxglove / rosbag2 tooling would read it.
 
-The checks of /work/shared/tools/check_mcap.py, written out here so the test does not depend on
-that path (CI may not have /work/shared): header profile ``ros2``, every schema ``ros2msg``,
+The checks of ``<repo>/../shared/tools/check_mcap.py`` written out with the project's own
+reader (the shared script itself runs in test_integration_graph.py): header profile ``ros2``,
+every schema ``ros2msg``,
 every channel ``cdr``, every message decodes, the control and sensor topics at their rates
 (+-15 %). Also: the summary's statistics agree with the messages read, schema names are
 ``pkg/msg/Type`` and each channel carries ``offered_qos_profiles``.

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bike_common.rosenv import executable, install_dir
+from bike_common.rosenv import executable, install_dir, shared_file
 
 SCRIPT = Path(__file__).with_name("integration_graph.py")
 NODES = [("bike_sim", "plant_node"), ("bike_sim", "path_publisher"),
@@ -47,8 +47,7 @@ def test_graph_rides_the_short_track(tmp_path, ros_env):
     assert report["failures"] == [], (report, proc.stderr[-3000:])
     assert proc.returncode == 0
     # an outside tool reads the recording the same way
-    check = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_mcap.py"
-    if check.exists():
-        out = subprocess.run([sys.executable, check, str(tmp_path / "run" / "run.mcap")],
-                             capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
+    check = shared_file("tools", "check_mcap.py")
+    out = subprocess.run([sys.executable, check, str(tmp_path / "run" / "run.mcap")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr

@@ -24,14 +24,13 @@ from bike_bag.bagfile import BagError, check_file
 from bike_bag.qos import METADATA_KEY, profiles_from_yaml
 from bike_common import topics
 from bike_common.procs import ProcessGroup
-from bike_common.rosenv import dds_env, executable, install_dir, pick_domain_id
+from bike_common.rosenv import dds_env, executable, install_dir, pick_domain_id, shared_file
 from bike_common.waiting import wait_until
 
 pytestmark = pytest.mark.ros
 
 HERE = Path(__file__).resolve().parent
 PUBLISHER = HERE / "bag_test_publisher.py"
-CHECK_MCAP = Path("/work/shared/tools/check_mcap.py")
 DURATION = 5.0
 KILL_AFTER = 3.0
 PUBLISHED_TOPICS = {topics.REFERENCE_PATH, topics.IMU, topics.JOINT_STATES, topics.STATE,
@@ -151,9 +150,10 @@ def test_recorded_qos_metadata(scenario):
     assert {"bike_msgs/msg/BikeState", "nav_msgs/msg/Path", "sensor_msgs/msg/Imu"} <= schemas
 
 
-@pytest.mark.skipif(not CHECK_MCAP.is_file(), reason="shared check_mcap.py not present")
 def test_check_mcap_conformance(scenario):
-    res = subprocess.run([sys.executable, str(CHECK_MCAP), str(scenario["tmp"] / "A.mcap")],
+    """The shared checker (``<repo>/../shared/tools/check_mcap.py``; missing fails)."""
+    check = shared_file("tools", "check_mcap.py")
+    res = subprocess.run([sys.executable, str(check), str(scenario["tmp"] / "A.mcap")],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "decode" in res.stdout

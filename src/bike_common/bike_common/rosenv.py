@@ -27,6 +27,16 @@ def repo_root() -> Path:
     raise RuntimeError(f"cannot find the repository root above {here}; set BIKE_ROOT")
 
 
+def shared_file(*parts: str) -> Path:
+    """A file of the project's shared material, ``<repo root>/../shared/<parts>`` (a checkout
+    sits next to ``shared/``); ``FileNotFoundError`` naming the path when it is not there."""
+    path = repo_root().parent.joinpath("shared", *parts)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing (expected next to the repository, in "
+                                f"{repo_root().parent / 'shared'})")
+    return path
+
+
 def dds_profile() -> Path:
     """Path of the loopback-only Fast DDS profile."""
     return repo_root() / "config" / "fastdds_loopback.xml"
