@@ -61,14 +61,20 @@ def record_run(out_dir, env, ride_s: float = RIDE_S):
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
-# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
-# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
-# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
-# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
+    """The recorded sensors, replayed to a fresh estimator, reproduce the recorded estimate.
+
+    A real ride on 2 shared cores, skipped where SCHED_FIFO is refused (conftest.py;
+    ``make test-ride`` runs it anyway).
+
+    Flake data behind ``reruns=2`` (docs/decisions.md, "Ride tests retry twice"): with the control
+    chain at SCHED_FIFO, 14 rides, 1 failure (a fall at the start from an estimator
+    initialisation bug, fixed since); at normal scheduling about 1 ride in 3 fell (four batches
+    of 3: 3/3, 1/3, 3/3, 2/3 completed). No count of this test's own attempts and reruns is
+    recorded; the retry stays until one is (each failure is still reported, ``-raR``).
+    """
     t0 = time.monotonic()
     recorded_mcap = record_run(tmp_path / "run", ros_env)
     recorded = read_states(recorded_mcap)

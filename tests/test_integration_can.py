@@ -28,14 +28,19 @@ def _ride(out: Path, plant: str, env: dict) -> dict:
 
 @pytest.mark.ros
 @pytest.mark.slow
-# Two real rides on 2 shared cores (see test_integration_graph.py): the CAN path has one more
-# hop each way (bridge <-> python-can-remote server <-> ECU) and measured MSE 1.1-1.8x the sim
-# path's with the same seed (docs/can.md). Skipped where SCHED_FIFO is refused (conftest.py);
-# retried up to twice, each failure still reported.
 @pytest.mark.timeout(900)  # two rides (about 45 s each here); the suite default is 300 s
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_can_path_rides_the_short_track_like_the_sim_path(tmp_path, ros_env):
+    """The CAN path (one more hop each way: bridge <-> python-can-remote server <-> ECU) rides
+    the short track and its MSE is at most 2x the sim path's with the same seed (measured
+    1.1-1.8x, docs/can.md). Two real rides on 2 shared cores; skipped where SCHED_FIFO is
+    refused (conftest.py).
+
+    Flake data behind ``reruns=2`` (docs/can.md, "End to end"): 2 pytest runs, 4 attempts, 2
+    failed attempts (one run passed at its first attempt, one at its third; the failing
+    attempts' reasons were not captured). Each failure is still reported (``-raR``).
+    """
     can = _ride(tmp_path / "can", "can", ros_env)
     sim = _ride(tmp_path / "sim", "sim", ros_env)
     # the bridge stood in for the plant node: its exit summary is in the logs

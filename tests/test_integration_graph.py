@@ -32,14 +32,21 @@ def test_node_executable_is_where_ros2_run_looks(package, exe):
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
-# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
-# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
-# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
-# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_graph_rides_the_short_track(tmp_path, ros_env):
+    """The short track at 14 km/h through the whole graph passes every check of
+    :mod:`bike_bringup.ride_check` and the shared ``check_mcap.py``.
+
+    A real ride on 2 shared cores, skipped where SCHED_FIFO is refused (conftest.py;
+    ``make test-ride`` runs it anyway).
+
+    Flake data behind ``reruns=2`` (docs/decisions.md, "Ride tests retry twice"): with the control
+    chain at SCHED_FIFO, 14 rides, 1 failure (a fall at the start from an estimator
+    initialisation bug, fixed since); at normal scheduling about 1 ride in 3 fell (four batches
+    of 3: 3/3, 1/3, 3/3, 2/3 completed). No count of this test's own attempts and reruns is
+    recorded; the retry stays until one is (each failure is still reported, ``-raR``).
+    """
     proc = subprocess.run([sys.executable, SCRIPT, "--out", str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=240, env=ros_env)
     assert proc.stdout.strip(), proc.stderr[-3000:]

@@ -49,11 +49,15 @@ class Monitor:
 
 @pytest.mark.ros
 @pytest.mark.parametrize("ecu_in_server", [True, False], ids=["ecu_in_server", "ecu_process"])
-# The cross-process watchdog bound (80 ms for a 50 ms timeout + 5 ms tick, bridge at SCHED_FIFO)
-# failed once in a fresh-clone rehearsal at 80.9 ms; this host also stops every process for
-# 30-90 ms now and then (docs/graph.md, session 4). Retried up to twice, each failure reported.
 @pytest.mark.flaky(reruns=2)
 def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path, ecu_in_server):
+    """Bridge node and virtual ECU over python-can-remote on loopback: sensor rates, the
+    cross-process watchdog bound (80 ms for a 50 ms timeout + 5 ms tick, bridge at SCHED_FIFO).
+
+    Flake data behind ``reruns=2`` (commit 32ee25c): 1 failure (the watchdog bound, 80.9 ms)
+    in the fresh-clone rehearsals, whose number of runs was not recorded; the host stalls every
+    process for 30-90 ms now and then (docs/graph.md). Each failure is still reported.
+    """
     # the launch rig holds the bike for the whole test (an open-loop steer command would
     # make it fall, and the tilt bit would stop the drive before the watchdog does)
     plant = start_can_plant(procs, ros_env, "short", 14.0, 3, min_hold_s=60.0,
