@@ -47,7 +47,14 @@ from bike_common.node import (
 )
 from bike_estimation.config import ConfigError, EstimatorConfig
 from bike_estimation.ekf import BikeEstimator
-from bike_estimation.model import DELTA, PHI, PSI, V, X, Y
+from bike_estimation.initialisation import (
+    InitSigmas,
+    heading_prior,
+    implausible,
+    initial_state,
+    path_rows,
+)
+from bike_estimation.model import PHI, PSI
 from bike_msgs.msg import BikeState, SteerRateCommand, TrackingCommand
 
 NODE_NAME = "estimator_node"
@@ -152,30 +159,9 @@ def core_config(p: dict) -> EstimatorConfig:
 
 
 def path_poses(msg: Path) -> np.ndarray | None:
-    """Rows ``(x, y, heading)`` of a path's poses (heading from the pose yaw, or, where the
-    quaternion is unset, the direction to the next pose); None without a usable pose."""
-    rows = []
-    for ps in msg.poses:
-        p, q = ps.pose.position, ps.pose.orientation
-        qn = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
-        psi = (math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-               if math.isfinite(qn) and qn > 1e-6 else math.nan)
-        rows.append((float(p.x), float(p.y), psi))
-    if not rows:
-        return None
-    a = np.array(rows, float)
-    for i in range(len(a)):
-        if not math.isfinite(a[i, 2]) and i + 1 < len(a):
-            a[i, 2] = math.atan2(a[i + 1, 1] - a[i, 1], a[i + 1, 0] - a[i, 0])
-    a = a[np.all(np.isfinite(a), axis=1)]
-    return a if len(a) else None
-
-
-def path_heading_near(poses: np.ndarray, x: float, y: float, radius: float):
-    """Heading of the path pose nearest to (x, y) if it is within ``radius``, else None."""
-    d = np.hypot(poses[:, 0] - x, poses[:, 1] - y)
-    i = int(np.argmin(d))
-    return float(poses[i, 2]) if d[i] <= radius else None
+    """Rows ``(x, y, heading)`` of a path message (:func:`initialisation.path_rows`)."""
+    return path_rows((p.position.x, p.position.y, p.orientation.x, p.orientation.y,
+                      p.orientation.z, p.orientation.w) for p in (ps.pose for ps in msg.poses))
 
 
 class _Counts:
@@ -205,6 +191,8 @@ class EstimatorNode(Node):
                                  "(or NaN for 'not given')")
         self.p = p
         self.initial_heading = h0 if math.isfinite(h0) else None
+        self._init_sigmas = InitSigmas(heading=p["initial_heading_sigma"],
+                                       wheel=p["wheel_sigma"])
         params = None
         if p["params_file"]:
             from bike_model.params import ParamsError, load_params
@@ -492,16 +480,9 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------------ initialisation
     def _after_measurement(self) -> None:
-        x = self.est.x
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(self.est.P))):
-            self._filter_failed("state or covariance not finite")
-            return
-        # a diverged filter stays finite for a while: never publish such a state as valid
-        if (abs(x[V]) > self.p["max_speed"] or abs(x[PHI]) > 0.5 * math.pi
-                or abs(x[DELTA]) > 0.5 * math.pi):
-            self._filter_failed(f"implausible state: v {x[V]:.1f} m/s, lean "
-                                f"{math.degrees(x[PHI]):.0f} deg, steer "
-                                f"{math.degrees(x[DELTA]):.0f} deg")
+        why = implausible(self.est.x, self.est.P, self.p["max_speed"])
+        if why is not None:
+            self._filter_failed(why)
             return
         if self.initialised or self.est.t is None:
             return
@@ -517,29 +498,8 @@ class EstimatorNode(Node):
                 return
             self.heading_source = "gnss_motion"
         else:
-            # heading from the prior; position from the newest fix, carried along that
-            # heading to the filter time (before the heading was known, the filter moved the
-            # position along a wrong one between fixes)
-            x0 = self.est.x.copy()
-            P0 = P.copy()
-            x0[PSI] = psi
-            idx = [PSI, V]
-            # the speed from the wheel: before the heading was known, GNSS fixes seen along a
-            # wrong heading can have pulled v far off (seen: -10.4 m/s at 3.9 m/s, and the
-            # filter diverged right after initialising)
-            x0[V] = self._last_wheel_speed
-            if self._fix is not None:
-                tf, e, n = self._fix
-                dt = max(0.0, self.est.t - tf)
-                x0[X] = e + x0[V] * math.cos(psi) * dt
-                x0[Y] = n + x0[V] * math.sin(psi) * dt
-                idx = [X, Y, PSI, V]
-            P0[idx, :] = 0.0
-            P0[:, idx] = 0.0
-            P0[PSI, PSI] = self.p["initial_heading_sigma"] ** 2
-            P0[V, V] = max(self.p["wheel_sigma"], 0.1) ** 2
-            if X in idx:
-                P0[X, X] = P0[Y, Y] = 0.5 ** 2
+            x0, P0 = initial_state(self.est.x, P, self.est.t, psi, self._last_wheel_speed,
+                                   self._fix, self._init_sigmas)
             self.est.reset(x0, P0, t0=self.est.t)
             self.heading_source = src
             self._send_commands()
@@ -550,14 +510,8 @@ class EstimatorNode(Node):
             f"v {e.v:.2f} (heading from {self.heading_source})")
 
     def _heading_prior(self):
-        if self.initial_heading is not None:
-            return self.initial_heading, "parameter"
-        if self.path is not None and self._fix is not None:
-            psi = path_heading_near(self.path, self._fix[1], self._fix[2],
-                                    self.p["path_start_radius_m"])
-            if psi is not None:
-                return psi, "reference_path"
-        return None, ""
+        return heading_prior(self.initial_heading, self.path, self._fix,
+                             self.p["path_start_radius_m"])
 
     # ------------------------------------------------------------------ output
     def _publish(self, e, stamp, valid: bool, stale: bool = False) -> None:
