@@ -160,7 +160,6 @@ class MpcNode(Node):
         self.path_pts: np.ndarray | None = None
         self.path_closed = False
         self.path_count = 0
-        self.cum_s = np.zeros(1)
         self.lap_len = 0.0
         self.anchor_pending = False
         self.state: BikeState | None = None
@@ -316,33 +315,16 @@ class MpcNode(Node):
 
     def _install_path(self) -> None:
         self.trk.set_path(self.path_pts, closed=self.path_closed, laps=self.p["laps"])
-        pts = self.trk.reference.points  # closing duplicate dropped by the core
-        seg = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
-        self.cum_s = np.concatenate([[0.0], np.cumsum(seg)])
-        self.lap_len = float(self.cum_s[-1])
-        if self.path_closed:
-            self.lap_len += float(np.hypot(*(pts[0, 1:] - pts[-1, 1:])))
+        self.lap_len = self.trk.reference.lap_length
         self.anchor_pending = True
         self.goal_logged = False
 
-    def _arc_length(self, k: int) -> float:
-        M = len(self.cum_s)
-        if self.path_closed:
-            lap, i = divmod(max(k, 0), M)
-            return lap * self.lap_len + float(self.cum_s[i])
-        return float(self.cum_s[min(max(k, 0), M - 1)])
-
     def _anchor(self, t: float, x: float, y: float) -> None:
-        """Time origin: the reference index of this cycle is the nearest point to the bike
-        (+ the core's reference_offset), then it advances one point per Ts."""
         ref = self.trk.reference
-        k = ref.nearest(x, y)
-        if self.path_closed and k > ref.M // 2:
-            k = 0  # behind the start line of a closed track: not a lap done
-        ref.t0 = t - k * self.cfg.Ts
+        k = ref.anchor(t, x, y)
         self.anchor_pending = False
         self.get_logger().info(f"time origin: reference index {k} (nearest to the bike, "
-                               f"{self._arc_length(k):.2f} m along the path)")
+                               f"{ref.arc_length(k):.2f} m along the path)")
 
     # ------------------------------------------------------------------ the cycle
     def on_cycle(self) -> None:
@@ -406,7 +388,7 @@ class MpcNode(Node):
         status.cross_track_error = float(res.cross_track_m)
         status.heading_error = float(res.heading_err_rad)
         if res.ref_index >= 0:
-            self.last_progress = self._arc_length(res.ref_index)
+            self.last_progress = self.trk.reference.arc_length(res.ref_index)
         status.progress = self.last_progress
         status.consecutive_failures = int(res.fallback_count)
         self._publish_status(status, res.status,

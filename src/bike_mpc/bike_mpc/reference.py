@@ -151,6 +151,11 @@ class ReferenceExtractor:
             self._lap_dpsi = 0.0
         seg = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
         self.spacing = float(spacing) if spacing else float(np.median(seg))
+        #: arc length [m] from the first point to each point
+        self.cum_s = np.concatenate([[0.0], np.cumsum(seg)])
+        #: length of one lap [m] (a closed track's includes the seam back to the start)
+        self.lap_length = float(self.cum_s[-1]) + (
+            float(np.hypot(*(pts[0, 1:] - pts[-1, 1:]))) if self.closed else 0.0)
         self.config = config
         self.Hp = config.Hp
         self._j = np.arange(config.Hp)
@@ -214,6 +219,26 @@ class ReferenceExtractor:
         pts = self.points[idx % self.M] if self.closed else self.points[idx]
         d2 = (pts[:, 1] - x) ** 2 + (pts[:, 2] - y) ** 2
         return int(idx[np.argmin(d2)])
+
+    def arc_length(self, k: int) -> float:
+        """Arc length [m] along the path to the unwrapped index ``k`` (laps counted on a
+        closed track; held at the ends of an open one)."""
+        if self.closed:
+            lap, i = divmod(max(k, 0), self.M)
+            return lap * self.lap_length + float(self.cum_s[i])
+        return float(self.cum_s[min(max(k, 0), self.M - 1)])
+
+    def anchor(self, t: float, x: float, y: float) -> int:
+        """Set the time origin so that the reference index at time ``t`` is the point nearest
+        to (x, y) (then it advances one point per Ts, plus ``reference_offset``); the index.
+
+        On a closed track a nearest point in the second half of the lap is behind the start
+        line: the run starts at index 0 instead of counting a lap done."""
+        k = self.nearest(x, y)
+        if self.closed and k > self.M // 2:
+            k = 0
+        self.t0 = t - k * self.config.Ts
+        return k
 
     def index(self, t: float, x: float, y: float) -> int:
         """Unwrapped index of the sample's reference point (time or nearest mode)."""

@@ -160,3 +160,30 @@ def test_bad_points_are_rejected():
     bad[2, 1] = np.nan
     with pytest.raises(ValueError):
         ReferenceExtractor(bad, False, MpcConfig())
+
+
+def test_arc_length_open_and_closed():
+    # a straight of 50 points every V*TS metres: point k is k*V*TS along (closed form)
+    ex = ReferenceExtractor(_straight(50), False, MpcConfig())
+    assert ex.arc_length(10) == pytest.approx(10 * V * TS)
+    assert ex.arc_length(-3) == 0.0
+    assert ex.arc_length(500) == pytest.approx(49 * V * TS)   # held at the end
+    # a closed circle: one lap is its circumference (to the chord error of the polygon)
+    R = 10.0
+    ring = ReferenceExtractor(_circle(R), True, MpcConfig(), laps=0)
+    assert ring.lap_length == pytest.approx(2 * math.pi * R, rel=1e-3)
+    k = ring.M + 5
+    assert ring.arc_length(k) == pytest.approx(ring.lap_length + ring.arc_length(5))
+
+
+def test_anchor_sets_the_time_origin_at_the_nearest_point():
+    cfg = MpcConfig()
+    ex = ReferenceExtractor(_straight(50), False, cfg)
+    k = ex.anchor(t=7.0, x=12 * V * TS + 0.01, y=0.2)
+    assert k == 12
+    assert ex.t0 == pytest.approx(7.0 - 12 * cfg.Ts)
+    # behind the start line of a closed track: index 0, not a lap done
+    ring = ReferenceExtractor(_circle(), True, cfg, laps=1)
+    psi, x, y = ring.points[ring.M - 2]
+    assert ring.anchor(t=3.0, x=x, y=y) == 0
+    assert ring.t0 == 3.0
