@@ -20,7 +20,8 @@ def _err(msg) -> int:
 
 
 def _track_import(args) -> int:
-    from .track import TrackError, load_track, save_csv
+    from .track import TrackError, load_track
+    from .track_files import save_csv
 
     try:
         datum = _parse_datum(args.datum) if args.datum else None

@@ -11,7 +11,7 @@ from bike_model.metrics import (
     mse_eq24,
     reached_goal,
 )
-from bike_model.track import Trajectory
+from bike_model.trajectory import Trajectory
 
 
 def test_mse_eq24_hand_computed():
@@ -73,7 +73,7 @@ def test_evaluate_run_and_dict():
 
 def test_hausdorff_ridden_covers_only_the_ridden_part_of_the_track():
     from bike_model.metrics import hausdorff_ridden
-    from bike_model.track import Trajectory
+    from bike_model.trajectory import Trajectory
 
     traj = Trajectory.from_points(np.column_stack([np.linspace(0, 100, 11), np.zeros(11)]))
     # ridden from x = 10 to x = 60 at 0.2 m lateral offset: the unridden ends do not count

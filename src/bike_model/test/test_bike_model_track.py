@@ -4,17 +4,12 @@ import math
 import numpy as np
 import pytest
 
+from bike_model.builtin_tracks import gokart_builder, gokart_track, short_track
 from bike_model.geo import enu_to_geodetic
-from bike_model.track import (
-    TrackBuilder,
-    TrackError,
-    Trajectory,
-    gokart_builder,
-    gokart_track,
-    load_track,
-    save_csv,
-    short_track,
-)
+from bike_model.track import load_track
+from bike_model.track_builder import TrackBuilder
+from bike_model.track_files import save_csv
+from bike_model.trajectory import TrackError, Trajectory
 
 DATUM = (59.47979, 17.82856, 0.0)
 

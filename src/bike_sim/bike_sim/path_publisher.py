@@ -1,7 +1,7 @@
 """``path_publisher``: publishes a track on /bike/reference_path (nav_msgs/Path, transient local).
 
 The poses are the MPC's time-indexed reference points: one every ``v * Ts`` metres at the
-nominal speed (``bike_model.track.Trajectory.reference_points``). Pose k's stamp is its
+nominal speed (``bike_model.trajectory.Trajectory.reference_rows``). Pose k's stamp is its
 reference time ``k * Ts`` counted from the start of the ride (not wall time). A closed track
 repeats its first pose at the end, which is how subscribers recognise it as closed.
 """
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from nav_msgs.msg import Path
 from rclpy.node import Node
@@ -28,19 +27,6 @@ PARAMS = (
 )
 
 
-def reference_rows(track, v: float, ts: float) -> np.ndarray:
-    """Rows ``[t, psi, x, y]`` of the time-indexed reference (closed: first row repeated)."""
-    ref = track.reference_points(v, ts)
-    t = np.arange(len(ref)) * ts
-    rows = np.column_stack([t, ref])
-    if track.closed:
-        first = rows[0].copy()
-        first[0] = len(rows) * ts
-        first[1] = rows[-1, 1] + np.angle(np.exp(1j * (rows[0, 1] - rows[-1, 1])))
-        rows = np.vstack([rows, first])
-    return rows
-
-
 def _stamp(t: float) -> TimeMsg:
     ns = int(round(t * 1e9))
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -54,7 +40,7 @@ class PathPublisher(Node):
             track = load_track(p["track"], way=p["way"] or None)
         except TrackError as exc:
             raise SystemExit(f"error: {exc}") from exc
-        rows = reference_rows(track, p["speed_kmh"] / 3.6, p["ts"])
+        rows = track.reference_rows(p["speed_kmh"] / 3.6, p["ts"])
         self.pub = self.create_publisher(Path, topics.REFERENCE_PATH, LATCHED_QOS)
         msg = msgconv.path_msg(_stamp, rows, header_stamp=self.get_clock().now().to_msg())
         self.pub.publish(msg)

@@ -20,7 +20,7 @@ from bike_model.metrics import (
     hausdorff_ridden,
     reached_goal,
 )
-from bike_model.track import Trajectory
+from bike_model.trajectory import Trajectory
 
 MPC_TS = 0.1
 #: MpcStatus.status value of "goal reached".

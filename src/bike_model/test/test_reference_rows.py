@@ -1,17 +1,14 @@
-"""path_publisher's reference rows: time-indexed poses, closed tracks repeat the first pose."""
+"""Trajectory.reference_rows (what the path publisher sends): time-indexed poses, closed tracks
+repeat the first pose."""
 
 import numpy as np
 import pytest
 
 from bike_model.track import load_track
 
-pytestmark = pytest.mark.ros  # path_publisher imports the built messages
 
-
-def reference_rows(*args):
-    from bike_sim.path_publisher import reference_rows as rows
-
-    return rows(*args)
+def reference_rows(track, v, ts):
+    return track.reference_rows(v, ts)
 
 
 def test_open_track_rows_are_time_indexed_reference_points():
