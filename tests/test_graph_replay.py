@@ -26,9 +26,10 @@ import time
 
 import pytest
 
+from bike_bringup.recording import read_states
+from bike_bringup.run_metrics import compare_states
 from bike_common import topics
 from bike_common.rosenv import executable
-from bike_sim.run_analysis import compare_states, read_states
 
 #: Topics the estimator subscribes to (docs: estimator_node.py); nothing else is replayed.
 REPLAYED = [topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.REFERENCE_PATH,

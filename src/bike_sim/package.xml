@@ -23,13 +23,10 @@
   <exec_depend>bike_estimation</exec_depend>
   <exec_depend>bike_mpc</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>bike_bag</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bike_bringup.bench_figures import BENCH_GOALS, bench_figures, bench_goals
 from bike_bringup.graph import RunConfig, evaluate, run_graph
-from bike_sim.run_analysis import BENCH_GOALS, bench_figures, bench_goals
 
 
 def bench_graph(runs: int = 3, track: str = "short", speed_kmh: float = 14.0, seed: int = 0,

@@ -81,7 +81,7 @@ class RunResult:
     matched_after_s: float
     metrics: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)
-    figures: dict = field(default_factory=dict)   # run_analysis.bench_figures (evaluate)
+    figures: dict = field(default_factory=dict)   # bench_figures.bench_figures (evaluate)
     rates: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
 
@@ -386,21 +386,24 @@ def _progress_line(monitor: _Monitor, traj) -> str:
 def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
              plot: bool = True) -> dict:
     """Metrics, timing and rates from the run's MCAP; writes metrics.json (+ trajectory.png)."""
+    from bike_bringup import run_plot
+    from bike_bringup.bench_figures import bench_figures
+    from bike_bringup.recording import read_run
+    from bike_bringup.run_metrics import metrics, rates, timing, write_metrics
     from bike_model.track import load_track
-    from bike_sim import run_analysis
 
     traj = load_track(track)
-    run = run_analysis.read_run(result.mcap)
-    m = run_analysis.metrics(run, traj, wall_time_s)
-    result.figures = run_analysis.bench_figures(result.mcap, Path(result.out_dir) / "logs")
-    result.timing = run_analysis.timing(run, result.figures)
-    result.rates = run_analysis.rates(run)
+    run = read_run(result.mcap)
+    m = metrics(run, traj, wall_time_s)
+    result.figures = bench_figures(result.mcap, Path(result.out_dir) / "logs")
+    result.timing = timing(run, result.figures)
+    result.rates = rates(run)
     result.counts = dict(run.counts)
-    result.metrics = run_analysis.write_metrics(
+    result.metrics = write_metrics(
         result.out_dir / "metrics.json", m,
         {"reason": result.reason, "exit_codes": result.exit_codes,
          "cross_track_max_m": m.cross_track_max_m, "timing": result.timing})
     if plot:
-        run_analysis.plot(run, traj, result.out_dir / "trajectory.png",
-                          f"{traj.name} at {json.dumps(round(m.sim_time_s, 1))} s")
+        run_plot.plot(run, traj, result.out_dir / "trajectory.png",
+                      f"{traj.name} at {json.dumps(round(m.sim_time_s, 1))} s")
     return result.metrics

@@ -9,8 +9,8 @@ import pytest
 from bike_bag.bagfile import BagWriter
 from bike_bag.qos import METADATA_KEY, profiles_to_yaml
 from bike_bag.synthetic import RELIABLE, T0, encoder, stamp
+from bike_bringup.bench_figures import bench_figures, bench_goals
 from bike_common import topics
-from bike_sim.run_analysis import bench_figures, bench_goals
 
 MS = 1_000_000
 
@@ -79,8 +79,8 @@ def test_missing_plant_summary_gives_nan_not_an_error(tmp_path):
 
 
 def test_slow_cycles_name_the_step_that_took_the_time(tmp_path):
+    from bike_bringup.bench_figures import TRACE_STAGES, slow_cycles
     from bike_common.latency import AgeStats, write_trace
-    from bike_sim.run_analysis import TRACE_STAGES, slow_cycles
 
     base = [0.2, 0.4, 1.0, 1.8, 2.1, 2.2, 2.7]    # one cycle's ages along TRACE_STAGES
     stats = {(node, stage): AgeStats(skip=0) for _n, node, stage in TRACE_STAGES}
