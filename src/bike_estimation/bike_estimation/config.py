@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 
+from bike_model.yaml_file import read_yaml
+
 __all__ = ["EstimatorConfig", "ConfigError", "load_config", "SENSORS"]
 
 SENSORS = ("imu", "steer", "wheel", "gnss")
@@ -202,15 +204,7 @@ def _positive(name, val):
 def load_config(path) -> EstimatorConfig:
     """Load an :class:`EstimatorConfig` from YAML; a top-level ``estimator:`` or ROS-style
     ``<node>: ros__parameters:`` wrapper is accepted."""
-    import yaml
-
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    data = read_yaml(path, ConfigError)
     if isinstance(data, dict) and len(data) == 1:
         (key, only), = data.items()
         if isinstance(only, dict) and key not in EstimatorConfig.__dataclass_fields__:

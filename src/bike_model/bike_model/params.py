@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+from bike_model.yaml_file import read_yaml
+
 __all__ = ["BikeParams", "ParamsError", "load_params", "save_params", "TABLE1_KEYS", "EXTRA_KEYS"]
 
 TABLE1_KEYS = ("a", "h", "g", "b", "m", "c", "head_angle_deg")
@@ -136,18 +138,7 @@ def load_params(path) -> BikeParams:
         missing Table I key, unknown key, non-numeric value, negative length, head angle
         outside (0, 90).
     """
-    import yaml
-
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise ParamsError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "parse error"
-        raise ParamsError(f"{path}: not valid YAML: {first}") from None
+    data = read_yaml(path, ParamsError)
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise ParamsError(f"{path}: expected a YAML mapping of parameters, got {kind}")

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bike_model.yaml_file import read_yaml
+
 __all__ = ["MpcConfig", "MpcConfigError", "load_config", "config_from_dict", "DEFAULT_SPEED"]
 
 #: 14 km/h in m/s, the speed Table II's PID was tuned at.
@@ -364,15 +366,5 @@ def load_config(path: str | Path) -> MpcConfig:
     MpcConfigError
         File missing or unreadable, YAML invalid, or a value invalid (message names it).
     """
-    import yaml
-
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise MpcConfigError(f"{p}: cannot read ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise MpcConfigError(f"{p}: invalid YAML ({exc})".replace("\n", " ")) from None
+    data = read_yaml(path, MpcConfigError)
     return config_from_dict(data)

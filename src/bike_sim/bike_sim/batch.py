@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bike_model.yaml_file import read_yaml
+
 __all__ = ["SimSetup", "SimSetupError", "SimResult", "load_setup", "simulate", "NAMED_SETUPS",
            "speed_profile_points", "plot_run"]
 
@@ -180,20 +182,11 @@ def load_setup(name_or_path: str | SimSetup | None) -> SimSetup:
         return name_or_path
     if name_or_path is None:
         name_or_path = "paper"
-    import yaml
-
     if name_or_path in NAMED_SETUPS:
         path = config_dir() / f"sim_{name_or_path}.yaml"
     else:
         path = Path(name_or_path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SimSetupError(f"{path}: cannot read config ({exc.strerror or exc})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SimSetupError(f"{path}: invalid YAML ({exc})".replace("\n", " ")) from None
+    data = read_yaml(path, SimSetupError)
     return setup_from_dict(data, str(path) if name_or_path not in NAMED_SETUPS
                            else name_or_path)
 
