@@ -19,9 +19,8 @@ computation delay (every core runs in zero simulated time) and OSQP's wall-clock
 ``(track, speed, seed, setup, params, estimator)``: the same seed gives bit-identical
 metrics.
 
-Named setups (:func:`load_setup`): ``paper`` (Table I-III, Hp = 10, Hu = 4, Table II PID) and
-``improved`` (docs/improvements.md), from ``share/bike_sim/config/sim_<name>.yaml``, or any
-YAML file with the same layout.
+The setup (:mod:`bike_sim.sim_setup`) selects the controllers' configuration; the speed
+profile is :mod:`bike_sim.speed_profile`; the figure of a run :mod:`bike_sim.batch_plot`.
 """
 
 from __future__ import annotations
@@ -33,227 +32,23 @@ from pathlib import Path
 
 import numpy as np
 
-from bike_model.yaml_file import read_yaml
+from bike_sim.sim_setup import load_setup
+from bike_sim.speed_profile import speed_profile_points
 
-__all__ = ["SimSetup", "SimSetupError", "SimResult", "load_setup", "simulate", "NAMED_SETUPS",
-           "speed_profile_points", "plot_run"]
+__all__ = ["SimResult", "simulate"]
 
-NAMED_SETUPS = ("paper", "improved")
 MPC_TS = 0.1
+
+
 BALANCE_TS = 0.01
+
+
 PLANT_DT = 1e-3
+
+
 _TICKS_PER_MPC = 10
 
 
-class SimSetupError(ValueError):
-    """A simulation setup (named configuration or file) is invalid; one-line message."""
-
-
-@dataclass
-class SimSetup:
-    """A named configuration of the controllers (what ``--config`` selects).
-
-    Attributes
-    ----------
-    name : str
-    description : str
-    mpc : dict
-        Overrides of :class:`bike_mpc.config.MpcConfig` (``nominal_speed`` is the run's).
-    balance : dict
-        ``BalancePid.from_dict`` layout (``gains``, ``limits``, ``options``).
-    speed_profile : dict
-        Curvature-aware speed (off unless ``enabled``): ``lean_max_deg`` (the lean the profile
-        allows in a curve, ``v <= sqrt(g R tan(lean_max))``), ``decel`` and ``accel`` (m/s^2,
-        braking before / speeding up after a curve), ``min_factor`` (lowest speed as a
-        fraction of the nominal), ``smooth_m`` (curvature smoothing window).
-    estimator : dict
-        Overrides of ``bike_estimation.EstimatorConfig``.
-    disturbance_std : float
-        Steer-rate disturbance std, rad/s (Sec. V-A: 0.701).
-    lean_noise_std_deg : float
-        Lean measurement noise std, deg (Sec. V-A: 10**-1.5).
-    """
-
-    name: str = "paper"
-    description: str = ""
-    mpc: dict = field(default_factory=dict)
-    balance: dict = field(default_factory=dict)
-    speed_profile: dict = field(default_factory=dict)
-    estimator: dict = field(default_factory=dict)
-    disturbance_std: float = 0.701
-    lean_noise_std_deg: float = 10 ** -1.5
-
-    def mpc_config(self, v: float):
-        """The MPC configuration at nominal speed ``v`` (m/s)."""
-        from bike_mpc.config import MpcConfig, config_from_dict
-
-        return config_from_dict(dict(self.mpc), MpcConfig()).with_speed(v)
-
-    def make_pid(self):
-        from bike_balance.pid import BalancePid
-
-        return BalancePid.from_dict(self.balance)
-
-    def to_dict(self) -> dict:
-        return {"name": self.name, "description": self.description, "mpc": self.mpc,
-                "balance": self.balance, "speed_profile": self.speed_profile,
-                "estimator": self.estimator, "disturbance_std": self.disturbance_std,
-                "lean_noise_std_deg": self.lean_noise_std_deg}
-
-
-_SETUP_KEYS = {"name", "description", "mpc", "balance", "speed_profile", "estimator",
-               "disturbance_std", "lean_noise_std_deg"}
-_PROFILE_KEYS = {"enabled", "lean_max_deg", "decel", "accel", "min_factor", "smooth_m"}
-
-
-def config_dir() -> Path:
-    """``src/bike_sim/config`` in the source tree, or the installed share directory."""
-    here = Path(__file__).resolve().parent.parent / "config"
-    if (here / "sim_paper.yaml").exists():
-        return here
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("bike_sim")) / "config"
-    except Exception:  # noqa: BLE001 - no ament index: the source tree is all there is
-        return here
-
-
-def setup_from_dict(d, source: str = "setup") -> SimSetup:
-    """Build and validate a :class:`SimSetup` from a mapping (raises SimSetupError)."""
-    if not isinstance(d, dict):
-        raise SimSetupError(f"{source}: expected a mapping, got {type(d).__name__}")
-    bad = set(d) - _SETUP_KEYS
-    if bad:
-        raise SimSetupError(f"{source}: unknown key(s) {sorted(bad)}")
-    for key in ("mpc", "balance", "speed_profile", "estimator"):
-        if d.get(key) is not None and not isinstance(d[key], dict):
-            raise SimSetupError(f"{source}: {key}: expected a mapping")
-    prof = dict(d.get("speed_profile") or {})
-    bad = set(prof) - _PROFILE_KEYS
-    if bad:
-        raise SimSetupError(f"{source}: speed_profile: unknown key(s) {sorted(bad)}")
-    try:
-        setup = SimSetup(
-            name=str(d.get("name", Path(source).stem)), description=str(d.get("description", "")),
-            mpc=dict(d.get("mpc") or {}), balance=dict(d.get("balance") or {}),
-            speed_profile=prof, estimator=dict(d.get("estimator") or {}),
-            disturbance_std=float(d.get("disturbance_std", 0.701)),
-            lean_noise_std_deg=float(d.get("lean_noise_std_deg", 10 ** -1.5)))
-    except (TypeError, ValueError) as exc:
-        raise SimSetupError(f"{source}: {exc}") from None
-    if "nominal_speed" in setup.mpc:
-        raise SimSetupError(f"{source}: mpc: nominal_speed is set by --speed-kmh, not the setup")
-    # validate every part now, so a bad file fails before a sweep starts
-    try:
-        setup.mpc_config(14.0 / 3.6)
-    except ValueError as exc:
-        raise SimSetupError(f"{source}: mpc: {exc}") from None
-    try:
-        setup.make_pid()
-    except (ValueError, TypeError) as exc:
-        raise SimSetupError(f"{source}: balance: {exc}") from None
-    if setup.estimator:
-        try:
-            from bike_estimation.config import EstimatorConfig
-
-            EstimatorConfig.from_dict(setup.estimator)
-        except (ValueError, TypeError) as exc:
-            raise SimSetupError(f"{source}: estimator: {exc}") from None
-    for key, lo in (("lean_max_deg", 0.0), ("decel", 0.0), ("accel", 0.0), ("min_factor", 0.0),
-                    ("smooth_m", -1e-12)):
-        if key in prof:
-            try:
-                val = float(prof[key])
-            except (TypeError, ValueError):
-                raise SimSetupError(f"{source}: speed_profile: {key}: not a number") from None
-            if not (math.isfinite(val) and val > lo):
-                raise SimSetupError(f"{source}: speed_profile: {key}: must be > {lo:g}")
-    if not (math.isfinite(setup.disturbance_std) and setup.disturbance_std >= 0):
-        raise SimSetupError(f"{source}: disturbance_std must be >= 0")
-    if not (math.isfinite(setup.lean_noise_std_deg) and setup.lean_noise_std_deg >= 0):
-        raise SimSetupError(f"{source}: lean_noise_std_deg must be >= 0")
-    return setup
-
-
-def load_setup(name_or_path: str | SimSetup | None) -> SimSetup:
-    """A named setup (``paper``, ``improved``) or a YAML file; raises :class:`SimSetupError`."""
-    if isinstance(name_or_path, SimSetup):
-        return name_or_path
-    if name_or_path is None:
-        name_or_path = "paper"
-    if name_or_path in NAMED_SETUPS:
-        path = config_dir() / f"sim_{name_or_path}.yaml"
-    else:
-        path = Path(name_or_path)
-    data = read_yaml(path, SimSetupError)
-    return setup_from_dict(data, str(path) if name_or_path not in NAMED_SETUPS
-                           else name_or_path)
-
-
-# ---------------------------------------------------------------------------------------
-# curvature-aware speed profile
-# ---------------------------------------------------------------------------------------
-def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
-                  decel: float = 1.0, accel: float = 1.0, min_factor: float = 0.5,
-                  smooth_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
-    """Speed limit along the track: ``v(s) = min(v_nom, sqrt(g R tan(phi_max)))``.
-
-    The steady-turn lean of the point-mass model is ``tan(phi) = v^2 / (g R)``, so
-    ``v_max = sqrt(g R tan(phi_max))`` keeps the lean of a curve of radius ``R`` at
-    ``phi_max``. Braking before a curve (``decel``) and speeding up after it (``accel``) are
-    added by forward/backward passes of ``v^2 <= v_next^2 + 2 a ds``.
-
-    Returns
-    -------
-    s, v : ndarray
-        Arc length grid of the trajectory and the speed there (m/s).
-    """
-    s = np.asarray(traj.s, float)
-    kappa = np.abs(np.asarray(traj.kappa, float))
-    if smooth_m > 0 and len(s) > 3:
-        ds = float(np.median(np.diff(s)))
-        w = max(1, int(round(smooth_m / ds)))
-        # the curve speed must hold over the whole curve: take the max over a window
-        pad = np.pad(kappa, w, mode="wrap" if traj.closed else "edge")
-        kappa = np.lib.stride_tricks.sliding_window_view(pad, 2 * w + 1).max(axis=1)
-    tanp = math.tan(math.radians(lean_max_deg))
-    with np.errstate(divide="ignore"):
-        vmax = np.sqrt(g * tanp / np.maximum(kappa, 1e-9))
-    v = np.clip(vmax, min_factor * v_nom, v_nom)
-    ds = np.diff(s)
-    for i in range(len(v) - 2, -1, -1):  # braking before the curve
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * decel * ds[i]))
-    for i in range(1, len(v)):  # limited acceleration after it
-        v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * accel * ds[i - 1]))
-    return s, v
-
-
-def speed_profile_points(traj, v_nom: float, Ts: float, g: float, **kw) -> np.ndarray:
-    """Reference points ``[psi, x, y]`` one sample apart along the speed profile:
-    ``s_{k+1} = s_k + v(s_k) Ts`` (the time-indexed reference of the paper with a variable
-    speed). One lap of a closed track, ending on the start point."""
-    s_grid, v_grid = speed_profile(traj, v_nom, g, **kw)
-    length = float(traj.length)
-    pts_s = [0.0]
-    while pts_s[-1] < length:
-        vk = float(np.interp(pts_s[-1], s_grid, v_grid))
-        pts_s.append(pts_s[-1] + max(vk, 0.1) * Ts)
-    pts_s[-1] = min(pts_s[-1], length)
-    if pts_s[-1] - pts_s[-2] < 0.2 * v_nom * Ts:
-        pts_s.pop(-2)
-    s_arr = np.array(pts_s)
-    x, y, psi, _ = traj.interpolate(s_arr % length if traj.closed else s_arr)
-    if traj.closed:
-        x, y = np.asarray(x, float).copy(), np.asarray(y, float).copy()
-        x[-1], y[-1] = traj.xy[0]
-    psi = np.unwrap(np.asarray(psi, float))
-    return np.column_stack([psi, x, y])
-
-
-# ---------------------------------------------------------------------------------------
-# the run
-# ---------------------------------------------------------------------------------------
 @dataclass
 class SimResult:
     """One closed-loop run.
@@ -459,49 +254,3 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
                      phi_ref=phi_refs[:n], v_cmd=v_cmds[:n], mpc_t=np.array(mpc_t),
                      ref_xy=rxy, mpc_status=statuses, est_error_rms=err,
                      mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan)
-
-
-# ---------------------------------------------------------------------------------------
-# figure of one run
-# ---------------------------------------------------------------------------------------
-def plot_run(result: SimResult, traj, out_png, title: str = "") -> None:
-    """Reference and ridden path over the track; lean, steer and speed over time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(12, 7))
-    ax = fig.add_subplot(1, 2, 1)
-    ax.plot(traj.xy[:, 0], traj.xy[:, 1], color="0.7", lw=6, label="track", zorder=1)
-    if len(result.ref_xy):
-        ax.plot(result.ref_xy[:, 0], result.ref_xy[:, 1], "r--", lw=1, label="reference")
-    ax.plot(result.truth[:, 0], result.truth[:, 1], "b-", lw=1, label="bike")
-    if result.fell:
-        ax.plot(*result.truth[-1, :2], "kx", ms=12, mew=3, label="fall")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize=8)
-    m = result.metrics
-    ax.set_title(title or f"{result.track} {result.speed_kmh:g} km/h seed {result.seed} "
-                 f"({result.setup})\nMSE {m.mse:.4f} m^2, Hausdorff {m.hausdorff_m:.2f} m, "
-                 f"{'completed' if m.completed else 'NOT completed'}", fontsize=9)
-    t = result.t
-    ax1 = fig.add_subplot(3, 2, 2)
-    ax1.plot(t, np.degrees(result.truth[:, 4]), label="lean")
-    ax1.plot(t, np.degrees(result.phi_ref), "--", label="lean setpoint")
-    ax1.set_ylabel("deg")
-    ax1.legend(fontsize=8)
-    ax2 = fig.add_subplot(3, 2, 4, sharex=ax1)
-    ax2.plot(t, np.degrees(result.truth[:, 6]), label="steer")
-    ax2.set_ylabel("steer [deg]")
-    ax3 = fig.add_subplot(3, 2, 6, sharex=ax1)
-    ax3.plot(t, result.truth[:, 3] * 3.6, label="speed")
-    ax3.plot(t, result.v_cmd * 3.6, "--", label="command")
-    ax3.set_ylabel("km/h")
-    ax3.set_xlabel("t [s]")
-    ax3.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)

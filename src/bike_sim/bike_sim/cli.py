@@ -12,7 +12,7 @@ def _load_sim_inputs(args):
     """(trajectory, params, setup) or raise ValueError with a one-line message."""
     from bike_model.params import ParamsError, load_params
     from bike_model.track import TrackError, load_track
-    from bike_sim.batch import SimSetupError, load_setup
+    from bike_sim.sim_setup import SimSetupError, load_setup
 
     try:
         traj = load_track(args.track)
@@ -45,7 +45,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    from bike_sim.batch import plot_run, simulate
+    from bike_sim.batch import simulate
+    from bike_sim.batch_plot import plot_run
 
     try:
         res = simulate(traj, args.speed_kmh, args.seed, setup, params,

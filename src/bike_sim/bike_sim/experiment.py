@@ -75,7 +75,8 @@ def run_one(spec: RunSpec, keep_path: bool = True) -> dict:
     """One run of the sweep -> a result row (plus the path, decimated, for the figures)."""
     from bike_model.params import load_params
     from bike_model.track import load_track
-    from bike_sim.batch import load_setup, simulate
+    from bike_sim.batch import simulate
+    from bike_sim.sim_setup import load_setup
 
     setup = _cached("setup", spec.config, lambda: load_setup(spec.config))
     traj = _cached("track", spec.track, lambda: load_track(spec.track))
@@ -411,7 +412,7 @@ def main_cli(args) -> int:
     """``bike experiment paper|compare``; exit 2 on bad inputs (one line)."""
     from bike_model.params import ParamsError, load_params
     from bike_model.track import TrackError, load_track
-    from bike_sim.batch import SimSetupError, load_setup
+    from bike_sim.sim_setup import SimSetupError, load_setup
 
     if args.experiment_cmd == "paper":
         cfgs = [args.config]

@@ -12,7 +12,9 @@ import pytest
 
 from bike_model.params import BikeParams, save_params
 from bike_sim import cli as sim_cli
-from bike_sim.batch import SimSetupError, load_setup, simulate, speed_profile_points
+from bike_sim.batch import simulate
+from bike_sim.sim_setup import SimSetupError, load_setup
+from bike_sim.speed_profile import speed_profile_points
 
 JSON_KEYS = {"completed": bool, "fell": bool, "mse": float, "hausdorff_m": float,
              "cross_track_rms_m": float, "sim_time_s": float, "wall_time_s": float}

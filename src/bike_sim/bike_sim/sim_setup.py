@@ -1,0 +1,164 @@
+"""Controller setups of the in-process simulation (what ``bike sim --config`` selects).
+
+Named setups: ``paper`` (Table I-III, Hp = 10, Hu = 4, Table II PID) and ``improved``
+(docs/improvements.md), from ``share/bike_sim/config/sim_<name>.yaml``, or any YAML file with
+the same layout (:func:`load_setup`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bike_model.yaml_file import read_yaml
+
+NAMED_SETUPS = ("paper", "improved")
+
+
+class SimSetupError(ValueError):
+    """A simulation setup (named configuration or file) is invalid; one-line message."""
+
+
+@dataclass
+class SimSetup:
+    """A named configuration of the controllers (what ``--config`` selects).
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    mpc : dict
+        Overrides of :class:`bike_mpc.config.MpcConfig` (``nominal_speed`` is the run's).
+    balance : dict
+        ``BalancePid.from_dict`` layout (``gains``, ``limits``, ``options``).
+    speed_profile : dict
+        Curvature-aware speed (off unless ``enabled``): ``lean_max_deg`` (the lean the profile
+        allows in a curve, ``v <= sqrt(g R tan(lean_max))``), ``decel`` and ``accel`` (m/s^2,
+        braking before / speeding up after a curve), ``min_factor`` (lowest speed as a
+        fraction of the nominal), ``smooth_m`` (curvature smoothing window).
+    estimator : dict
+        Overrides of ``bike_estimation.EstimatorConfig``.
+    disturbance_std : float
+        Steer-rate disturbance std, rad/s (Sec. V-A: 0.701).
+    lean_noise_std_deg : float
+        Lean measurement noise std, deg (Sec. V-A: 10**-1.5).
+    """
+
+    name: str = "paper"
+    description: str = ""
+    mpc: dict = field(default_factory=dict)
+    balance: dict = field(default_factory=dict)
+    speed_profile: dict = field(default_factory=dict)
+    estimator: dict = field(default_factory=dict)
+    disturbance_std: float = 0.701
+    lean_noise_std_deg: float = 10 ** -1.5
+
+    def mpc_config(self, v: float):
+        """The MPC configuration at nominal speed ``v`` (m/s)."""
+        from bike_mpc.config import MpcConfig, config_from_dict
+
+        return config_from_dict(dict(self.mpc), MpcConfig()).with_speed(v)
+
+    def make_pid(self):
+        from bike_balance.pid import BalancePid
+
+        return BalancePid.from_dict(self.balance)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "description": self.description, "mpc": self.mpc,
+                "balance": self.balance, "speed_profile": self.speed_profile,
+                "estimator": self.estimator, "disturbance_std": self.disturbance_std,
+                "lean_noise_std_deg": self.lean_noise_std_deg}
+
+
+_SETUP_KEYS = {"name", "description", "mpc", "balance", "speed_profile", "estimator",
+               "disturbance_std", "lean_noise_std_deg"}
+
+
+_PROFILE_KEYS = {"enabled", "lean_max_deg", "decel", "accel", "min_factor", "smooth_m"}
+
+
+def config_dir() -> Path:
+    """``src/bike_sim/config`` in the source tree, or the installed share directory."""
+    here = Path(__file__).resolve().parent.parent / "config"
+    if (here / "sim_paper.yaml").exists():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("bike_sim")) / "config"
+    except Exception:  # noqa: BLE001 - no ament index: the source tree is all there is
+        return here
+
+
+def setup_from_dict(d, source: str = "setup") -> SimSetup:
+    """Build and validate a :class:`SimSetup` from a mapping (raises SimSetupError)."""
+    if not isinstance(d, dict):
+        raise SimSetupError(f"{source}: expected a mapping, got {type(d).__name__}")
+    bad = set(d) - _SETUP_KEYS
+    if bad:
+        raise SimSetupError(f"{source}: unknown key(s) {sorted(bad)}")
+    for key in ("mpc", "balance", "speed_profile", "estimator"):
+        if d.get(key) is not None and not isinstance(d[key], dict):
+            raise SimSetupError(f"{source}: {key}: expected a mapping")
+    prof = dict(d.get("speed_profile") or {})
+    bad = set(prof) - _PROFILE_KEYS
+    if bad:
+        raise SimSetupError(f"{source}: speed_profile: unknown key(s) {sorted(bad)}")
+    try:
+        setup = SimSetup(
+            name=str(d.get("name", Path(source).stem)), description=str(d.get("description", "")),
+            mpc=dict(d.get("mpc") or {}), balance=dict(d.get("balance") or {}),
+            speed_profile=prof, estimator=dict(d.get("estimator") or {}),
+            disturbance_std=float(d.get("disturbance_std", 0.701)),
+            lean_noise_std_deg=float(d.get("lean_noise_std_deg", 10 ** -1.5)))
+    except (TypeError, ValueError) as exc:
+        raise SimSetupError(f"{source}: {exc}") from None
+    if "nominal_speed" in setup.mpc:
+        raise SimSetupError(f"{source}: mpc: nominal_speed is set by --speed-kmh, not the setup")
+    # validate every part now, so a bad file fails before a sweep starts
+    try:
+        setup.mpc_config(14.0 / 3.6)
+    except ValueError as exc:
+        raise SimSetupError(f"{source}: mpc: {exc}") from None
+    try:
+        setup.make_pid()
+    except (ValueError, TypeError) as exc:
+        raise SimSetupError(f"{source}: balance: {exc}") from None
+    if setup.estimator:
+        try:
+            from bike_estimation.config import EstimatorConfig
+
+            EstimatorConfig.from_dict(setup.estimator)
+        except (ValueError, TypeError) as exc:
+            raise SimSetupError(f"{source}: estimator: {exc}") from None
+    for key, lo in (("lean_max_deg", 0.0), ("decel", 0.0), ("accel", 0.0), ("min_factor", 0.0),
+                    ("smooth_m", -1e-12)):
+        if key in prof:
+            try:
+                val = float(prof[key])
+            except (TypeError, ValueError):
+                raise SimSetupError(f"{source}: speed_profile: {key}: not a number") from None
+            if not (math.isfinite(val) and val > lo):
+                raise SimSetupError(f"{source}: speed_profile: {key}: must be > {lo:g}")
+    if not (math.isfinite(setup.disturbance_std) and setup.disturbance_std >= 0):
+        raise SimSetupError(f"{source}: disturbance_std must be >= 0")
+    if not (math.isfinite(setup.lean_noise_std_deg) and setup.lean_noise_std_deg >= 0):
+        raise SimSetupError(f"{source}: lean_noise_std_deg must be >= 0")
+    return setup
+
+
+def load_setup(name_or_path: str | SimSetup | None) -> SimSetup:
+    """A named setup (``paper``, ``improved``) or a YAML file; raises :class:`SimSetupError`."""
+    if isinstance(name_or_path, SimSetup):
+        return name_or_path
+    if name_or_path is None:
+        name_or_path = "paper"
+    if name_or_path in NAMED_SETUPS:
+        path = config_dir() / f"sim_{name_or_path}.yaml"
+    else:
+        path = Path(name_or_path)
+    data = read_yaml(path, SimSetupError)
+    return setup_from_dict(data, str(path) if name_or_path not in NAMED_SETUPS
+                           else name_or_path)
