@@ -19,7 +19,7 @@ two pieces of the chain, in one process with nothing else of the project running
 Reported: p50/p99 [us] of each and the ratios ``after_sleep / hot`` (medians); SCHED_FIFO 25
 where permitted, as the estimator runs. A ratio near 1 means the chain's nodes run as fast in
 the loop as in isolation; a large one means the machine, not the code, sets the chain's
-latency (docs/graph.md, "Session 4").
+latency (docs/graph.md, "Current figures").
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ rclpy's :class:`~rclpy.executors.SingleThreadedExecutor` rebuilds its wait set, 
 handle's context and wraps every callback in a :class:`~rclpy.task.Task` on each wake-up. On the
 2-core machines here that is a measurable part of a control-chain hop: one ``spin_once`` with a
 message ready took 182-204 us with this short path and 342-386 us with rclpy's, and in graph
-rides side by side the plant's actuation latency p99 was 5.14 vs 6.51 ms (docs/graph.md,
-"Session 3").
+rides side by side the plant's actuation latency p99 was 5.14 vs 6.51 ms (docs/decisions.md,
+"The lean executor by default").
 
 :class:`LeanExecutor` keeps one wait set per set of entities (rebuilt only when a node gains or
 loses an entity), and runs ready timers and subscriptions directly: timers first, then

@@ -4,7 +4,7 @@ Each node of the chain records how old the sensor sample it works on is when its
 starts and when it publishes (the wall clock minus the sample's header stamp, in wall-time
 runs), and prints the percentiles in its exit summary. Together they are the latency budget:
 plant publish lag -> estimator entry -> state published -> balance entry -> command published
--> command at the plant (docs/graph.md, "Latency budget").
+-> command at the plant (docs/graph.md, "Latency trace and budget").
 
 With ``$BIKE_LATENCY_TRACE`` set to a directory, each node also writes every sample of its
 stages, keyed by the sensor stamp, to ``<dir>/<node>.json`` at exit (:func:`write_trace`), so
