@@ -4,6 +4,10 @@ Topics are found by polling the graph (late joiners too), each is subscribed wit
 QoS that matches its publishers (``bike_bag.qos.subscription_policies``), and the serialized
 bytes go straight into :class:`bike_bag.bagfile.BagWriter`, which closes a chunk at least every
 ``chunk_seconds``. SIGINT / SIGTERM finish the file (summary, footer). See docs/bag.md.
+
+Why just over 300 lines: the graph poll (late joiners, hidden topics, per-topic QoS), the drain
+of queued messages at a stop and the counters of the exit summary; the file format is
+:mod:`bike_bag.bagfile`, the QoS choice :mod:`bike_bag.qos`.
 """
 
 from __future__ import annotations

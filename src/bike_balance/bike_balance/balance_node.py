@@ -13,6 +13,10 @@ trigger, wall time) the callback holds each command until its state is that old,
 leave at the sensor's period rather than with the chain's varying latency. Ages are node-clock time
 minus header stamps, so ``use_sim_time`` works. Nothing is published on /bike/cmd/steer_rate
 before the first used state (the plant's launcher holds the bike until the first command).
+
+Why over 300 lines: the two trigger designs and the command hold share one node, with about 25
+declared parameters and their run-time change checks (gains may change while running, limits
+only at start); the loop itself is :class:`bike_balance.balance_loop.BalanceLoop`.
 """
 
 from __future__ import annotations

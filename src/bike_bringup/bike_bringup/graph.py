@@ -103,7 +103,8 @@ GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 #: ``--no-realtime`` turns it off). The plant stands in for physics and firmware, so it comes
 #: first; the sensor -> estimator -> balance -> motor chain next; the MPC (10 Hz, 100 ms budget)
 #: below them. Recorder and path publisher keep normal scheduling. On 2 shared cores the chain
-#: otherwise waits behind every other runnable process (docs/graph.md, "Real-time scheduling"; docs/decisions.md).
+#: otherwise waits behind every other runnable process (docs/graph.md, "Real-time
+#: scheduling"; docs/decisions.md).
 RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_node": 20}
 # (the CAN side: bike_can_bridge.plant.EMULATION_RT_PRIORITY 30 for server and ECU,
 # BRIDGE_RT_PRIORITY 25 for can_bridge_node)

@@ -7,7 +7,8 @@ inherits the policy; the CAN server and the virtual ECU call it at the top of th
 
 On the bike this is what ``chrt -f`` in the service unit does; here it lets the sensor ->
 estimator -> balance -> motor chain run ahead of the recorder and of other jobs on the two
-shared cores (docs/graph.md, "Real-time scheduling"; docs/decisions.md). A refused request (no ``CAP_SYS_NICE``, no
+shared cores (docs/graph.md, "Real-time scheduling"; docs/decisions.md). A refused request
+(no ``CAP_SYS_NICE``, no
 real-time budget in the container) is not an error: the process keeps normal scheduling and
 says so on stderr. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) keeps a
 runaway real-time process from taking a whole core.

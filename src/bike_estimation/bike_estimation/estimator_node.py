@@ -8,6 +8,11 @@ every IMU sample, stamped with that sample's stamp, and /diagnostics at 1 Hz.
 The node only converts messages, checks stamps and structure, decides when the estimate is
 initialised and publishes; filtering, NaN rejection, gating and out-of-order handling are the
 core's. See docs/estimation.md, section "Node".
+
+Why over 300 lines: about 40 declared parameters (the filter's whole configuration), stamp and
+structure checks per message type with their counters, the IMU-timeout watchdog, the latency
+trace and the diagnostics; the filter is :mod:`bike_estimation.ekf`, when the estimate becomes
+valid and from what is :mod:`bike_estimation.initialisation`.
 """
 
 from __future__ import annotations

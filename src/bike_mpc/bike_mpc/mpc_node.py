@@ -6,6 +6,11 @@ publishes /bike/tracking_cmd every cycle once it has a valid path and a fresh va
 /bike/mpc/status every cycle (also NO_PATH / NO_STATE cycles), /bike/mpc/prediction after a
 solve and /diagnostics at 1 Hz. The loop is a timer on the node clock (ROS time: works with
 ``use_sim_time``). See docs/mpc.md, section "Node".
+
+Why over 300 lines: about 20 declared parameters with ranges (the MPC configuration a node
+can set), the path and state validation with throttled, counted rejections, and the status and
+diagnostics messages; the computation is the tracker's and the reference's
+(:mod:`bike_mpc.tracker`, :mod:`bike_mpc.reference`).
 """
 
 from __future__ import annotations
