@@ -72,14 +72,8 @@ def check_recording(path) -> dict:
 def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
     """A graph recording reads with the ``mcap`` reader and ``mcap_ros2``.
 
-    A real ride on 2 shared cores, skipped where SCHED_FIFO is refused (conftest.py;
-    ``make test-ride`` runs it anyway).
-
-    Flake data behind ``reruns=2`` (docs/decisions.md, "Ride tests retry twice"): with the control
-    chain at SCHED_FIFO, 14 rides, 1 failure (a fall at the start from an estimator
-    initialisation bug, fixed since); at normal scheduling about 1 ride in 3 fell (four batches
-    of 3: 3/3, 1/3, 3/3, 2/3 completed). No count of this test's own attempts and reruns is
-    recorded; the retry stays until one is (each failure is still reported, ``-raR``).
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
     """
     t0 = time.monotonic()
     out = tmp_path / "run"

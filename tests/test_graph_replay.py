@@ -67,14 +67,8 @@ def record_run(out_dir, env, ride_s: float = RIDE_S):
 def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
     """The recorded sensors, replayed to a fresh estimator, reproduce the recorded estimate.
 
-    A real ride on 2 shared cores, skipped where SCHED_FIFO is refused (conftest.py;
-    ``make test-ride`` runs it anyway).
-
-    Flake data behind ``reruns=2`` (docs/decisions.md, "Ride tests retry twice"): with the control
-    chain at SCHED_FIFO, 14 rides, 1 failure (a fall at the start from an estimator
-    initialisation bug, fixed since); at normal scheduling about 1 ride in 3 fell (four batches
-    of 3: 3/3, 1/3, 3/3, 2/3 completed). No count of this test's own attempts and reruns is
-    recorded; the retry stays until one is (each failure is still reported, ``-raR``).
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
     """
     t0 = time.monotonic()
     recorded_mcap = record_run(tmp_path / "run", ros_env)

@@ -38,14 +38,8 @@ def test_graph_rides_the_short_track(tmp_path, ros_env):
     """The short track at 14 km/h through the whole graph passes every check of
     :mod:`bike_bringup.ride_check` and the shared ``check_mcap.py``.
 
-    A real ride on 2 shared cores, skipped where SCHED_FIFO is refused (conftest.py;
-    ``make test-ride`` runs it anyway).
-
-    Flake data behind ``reruns=2`` (docs/decisions.md, "Ride tests retry twice"): with the control
-    chain at SCHED_FIFO, 14 rides, 1 failure (a fall at the start from an estimator
-    initialisation bug, fixed since); at normal scheduling about 1 ride in 3 fell (four batches
-    of 3: 3/3, 1/3, 3/3, 2/3 completed). No count of this test's own attempts and reruns is
-    recorded; the retry stays until one is (each failure is still reported, ``-raR``).
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
     """
     proc = subprocess.run([sys.executable, SCRIPT, "--out", str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=240, env=ros_env)
