@@ -329,7 +329,7 @@ class MpcTracker:
 
         Parameters
         ----------
-        trajectory : bike_model.track.Trajectory or array_like (M, 3)
+        trajectory : bike_model.trajectory.Trajectory or array_like (M, 3)
             A trajectory (its ``reference_points(v, Ts)`` are used, and re-spaced when the
             nominal speed changes) or the reference points ``[psi, x, y]`` themselves.
         closed : bool, optional
