@@ -1,8 +1,9 @@
 """A graph recording read back by outside tools: the ``mcap`` reader with the
 ``mcap-ros2-support`` DecoderFactory, as Foxglove / rosbag2 tooling would read it.
 
-The checks of /work/shared/tools/check_mcap.py, written out here so the test does not depend on
-that path (CI may not have /work/shared): header profile ``ros2``, every schema ``ros2msg``,
+The checks of ``<repo>/../shared/tools/check_mcap.py`` written out with the project's own
+reader (the shared script itself runs in test_integration_graph.py): header profile ``ros2``,
+every schema ``ros2msg``,
 every channel ``cdr``, every message decodes, the control and sensor topics at their rates
 (+-15 %). Also: the summary's statistics agree with the messages read, schema names are
 ``pkg/msg/Type`` and each channel carries ``offered_qos_profiles``.
@@ -66,14 +67,14 @@ def check_recording(path) -> dict:
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
-# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
-# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
-# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
-# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
+    """A graph recording reads with the ``mcap`` reader and ``mcap_ros2``.
+
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
+    """
     t0 = time.monotonic()
     out = tmp_path / "run"
     # the whole graph for 6 s of riding; ending by timeout makes `bike run` exit 1

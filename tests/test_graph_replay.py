@@ -26,9 +26,10 @@ import time
 
 import pytest
 
+from bike_bringup.recording import read_states
+from bike_bringup.run_metrics import compare_states
 from bike_common import topics
 from bike_common.rosenv import executable
-from bike_sim.run_analysis import compare_states, read_states
 
 #: Topics the estimator subscribes to (docs: estimator_node.py); nothing else is replayed.
 REPLAYED = [topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.REFERENCE_PATH,
@@ -61,14 +62,14 @@ def record_run(out_dir, env, ride_s: float = RIDE_S):
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
-# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
-# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
-# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
-# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
+    """The recorded sensors, replayed to a fresh estimator, reproduce the recorded estimate.
+
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
+    """
     t0 = time.monotonic()
     recorded_mcap = record_run(tmp_path / "run", ros_env)
     recorded = read_states(recorded_mcap)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bike_common.rosenv import executable, install_dir
+from bike_common.rosenv import executable, install_dir, shared_file
 
 SCRIPT = Path(__file__).with_name("integration_graph.py")
 NODES = [("bike_sim", "plant_node"), ("bike_sim", "path_publisher"),
@@ -32,14 +32,15 @@ def test_node_executable_is_where_ros2_run_looks(package, exe):
 
 @pytest.mark.ros
 @pytest.mark.slow
-# A real ride on 2 shared cores. With the control chain at SCHED_FIFO (bike run's default) the
-# sensor-to-motor latency at the plant is ~4 ms p50 / 7-9.5 ms p99 and 13 of 14 rides completed
-# here (the one fall: an estimator initialisation bug, fixed); without it ~1 ride in 3 fell
-# (docs/graph.md). Skipped where SCHED_FIFO is refused (conftest.py; `make test-ride` runs it
-# anyway); retried up to twice, each failure still reported.
 @pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_graph_rides_the_short_track(tmp_path, ros_env):
+    """The short track at 14 km/h through the whole graph passes every check of
+    :mod:`bike_bringup.ride_check` and the shared ``check_mcap.py``.
+
+    Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,
+    1 failure (an estimator initialisation bug, fixed); no per-test count of runs recorded.
+    """
     proc = subprocess.run([sys.executable, SCRIPT, "--out", str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=240, env=ros_env)
     assert proc.stdout.strip(), proc.stderr[-3000:]
@@ -47,8 +48,7 @@ def test_graph_rides_the_short_track(tmp_path, ros_env):
     assert report["failures"] == [], (report, proc.stderr[-3000:])
     assert proc.returncode == 0
     # an outside tool reads the recording the same way
-    check = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_mcap.py"
-    if check.exists():
-        out = subprocess.run([sys.executable, check, str(tmp_path / "run" / "run.mcap")],
-                             capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
+    check = shared_file("tools", "check_mcap.py")
+    out = subprocess.run([sys.executable, check, str(tmp_path / "run" / "run.mcap")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr

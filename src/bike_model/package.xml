@@ -17,7 +17,7 @@
   <!-- the Whipple bicycle: derivation and code generation (run once, cached); its C back end
        needs a C compiler, which every machine that builds bike_msgs has -->
   <depend>python3-sympy</depend>
-  <!-- pymap3d (pip) is imported lazily by bike_model.geo only; not a rosdep key here. -->
+  <exec_depend>python3-pymap3d</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- Basu-Mandal et al. 2007 reference values (dtk.bicycle); PyPI only -->

@@ -79,7 +79,8 @@ def run_one(spec: RunSpec, keep_path: bool = True) -> dict:
     """One run of the sweep -> a result row (plus the path, decimated, for the figures)."""
     from bike_model.params import load_params
     from bike_model.track import load_track
-    from bike_sim.batch import load_setup, simulate
+    from bike_sim.batch import simulate
+    from bike_sim.sim_setup import load_setup
 
     setup = _cached("setup", spec.config, lambda: load_setup(spec.config))
     traj = _cached("track", spec.track, lambda: load_track(spec.track))
@@ -442,7 +443,7 @@ def main_cli(args) -> int:
     """``bike experiment paper|compare``; exit 2 on bad inputs (one line)."""
     from bike_model.params import ParamsError, load_params
     from bike_model.track import TrackError, load_track
-    from bike_sim.batch import SimSetupError, load_setup
+    from bike_sim.sim_setup import SimSetupError, load_setup
 
     if args.experiment_cmd == "paper":
         cfgs = [args.config]
@@ -466,9 +467,9 @@ def main_cli(args) -> int:
             load_params(args.params)
         if args.seeds < 1 or args.gokart_seeds < 0:
             raise ValueError("--seeds must be >= 1 and --gokart-seeds >= 0")
-        from bike_sim.cli import _check_plant_args
+        from bike_sim.plant_args import check_plant_args
 
-        _check_plant_args(args)
+        check_plant_args(args)
     except (ValueError, SimSetupError, TrackError, ParamsError, OSError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
