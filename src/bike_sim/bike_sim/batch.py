@@ -13,11 +13,29 @@ One run (:func:`simulate`) composes
 
 Timing of one 10 ms tick at ``t_i = i * 0.01``: sensor samples of ``t_i`` (estimator mode) ->
 estimate at ``t_i`` -> MPC step (when ``i % 10 == 0``) -> PID update -> plant integrated over
-``[t_i, t_i + 0.01)`` in ten 1 ms RK4 steps with both commands held. There is no
-computation delay (every core runs in zero simulated time) and OSQP's wall-clock
-``time_limit`` is disabled (unless a setup sets it), so the result is a pure function of
-``(track, speed, seed, setup, params, estimator)``: the same seed gives bit-identical
-metrics.
+``[t_i, t_i + 0.01)`` in ten 1 ms RK4 steps with both commands held. By default there is
+no computation delay (every core runs in zero simulated time); ``delay_ms`` applies the
+commands of tick ``t_i`` from ``t_i + delay`` on (rounded to the 1 ms plant step; before the
+first delayed command arrives the plant gets zero steer rate and the initial speed). OSQP's
+wall-clock ``time_limit`` is disabled (unless a setup sets it), so the result is a pure function
+of ``(track, speed, seed, setup, params, plant_params, estimator, delay_ms, noise_scale, mu)``:
+the same seed gives bit-identical metrics, and the defaults give exactly the results of the
+loop without these options.
+
+Robustness options (``bike campaign``, docs/campaigns.md):
+
+* ``plant_params``: the bike the plant simulates, when it differs from the ``params`` the
+  controllers and the estimator are built with (a perturbed bike, nominal controllers).
+* ``noise_scale``: multiplies the Sec. V-A steer-rate disturbance and lean noise stds and the
+  sensor noise stds (gyro, accelerometer, GNSS).
+* ``mu``: friction check of the point-mass approximation. The point-mass plant has no tyres, so
+  the lateral force the ground must supply is taken from its state: the CoG's lateral
+  acceleration ``a_lat = v psi_dot + a psi_ddot + h (phi_ddot cos(phi) - phi_dot^2 sin(phi))``
+  (contact-point centripetal term, the CoG ``a`` ahead of it yawing, and the lean dynamics'
+  demand), evaluated at every 10 ms tick with the plant's derivatives, against ``mu g`` (normal
+  force ``m g``). A run whose ``|a_lat| / g`` exceeds ``mu`` ends as a fall with reason
+  ``slide-out``. ``SimResult.lat_accel_max`` is recorded for every run (the check does not feed
+  back into the dynamics).
 
 Named setups (:func:`load_setup`): ``paper`` (Table I-III, Hp = 10, Hu = 4, Table II PID) and
 ``improved`` (docs/improvements.md), from ``share/bike_sim/config/sim_<name>.yaml``, or any
@@ -289,6 +307,13 @@ class SimResult:
     mpc_status: list
     est_error_rms: dict = field(default_factory=dict)
     mpc_solve_ms_p50: float = math.nan
+    #: ``""`` (no fall), ``"lean"`` (|phi| beyond the fall angle) or ``"slide-out"``
+    #: (lateral friction demand above ``mu``, see the module docstring)
+    fall_reason: str = ""
+    #: max |lateral acceleration of the CoG| over the 10 ms ticks, m/s^2
+    lat_accel_max: float = math.nan
+    #: ``lat_accel_max / (mu g)`` when ``mu`` was given, else NaN
+    friction_use: float = math.nan
 
     def summary(self) -> dict:
         """The ``bike sim --json`` object."""
@@ -308,8 +333,24 @@ def _trajectory(track):
     return traj, str(track)
 
 
+def _lat_accel(plant, h: float, a: float, b: float, p: float, vcmd: float) -> float:
+    """Lateral acceleration of the point mass (CoG) from the plant state and its
+    derivatives at the last applied input (see the module docstring)."""
+    s = plant.state
+    d = plant.derivatives(s, plant.last_input, vcmd)
+    v, phi, phid, dl, dld = float(s[3]), float(s[4]), float(s[5]), float(s[6]), float(s[7])
+    cphi = math.cos(phi)
+    sigma = math.tan(dl) * p / cphi
+    omega = p * dld / (math.cos(dl) ** 2 * cphi) + sigma * math.tan(phi) * phid
+    psi_ddot = (float(d[3]) * sigma + v * omega) / b
+    return (v * float(d[2]) + a * psi_ddot
+            + h * (float(d[5]) * cphi - phid * phid * math.sin(phi)))
+
+
 def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
-             estimator: bool = False, t_max: float | None = None) -> SimResult:
+             estimator: bool = False, t_max: float | None = None, *,
+             plant_params=None, delay_ms: float = 0.0, noise_scale: float = 1.0,
+             mu: float | None = None) -> SimResult:
     """Run one closed loop until the goal, a fall or ``t_max``.
 
     Parameters
@@ -328,6 +369,16 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         Controllers see the EKF estimate (True) or the true state with lean noise (False).
     t_max : float, optional
         Simulated time limit; default ``2.5 length / v + 20`` s.
+    plant_params : BikeParams, str or None
+        The simulated bike when it differs from ``params`` (which the controllers and the
+        estimator use); default ``params``.
+    delay_ms : float
+        Computation/actuation delay: the commands of a tick reach the plant this much later
+        (rounded to the 1 ms plant step; default 0).
+    noise_scale : float
+        Factor on the disturbance, lean-noise and sensor-noise stds (default 1).
+    mu : float, optional
+        Friction coefficient of the point-mass friction check (default: no check).
     """
     from bike_model.params import BikeParams, load_params
     from bike_model.units import kmh_to_ms
@@ -341,6 +392,20 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         params = BikeParams()
     elif isinstance(params, (str, Path)):
         params = load_params(params)
+    if plant_params is None:
+        plant_params = params
+    elif isinstance(plant_params, (str, Path)):
+        plant_params = load_params(plant_params)
+    if not (math.isfinite(delay_ms) and delay_ms >= 0):
+        raise ValueError(f"delay_ms must be >= 0, got {delay_ms}")
+    if not (math.isfinite(noise_scale) and noise_scale >= 0):
+        raise ValueError(f"noise_scale must be >= 0, got {noise_scale}")
+    if mu is not None and not (math.isfinite(mu) and mu > 0):
+        raise ValueError(f"mu must be > 0, got {mu}")
+    delay_steps = int(round(delay_ms * 1e-3 / PLANT_DT))
+    if noise_scale != 1.0:
+        setup = replace(setup, disturbance_std=setup.disturbance_std * noise_scale,
+                        lean_noise_std_deg=setup.lean_noise_std_deg * noise_scale)
     traj, track_name = _trajectory(track)
     v = kmh_to_ms(speed_kmh)
     cfg = setup.mpc_config(v)
@@ -362,7 +427,11 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
 
     sim_cfg = SimPlantConfig(dt=PLANT_DT, seed=int(seed), disturbance=setup.disturbance_std > 0)
     x0 = (float(traj.xy[0, 0]), float(traj.xy[0, 1]), float(traj.psi[0]))
-    sim = SimPlant(params, sim_cfg, x0=x0, v0=v)
+    sim = SimPlant(plant_params, sim_cfg, x0=x0, v0=v)
+    if noise_scale != 1.0:
+        sens = sim.sensors
+        for attr in ("gyro_noise_std", "accel_noise_std", "gnss_sigma_m", "gnss_sigma_up_m"):
+            setattr(sens, attr, getattr(sens, attr) * noise_scale)
     noise = sim.noise
     noise.disturbance_std = setup.disturbance_std  # PaperNoise scales its unit samples
     noise.lean_noise_std_rad = math.radians(setup.lean_noise_std_deg)
@@ -394,6 +463,13 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     phi_ref, v_cmd = 0.0, v
     goal = False
     n = 0
+    # delayed commands: (u, v_cmd) of the last ticks, newest last; before the first one
+    # arrives the plant gets no steer rate and the initial speed
+    ticks_late, sub_steps = divmod(delay_steps, _TICKS_PER_MPC)
+    pending = [(0.0, v)] * (ticks_late + 1) if delay_steps else None
+    ph, pa, pb, pp = plant_params.h, plant_params.a, plant_params.b, plant_params.p
+    lat_max = 0.0
+    slide = False
     for i in range(n_ticks):
         t = i * BALANCE_TS
         s = plant.state
@@ -436,15 +512,35 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         n += 1
         if est is not None:
             est.on_command(t, u, v_cmd)
-        plant.advance(u, v_cmd, BALANCE_TS)
-        if plant.fallen:
+        if pending is None:
+            plant.advance(u, v_cmd, BALANCE_TS)
+            applied_v = v_cmd
+        else:
+            # the tick's first sub_steps ms still get the command of ticks_late + 1 ticks
+            # ago, the rest the one of ticks_late ticks ago
+            pending.append((u, v_cmd))
+            old, new = pending[0], pending[1]
+            if sub_steps:
+                plant.advance(old[0], old[1], sub_steps * PLANT_DT)
+            if not plant.fallen and sub_steps < _TICKS_PER_MPC:
+                plant.advance(new[0], new[1], (_TICKS_PER_MPC - sub_steps) * PLANT_DT)
+            applied_v = new[1]
+            pending.pop(0)
+        if not plant.fallen:
+            a_lat = abs(_lat_accel(plant, ph, pa, pb, pp, applied_v))
+            if a_lat > lat_max:
+                lat_max = a_lat
+            if mu is not None and a_lat > mu * plant_params.g:
+                slide = True
+        if plant.fallen or slide:
             ts[n], truth[n], phi_refs[n], v_cmds[n] = plant.t, plant.state, phi_ref, v_cmd
             n += 1
             break
 
     from bike_model.metrics import cross_track, evaluate_run, hausdorff_ridden, reached_goal
 
-    fell = bool(plant.fallen)
+    fell = bool(plant.fallen or slide)
+    fall_reason = "slide-out" if slide else ("lean" if fell else "")
     path = truth[:n, :2]
     bxy = np.array(bike_xy) if bike_xy else path[:1]
     rxy = np.array(ref_xy) if ref_xy else path[:1]
@@ -465,7 +561,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
                      goal_reached=goal, fell=fell, t=ts[:n], truth=truth[:n].copy(),
                      phi_ref=phi_refs[:n], v_cmd=v_cmds[:n], mpc_t=np.array(mpc_t),
                      ref_xy=rxy, mpc_status=statuses, est_error_rms=err,
-                     mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan)
+                     mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan,
+                     fall_reason=fall_reason, lat_accel_max=float(lat_max),
+                     friction_use=(float(lat_max / (mu * plant_params.g)) if mu is not None
+                                   else math.nan))
 
 
 # ---------------------------------------------------------------------------------------
