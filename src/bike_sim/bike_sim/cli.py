@@ -179,6 +179,10 @@ def register(subparsers) -> None:
         q.add_argument("--no-progress", action="store_true", help="no progress bar")
         q.set_defaults(func=_cmd_experiment)
 
+    from bike_sim.campaign import cli as campaign_cli
+
+    campaign_cli.register(subparsers)
+
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``bike bench graph`` and ``bench/bench_graph.py``."""
