@@ -14,6 +14,7 @@ any other, so a re-run case is never counted twice.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable
 
@@ -51,7 +52,8 @@ class LocalPool:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         todo = {c["case_id"]: c for c in cases}
         while todo:
-            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
+            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            try:
                 futs = {pool.submit(run_case, c): cid for cid, c in todo.items()}
                 broken = False
                 for f in as_completed(futs):
@@ -62,6 +64,9 @@ class LocalPool:
                         continue
                     todo.pop(futs[f], None)
                     on_result(row)
+            finally:
+                # on an interrupt only the running cases are waited for, not the queue
+                pool.shutdown(wait=True, cancel_futures=True)
             if broken and todo:
                 self.restarts += 1
                 if self.restarts > self.max_restarts:
@@ -92,7 +97,10 @@ class DaskBackend:
                 self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                              host="127.0.0.1", scheduler_port=0,
                                              dashboard_address=None,
-                                             worker_dashboard_address=None)
+                                             worker_dashboard_address=None,
+                                             # workers outliving the scheduler at close log
+                                             # heartbeat errors; failures reach the client
+                                             silence_logs=logging.CRITICAL)
                 self.client = Client(self._cluster)
             else:
                 self.client = Client(self.address, timeout=10)
@@ -115,8 +123,7 @@ class DaskBackend:
 
     def worker_pids(self) -> list[int]:
         """Process ids of the cluster's workers (for tests and diagnostics)."""
-        info = self.client.scheduler_info(n_workers=-1)
-        return sorted(w["pid"] for w in info["workers"].values())
+        return sorted(self.client.run(os.getpid).values())
 
     def run(self, cases: list[dict], on_result: Callable[[dict], None]) -> None:
         from distributed import as_completed

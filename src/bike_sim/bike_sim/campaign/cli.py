@@ -32,6 +32,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except BackendError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: the finished cases are in {out}/cases; the same command with "
+              "--resume runs the rest", file=sys.stderr)
+        return 130
     if args.json:
         print(json.dumps({k: summary[k] for k in ("cases", "completed", "failed_cases",
                                                    "wall_time_s", "results")}))

@@ -173,6 +173,9 @@ def _configs(val, base) -> list:
         if not isinstance(c, str):
             raise SpecError(f"configs: expected a setup name or file, got {c!r}")
         ref = c if c in simapi.NAMED_SETUPS else _resolve(c, base)
+        if ref not in simapi.NAMED_SETUPS and not os.path.exists(ref):
+            raise SpecError(f"configs: unknown setup {c!r}: not a named setup "
+                            f"({', '.join(simapi.NAMED_SETUPS)}) and no such file")
         try:
             simapi.load_setup(ref)
         except simapi.SimSetupError as exc:
