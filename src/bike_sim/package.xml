@@ -18,8 +18,15 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- bike campaign: tqdm from rosdistro; dask, distributed and pyarrow have no rosdistro
+       key and are defined in rosdep/bike.yaml (pip, pinned in requirements/python.txt) -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-psutil</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
