@@ -18,7 +18,7 @@ import logging
 import os
 from collections.abc import Callable
 
-from .runner import run_case
+from .runner import run_case, warm_up
 
 __all__ = ["LocalPool", "DaskBackend", "make_backend", "BackendError"]
 
@@ -39,6 +39,7 @@ class LocalPool:
         return f"local process pool, {self.workers} worker(s)"
 
     def __enter__(self):
+        warm_up()  # imported once here, shared by the forked workers
         return self
 
     def __exit__(self, *exc):
@@ -104,6 +105,7 @@ class DaskBackend:
                 self.client = Client(self._cluster)
             else:
                 self.client = Client(self.address, timeout=10)
+            self.client.run(warm_up)
         except (OSError, TimeoutError) as exc:
             self.close()
             raise BackendError(f"cannot connect to {self.address}: "

@@ -44,6 +44,12 @@ def _cached(key, make):
     return _CACHE[key]
 
 
+def warm_up() -> None:
+    """Import what a run needs (the simulation imports its controllers lazily), so the first
+    case of a worker does not pay for it; the local pool calls it before forking."""
+    simapi.simulate_imports()
+
+
 def _trajectory(track_spec: dict):
     return _cached(("track", tuple(sorted(track_spec.items()))), lambda: tracks.build(track_spec))
 
