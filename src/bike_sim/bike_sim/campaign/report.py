@@ -34,7 +34,7 @@ def _factor_levels(rows, name):
     """Distinct values of a factor, or quantile bins when it has many (distributions)."""
     vals = sorted({r[name] for r in rows if r[name] is not None and not
                    (isinstance(r[name], float) and math.isnan(r[name]))})
-    if len(vals) <= 8:
+    if len(vals) <= 12:
         return vals, (lambda x: x), [f"{v:g}" if isinstance(v, float) else str(v)
                                      for v in vals]
     edges = np.quantile(vals, np.linspace(0, 1, _BINS + 1))
