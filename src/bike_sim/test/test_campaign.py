@@ -254,7 +254,7 @@ def test_killed_pool_worker_cases_rerun_none_lost_or_duplicated(reference, tmp_p
     finally:
         _reap(proc)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["pool_restarts"] >= 1
+    assert summary["pool_restarts"] >= 1 and summary["missing"] == 0
     rows = read_table(out / "results.parquet")
     assert len({r["case_id"] for r in rows}) == len(rows) == N_SMALL
     _same(ref, rows)
@@ -281,6 +281,7 @@ def test_killed_dask_worker_cases_rerun(reference, tmp_path):
     finally:
         th.join(timeout=120)
     assert not th.is_alive() and not error, error
+    assert result["summary"]["missing"] == 0
     rows = read_table(out / "results.parquet")
     assert len({r["case_id"] for r in rows}) == len(rows) == N_SMALL
     _same(ref, rows)

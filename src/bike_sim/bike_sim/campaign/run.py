@@ -53,7 +53,8 @@ def run_campaign(spec: CampaignSpec, out, backend, resume: bool = False,
     rows = store.load(cases)
     write_tables(rows, out)
     meta = {"name": spec.name, "digest": spec.digest, "backend": backend.describe(),
-            "ran": len(todo), "resumed_from": skipped, "pool_restarts": backend.restarts,
+            "ran": len(todo), "resumed_from": skipped, "missing": len(cases) - len(rows),
+            "pool_restarts": backend.restarts,
             "duplicate_results_ignored": store.duplicates,
             "wall_time_s": time.perf_counter() - t0, "run_wall_time_s": run_wall}
     summary = summarise(rows, meta)

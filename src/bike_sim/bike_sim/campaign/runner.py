@@ -69,7 +69,8 @@ def _factor_row(case: dict) -> dict:
 
 
 def run_case(case: dict) -> dict:
-    """Simulate one case; a case the simulation rejects is a row with ``error`` set."""
+    """Simulate one case; a case the simulation rejects (or that raises) is a row with
+    ``fail_reason`` ``error`` and the message in ``error``."""
     wall0 = time.perf_counter()
     row = _factor_row(case)
     try:
@@ -79,9 +80,12 @@ def run_case(case: dict) -> dict:
         res = run(traj, case["speed_kmh"], case["seed"], setup, None, plant_params(case),
                   estimator=bool(case["estimator"]), delay_ms=case["delay_ms"],
                   noise_scale=case["noise_scale"], mu=case["mu"], t_max=case.get("t_max_s"))
-    except (ValueError, simapi.TrackError, simapi.SimSetupError) as exc:
+    except Exception as exc:  # noqa: BLE001 - one bad case must not end the campaign
+        msg = " ".join(str(exc).split())
+        if not isinstance(exc, ValueError):  # TrackError, SimSetupError are ValueErrors
+            msg = f"{type(exc).__name__}: {msg}"
         row.update({name: (math.nan if typ is float else typ()) for name, typ in RESULT_FIELDS})
-        row.update(fail_reason="error", error=" ".join(str(exc).split()),
+        row.update(fail_reason="error", error=msg,
                    wall_time_s=time.perf_counter() - wall0)
         return row
     m = res.metrics
