@@ -18,3 +18,15 @@ python3-dynamicisttoolkit-pip:
   ubuntu:
     pip:
       packages: [dynamicisttoolkit]
+python3-dask-pip:
+  ubuntu:
+    pip:
+      packages: [dask]
+python3-distributed-pip:
+  ubuntu:
+    pip:
+      packages: [distributed]
+python3-pyarrow-pip:
+  ubuntu:
+    pip:
+      packages: [pyarrow]

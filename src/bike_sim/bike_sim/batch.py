@@ -13,11 +13,29 @@ One run (:func:`simulate`) composes
 
 Timing of one 10 ms tick at ``t_i = i * 0.01``: sensor samples of ``t_i`` (estimator mode) ->
 estimate at ``t_i`` -> MPC step (when ``i % 10 == 0``) -> PID update -> plant integrated over
-``[t_i, t_i + 0.01)`` in ten 1 ms RK4 steps with both commands held. There is no
-computation delay (every core runs in zero simulated time) and OSQP's wall-clock
-``time_limit`` is disabled (unless a setup sets it), so the result is a pure function of
-``(track, speed, seed, setup, params, estimator)``: the same seed gives bit-identical
-metrics.
+``[t_i, t_i + 0.01)`` in ten 1 ms RK4 steps with both commands held. By default there is
+no computation delay (every core runs in zero simulated time); ``delay_ms`` applies the
+commands of tick ``t_i`` from ``t_i + delay`` on (rounded to the 1 ms plant step; before the
+first delayed command arrives the plant gets zero steer rate and the initial speed). OSQP's
+wall-clock ``time_limit`` is disabled (unless a setup sets it), so the result is a pure function
+of ``(track, speed, seed, setup, params, plant_params, estimator, delay_ms, noise_scale, mu)``:
+the same seed gives bit-identical metrics, and the defaults give exactly the results of the
+loop without these options.
+
+Robustness options (``bike campaign``, docs/campaigns.md):
+
+* ``plant_params``: the bike the plant simulates, when it differs from the ``params`` the
+  controllers and the estimator are built with (a perturbed bike, nominal controllers).
+* ``noise_scale``: multiplies the Sec. V-A steer-rate disturbance and lean noise stds and the
+  sensor noise stds (gyro, accelerometer, GNSS).
+* ``mu``: friction check of the point-mass approximation. The point-mass plant has no tyres, so
+  the lateral force the ground must supply is taken from its state: the CoG's lateral
+  acceleration ``a_lat = v psi_dot + a psi_ddot + h (phi_ddot cos(phi) - phi_dot^2 sin(phi))``
+  (contact-point centripetal term, the CoG ``a`` ahead of it yawing, and the lean dynamics'
+  demand), evaluated at every 10 ms tick with the plant's derivatives, against ``mu g`` (normal
+  force ``m g``). A run whose ``|a_lat| / g`` exceeds ``mu`` ends as a fall with reason
+  ``slide-out``. ``SimResult.lat_accel_max`` is recorded for every run (the check does not feed
+  back into the dynamics).
 
 The setup (:mod:`bike_sim.sim_setup`) selects the controllers' configuration; the speed
 profile is :mod:`bike_sim.speed_profile`; the figure of a run :mod:`bike_sim.batch_plot`.
@@ -38,14 +56,10 @@ from bike_sim.speed_profile import speed_profile_points
 __all__ = ["SimResult", "simulate"]
 
 MPC_TS = 0.1
-
-
+#: tyre-road friction of the Whipple plant unless a run sets it: the paper's Adams model (Sec. V)
+WHIPPLE_MU = 0.7
 BALANCE_TS = 0.01
-
-
 PLANT_DT = 1e-3
-
-
 _TICKS_PER_MPC = 10
 
 
@@ -77,9 +91,19 @@ class SimResult:
     mpc_status: list
     est_error_rms: dict = field(default_factory=dict)
     mpc_solve_ms_p50: float = math.nan
+    #: ``pointmass`` or ``whipple`` (:mod:`bike_model.plants`)
     plant: str = "pointmass"
-    fall_reason: str | None = None
-    friction_use: dict | None = None
+    #: ``""`` (no fall), ``"lean"`` (the frame reaches the ground: |phi| beyond the fall angle
+    #: on the point mass, a handlebar grip at the ground on the Whipple bicycle) or
+    #: ``"slide-out"`` (a tyre's lateral force demand above ``mu N``)
+    fall_reason: str = ""
+    #: max |lateral acceleration of the CoG| over the 10 ms ticks, m/s^2 (point mass only)
+    lat_accel_max: float = math.nan
+    #: max over time (and wheels) of the lateral friction demand ``|F_lat| / (mu N)``; NaN on
+    #: the point mass without ``mu``
+    friction_use: float = math.nan
+    #: per wheel (``rear``, ``front``) on the Whipple bicycle, else None
+    friction_use_wheels: dict | None = None
     est_nees: float = math.nan
 
     def summary(self) -> dict:
@@ -89,8 +113,10 @@ class SimResult:
                "hausdorff_m": float(m.hausdorff_m),
                "cross_track_rms_m": float(m.cross_track_rms_m),
                "sim_time_s": float(m.sim_time_s), "wall_time_s": float(m.wall_time_s),
-               "plant": self.plant, "fall_reason": self.fall_reason,
-               "friction_use": self.friction_use}
+               "plant": self.plant, "fall_reason": self.fall_reason or None,
+               "friction_use": (float(self.friction_use) if math.isfinite(self.friction_use)
+                                else None),
+               "friction_use_wheels": self.friction_use_wheels}
         if self.est_error_rms:
             out["estimator_error_rms"] = dict(self.est_error_rms)
             out["estimator_nees"] = float(self.est_nees)
@@ -106,9 +132,24 @@ def _trajectory(track):
     return traj, str(track)
 
 
+def _lat_accel(plant, h: float, a: float, b: float, p: float, vcmd: float) -> float:
+    """Lateral acceleration of the point mass (CoG) from the plant state and its
+    derivatives at the last applied input (see the module docstring)."""
+    s = plant.state
+    d = plant.derivatives(s, plant.last_input, vcmd)
+    v, phi, phid, dl, dld = float(s[3]), float(s[4]), float(s[5]), float(s[6]), float(s[7])
+    cphi = math.cos(phi)
+    sigma = math.tan(dl) * p / cphi
+    omega = p * dld / (math.cos(dl) ** 2 * cphi) + sigma * math.tan(phi) * phid
+    psi_ddot = (float(d[3]) * sigma + v * omega) / b
+    return (v * float(d[2]) + a * psi_ddot
+            + h * (float(d[5]) * cphi - phid * phid * math.sin(phi)))
+
+
 def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
              estimator: bool = False, t_max: float | None = None, plant: str = "pointmass",
-             whipple_params="paper", mu: float = 0.7) -> SimResult:
+             whipple_params="paper", mu: float | None = None, *,
+             plant_params=None, delay_ms: float = 0.0, noise_scale: float = 1.0) -> SimResult:
     """Run one closed loop until the goal, a fall or ``t_max``.
 
     Parameters
@@ -129,10 +170,23 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         Simulated time limit; default ``2.5 length / v + 20`` s.
     plant : {"pointmass", "whipple"}
         The plant model (:mod:`bike_model.plants`).
-    whipple_params : str or path
-        The Whipple parameter set (``paper``, ``benchmark`` or a YAML file).
-    mu : float
-        Tyre-road friction coefficient of the Whipple plant (0.7).
+    whipple_params : str, path or mapping
+        The Whipple parameter set (``paper``, ``benchmark``, a YAML file or a mapping of the
+        benchmark names).
+    mu : float, optional
+        Tyre-road friction coefficient: the Whipple plant's tyres (default
+        :data:`WHIPPLE_MU`, the paper's Adams model), the point mass's friction check (default:
+        no check).
+    plant_params : BikeParams, str or None
+        The simulated bike when it differs from ``params`` (which the controllers and the
+        estimator use); default ``params``.
+    delay_ms : float
+        Computation/actuation delay: the commands of a tick reach the plant this much later
+        (rounded to the 1 ms plant step; default 0).
+    noise_scale : float
+        Factor on the disturbance, lean-noise and sensor-noise stds (default 1).
+    mu : float, optional
+        Friction coefficient of the point-mass friction check (default: no check).
     """
     from bike_model.params import BikeParams, load_params
     from bike_model.sim_plant import SimPlant, SimPlantConfig
@@ -146,6 +200,20 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         params = BikeParams()
     elif isinstance(params, (str, Path)):
         params = load_params(params)
+    if plant_params is None:
+        plant_params = params
+    elif isinstance(plant_params, (str, Path)):
+        plant_params = load_params(plant_params)
+    if not (math.isfinite(delay_ms) and delay_ms >= 0):
+        raise ValueError(f"delay_ms must be >= 0, got {delay_ms}")
+    if not (math.isfinite(noise_scale) and noise_scale >= 0):
+        raise ValueError(f"noise_scale must be >= 0, got {noise_scale}")
+    if mu is not None and not (math.isfinite(mu) and mu > 0):
+        raise ValueError(f"mu must be > 0, got {mu}")
+    delay_steps = int(round(delay_ms * 1e-3 / PLANT_DT))
+    if noise_scale != 1.0:
+        setup = replace(setup, disturbance_std=setup.disturbance_std * noise_scale,
+                        lean_noise_std_deg=setup.lean_noise_std_deg * noise_scale)
     traj, track_name = _trajectory(track)
     v = kmh_to_ms(speed_kmh)
     cfg = setup.mpc_config(v)
@@ -166,10 +234,16 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         t_max = 2.5 * traj.length / v + 20.0
 
     sim_cfg = SimPlantConfig(dt=PLANT_DT, seed=int(seed), disturbance=setup.disturbance_std > 0,
-                             plant_model=plant, whipple_params=whipple_params, mu=mu)
+                             plant_model=plant, whipple_params=whipple_params,
+                             mu=WHIPPLE_MU if mu is None else mu)
+    pointmass = plant == "pointmass"
     x0 = (float(traj.xy[0, 0]), float(traj.xy[0, 1]), float(traj.psi[0]))
-    sim = SimPlant(params, sim_cfg, x0=x0, v0=v)
+    sim = SimPlant(plant_params, sim_cfg, x0=x0, v0=v)
     plant_name = plant
+    if noise_scale != 1.0:
+        sens = sim.sensors
+        for attr in ("gyro_noise_std", "accel_noise_std", "gnss_sigma_m", "gnss_sigma_up_m"):
+            setattr(sens, attr, getattr(sens, attr) * noise_scale)
     noise = sim.noise
     noise.disturbance_std = setup.disturbance_std  # PaperNoise scales its unit samples
     noise.lean_noise_std_rad = math.radians(setup.lean_noise_std_deg)
@@ -206,6 +280,13 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     phi_ref, v_cmd = 0.0, v
     goal = False
     n = 0
+    # delayed commands: (u, v_cmd) of the last ticks, newest last; before the first one
+    # arrives the plant gets no steer rate and the initial speed
+    ticks_late, sub_steps = divmod(delay_steps, _TICKS_PER_MPC)
+    pending = [(0.0, v)] * (ticks_late + 1) if delay_steps else None
+    ph, pa, pb, pp = plant_params.h, plant_params.a, plant_params.b, plant_params.p
+    lat_max = 0.0
+    slide = False
     for i in range(n_ticks):
         t = i * BALANCE_TS
         s = plant.state
@@ -255,15 +336,42 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         n += 1
         if est is not None:
             est.on_command(t, u, v_cmd)
-        plant.advance(u, v_cmd, BALANCE_TS)
-        if plant.fallen:
+        if pending is None:
+            plant.advance(u, v_cmd, BALANCE_TS)
+            applied_v = v_cmd
+        else:
+            # the tick's first sub_steps ms still get the command of ticks_late + 1 ticks
+            # ago, the rest the one of ticks_late ticks ago
+            pending.append((u, v_cmd))
+            old, new = pending[0], pending[1]
+            if sub_steps:
+                plant.advance(old[0], old[1], sub_steps * PLANT_DT)
+            if not plant.fallen and sub_steps < _TICKS_PER_MPC:
+                plant.advance(new[0], new[1], (_TICKS_PER_MPC - sub_steps) * PLANT_DT)
+            applied_v = new[1]
+            pending.pop(0)
+        if pointmass and not plant.fallen:
+            a_lat = abs(_lat_accel(plant, ph, pa, pb, pp, applied_v))
+            if a_lat > lat_max:
+                lat_max = a_lat
+            if mu is not None and a_lat > mu * plant_params.g:
+                slide = True
+        if plant.fallen or slide:
             ts[n], truth[n], phi_refs[n], v_cmds[n] = plant.t, plant.state, phi_ref, v_cmd
             n += 1
             break
 
     from bike_model.metrics import cross_track, evaluate_run, hausdorff_ridden, reached_goal
 
-    fell = bool(plant.fallen)
+    fell = bool(plant.fallen or slide)
+    if pointmass:
+        fall_reason = "slide-out" if slide else ("lean" if fell else "")
+        wheels = None
+        friction_use = lat_max / (mu * plant_params.g) if mu is not None else math.nan
+    else:
+        fall_reason = (plant.fall_reason or "lean") if fell else ""
+        wheels = _friction_use(plant)
+        friction_use = max(wheels.values()) if wheels else math.nan
     path = truth[:n, :2]
     bxy = np.array(bike_xy) if bike_xy else path[:1]
     rxy = np.array(ref_xy) if ref_xy else path[:1]
@@ -288,8 +396,9 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
                      phi_ref=phi_refs[:n], v_cmd=v_cmds[:n], mpc_t=np.array(mpc_t),
                      ref_xy=rxy, mpc_status=statuses, est_error_rms=err,
                      mpc_solve_ms_p50=float(np.median(solve_ms)) if solve_ms else math.nan,
-                     plant=plant_name, fall_reason=plant.fall_reason if fell else None,
-                     friction_use=_friction_use(plant),
+                     plant=plant_name, fall_reason=fall_reason,
+                     lat_accel_max=float(lat_max) if pointmass else math.nan,
+                     friction_use=friction_use, friction_use_wheels=wheels,
                      est_nees=float(np.mean(est_nees)) if est_nees else math.nan)
 
 

@@ -66,8 +66,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     else:
         m = res.metrics
         fell = f" (fell: {res.fall_reason})" if m.fell else ""
-        fu = (f", friction use rear {res.friction_use['rear']:.2f} front "
-              f"{res.friction_use['front']:.2f}" if res.friction_use else "")
+        w = res.friction_use_wheels
+        fu = (f", friction use rear {w['rear']:.2f} front {w['front']:.2f}" if w
+              else (f", friction use {res.friction_use:.2f}"
+                    if math.isfinite(res.friction_use) else ""))
         print(f"{args.track} {args.speed_kmh:g} km/h seed {args.seed} config {setup.name} "
               f"plant {args.plant} estimator {args.estimator}: "
               f"{'completed' if m.completed else 'NOT completed'}{fell}{fu}, "
@@ -130,3 +132,8 @@ def register(subparsers) -> None:
         q.add_argument("--no-progress", action="store_true", help="no progress bar")
         add_plant_arguments(q)
         q.set_defaults(func=_cmd_experiment)
+
+    from bike_sim.campaign import cli as campaign_cli
+
+    campaign_cli.register(subparsers)
+

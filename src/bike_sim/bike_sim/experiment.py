@@ -61,7 +61,8 @@ class RunSpec:
     params: str | None = None
     plant: str = "pointmass"
     whipple_params: str = "paper"
-    mu: float = 0.7
+    #: None: the plant's default (Whipple 0.7, point mass without friction check)
+    mu: float | None = None
 
 
 # worker-process cache: setups, params and trajectories loaded once per process
@@ -89,7 +90,7 @@ def run_one(spec: RunSpec, keep_path: bool = True) -> dict:
     res = simulate(traj, spec.speed_kmh, spec.seed, setup, params, estimator=spec.estimator,
                    plant=spec.plant, whipple_params=spec.whipple_params, mu=spec.mu)
     m = res.metrics
-    fu = res.friction_use or {}
+    fu = res.friction_use_wheels or {}
     row = {"config": setup.name if spec.config in ("paper", "improved") else spec.config,
            "track": spec.track, "speed_kmh": spec.speed_kmh, "seed": spec.seed,
            "estimator": spec.estimator, "completed": bool(m.completed), "fell": bool(m.fell),
@@ -111,7 +112,7 @@ def run_one(spec: RunSpec, keep_path: bool = True) -> dict:
 
 def sweep_specs(configs, tracks=("gokart", "short"), speeds=PAPER_SPEEDS, seeds=10,
                 gokart_seeds=1, estimator=False, params=None, plant="pointmass",
-                whipple_params="paper", mu=0.7) -> list[RunSpec]:
+                whipple_params="paper", mu=None) -> list[RunSpec]:
     """The runs of the protocol: ``seeds`` seeds (0..seeds-1) per speed on ``short`` and
     other tracks, ``gokart_seeds`` on ``gokart``; the same seeds for every config."""
     specs = []
@@ -121,7 +122,8 @@ def sweep_specs(configs, tracks=("gokart", "short"), speeds=PAPER_SPEEDS, seeds=
             for v in speeds:
                 for sd in range(n):
                     specs.append(RunSpec(cfg, tr, float(v), sd, bool(estimator), params,
-                                         plant, whipple_params, float(mu)))
+                                         plant, whipple_params,
+                                         None if mu is None else float(mu)))
     return specs
 
 
@@ -491,8 +493,9 @@ def main_cli(args) -> int:
            f"--gokart-seeds {args.gokart_seeds} --tracks {args.tracks}"
            + (f" --params {args.params}" if args.params else "")
            + (" --estimator on" if args.estimator == "on" else "")
-           + (f" --plant whipple --whipple-params {args.whipple_params} --mu {args.mu:g}"
-              if args.plant == "whipple" else ""))
+           + (f" --plant whipple --whipple-params {args.whipple_params}"
+              if args.plant == "whipple" else "")
+           + (f" --mu {args.mu:g}" if args.mu is not None else ""))
     meta = {"command": cmd, "wall_s": wall, "jobs": jobs, "runs": len(rows),
             "plant": args.plant,
             "estimator": args.estimator == "on", "speeds": speeds, "tracks": tracks,

@@ -10,7 +10,7 @@ def check_plant_args(args) -> None:
     """Raise ValueError (one line) for a bad ``--mu`` or ``--whipple-params``."""
     import math
 
-    if not (math.isfinite(args.mu) and args.mu > 0):
+    if args.mu is not None and not (math.isfinite(args.mu) and args.mu > 0):
         raise ValueError(f"--mu must be > 0, got {args.mu}")
     if args.plant == "whipple":
         from bike_model.whipple_params import WhippleParamsError, resolve
@@ -28,5 +28,6 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
                    "on) or whipple (Carvallo-Whipple multibody bicycle, docs/whipple.md)")
     p.add_argument("--whipple-params", default="paper", metavar="paper|benchmark|FILE",
                    help="Whipple parameter set (default paper)")
-    p.add_argument("--mu", type=float, default=0.7,
-                   help="tyre-road friction coefficient of the Whipple plant (default 0.7)")
+    p.add_argument("--mu", type=float, default=None,
+                   help="tyre-road friction coefficient: the Whipple plant's tyres (default 0.7, "
+                   "the paper's Adams model) or the point mass's friction check (default none)")
