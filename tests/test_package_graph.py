@@ -63,6 +63,11 @@ ROSDEP_KEYS = {
     "mcap_ros2": "mcap-ros2-support",
     "sympy": "python3-sympy",
     "dtk": "python3-dynamicisttoolkit-pip",
+    "dask": "python3-dask-pip",
+    "distributed": "python3-distributed-pip",
+    "pyarrow": "python3-pyarrow-pip",
+    "tqdm": "python3-tqdm",
+    "psutil": "python3-psutil",
 }
 #: Modules of ROS packages (rosdep key = module name, found in jazzy_packages.txt).
 ROS_MODULES = {"rclpy", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",
