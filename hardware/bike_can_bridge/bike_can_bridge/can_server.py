@@ -53,7 +53,7 @@ def make_ecu(channel: str, ecu_options: list[str]):
     """The VirtualEcu on the in-process virtual bus ``channel`` (sender timestamps kept)."""
     from bike_model.units import kmh_to_ms
 
-    from .args import ecu_arguments
+    from .args import ecu_arguments, sim_options
     from .ecu import VirtualEcu
     from .protocol import open_bus
 
@@ -63,9 +63,9 @@ def make_ecu(channel: str, ecu_options: list[str]):
     bus = open_bus("virtual", channel, a.bitrate)
     sim = VirtualEcu.make_sim(track=a.track or None, speed=kmh_to_ms(a.speed_kmh),
                               seed=a.seed, disturbance=not a.no_disturbance,
-                              min_hold_s=a.min_hold)
+                              min_hold_s=a.min_hold, **sim_options(a))
     print(f"virtual_ecu: in the server on virtual {channel}, track '{a.track}', "
-          f"{a.speed_kmh:.1f} km/h, seed {a.seed}", flush=True)
+          f"{a.speed_kmh:.1f} km/h, seed {a.seed}, plant {a.plant_model}", flush=True)
     return VirtualEcu(bus, sim, verbose=True), a
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import can
 
+from .args import sim_options
 from .protocol import TX_NAMES, Codec, RxValidator, close_bus, delay_summary, open_bus, safe_send
 
 __all__ = ["EcuConfig", "VirtualEcu", "main"]
@@ -110,10 +111,12 @@ class VirtualEcu:
     @staticmethod
     def make_sim(track: str | None = "short", speed: float = 14 / 3.6, seed: int = 0,
                  disturbance: bool = True, min_hold_s: float = 1.0, params=None,
-                 gnss_sigma_m: float = 0.02, initial_lean_rad: float = 0.0):
+                 gnss_sigma_m: float = 0.02, initial_lean_rad: float = 0.0,
+                 plant_model: str = "pointmass", whipple_params="paper", mu: float = 0.7):
         """A SimPlant at the start pose of ``track`` (None: origin, heading +x) rolling at
         ``speed`` [m/s], held by the launch rig until the first ENABLED steer command and at
-        least ``min_hold_s``."""
+        least ``min_hold_s``; ``plant_model`` ``pointmass`` or ``whipple`` (with its parameter
+        set and tyre friction ``mu``; bike_model.plants)."""
         from bike_model.sim_plant import SimPlant, SimPlantConfig
 
         x0 = (0.0, 0.0, 0.0)
@@ -123,7 +126,8 @@ class VirtualEcu:
             tr = load_track(track)
             x0 = (float(tr.xy[0, 0]), float(tr.xy[0, 1]), float(tr.psi[0]))
         cfg = SimPlantConfig(seed=seed, disturbance=disturbance, min_hold_s=min_hold_s,
-                             gnss_sigma_m=gnss_sigma_m, initial_lean_rad=initial_lean_rad)
+                             gnss_sigma_m=gnss_sigma_m, initial_lean_rad=initial_lean_rad,
+                             plant_model=plant_model, whipple_params=whipple_params, mu=mu)
         return SimPlant(params, cfg, x0=x0, v0=speed)
 
     # ------------------------------------------------------------------ receive
@@ -378,7 +382,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     bus = open_bus(args.interface, args.channel, args.bitrate)
     sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
                               seed=args.seed, disturbance=not args.no_disturbance,
-                              min_hold_s=args.min_hold)
+                              min_hold_s=args.min_hold, **sim_options(args))
     ecu = VirtualEcu(bus, sim, verbose=True)
     stop = ecu._stop
 
@@ -388,7 +392,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
     print(f"virtual_ecu: on {args.interface} {args.channel}, track '{args.track}', "
-          f"{args.speed_kmh:.1f} km/h, seed {args.seed}", flush=True)
+          f"{args.speed_kmh:.1f} km/h, seed {args.seed}, plant {args.plant_model}", flush=True)
     try:
         ecu.run(duration=args.duration)
     finally:

@@ -178,8 +178,19 @@ class CanPlant:
         return self.server.alive() and self.ecu.alive() and self.bridge.alive()
 
 
+def plant_model_options(plant_model: str = "pointmass", whipple_params: str = "paper",
+                        mu: float | None = None) -> list[str]:
+    """The virtual ECU's plant-model options (none for the default point mass)."""
+    if plant_model == "pointmass":
+        return []
+    argv = ["--plant-model", plant_model, "--whipple-params", str(whipple_params)]
+    return argv + ([] if mu is None else ["--mu", f"{mu:g}"])
+
+
 def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 14.0,
                     seed: int = 0, *, disturbance: bool = True, min_hold_s: float = 1.0,
+                    plant_model: str = "pointmass", whipple_params: str = "paper",
+                    mu: float | None = None,
                     bridge_params: dict | None = None, port: int | None = None,
                     channel: str = "bike", prefix: str = "",
                     ecu_in_server: bool | None = None, realtime: bool = True) -> CanPlant:
@@ -195,6 +206,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
 
     ``realtime``: server and ECU at SCHED_FIFO :data:`EMULATION_RT_PRIORITY`, the bridge at
     :data:`BRIDGE_RT_PRIORITY` (where permitted); False: normal scheduling for all three.
+    ``plant_model``, ``whipple_params``, ``mu``: the bike the ECU simulates
+    (:func:`plant_model_options`).
 
     ``ecu_in_server`` (None: ``$BIKE_CAN_ECU`` = ``server`` / ``process``, default
     :data:`ECU_IN_SERVER_DEFAULT`): the ECU runs as a thread of the server process on the
@@ -210,7 +223,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
         if mode not in ("", "server", "process"):
             raise ValueError(f"BIKE_CAN_ECU={mode!r}: want 'server' or 'process'")
         ecu_in_server = ECU_IN_SERVER_DEFAULT if not mode else mode == "server"
-    opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s)
+    extra = plant_model_options(plant_model, whipple_params, mu)
+    opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s, extra)
     server, port = start_server(procs, env, port=port, channel=channel,
                                 name=prefix + "can_server",
                                 ecu=opts if ecu_in_server else None,
@@ -220,7 +234,7 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
         ecu = server
     else:
         ecu = procs.start(prefix + "virtual_ecu",
-                          ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s),
+                          ecu_argv(url, track, speed_kmh, seed, disturbance, min_hold_s, extra),
                           env=_rt_env(env, EMULATION_RT_PRIORITY if realtime else None, procs))
     bridge = procs.start(prefix + "can_bridge_node", bridge_argv(url, bridge_params),
                          env=_rt_env(env, BRIDGE_RT_PRIORITY if realtime else None, procs))

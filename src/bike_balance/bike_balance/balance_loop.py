@@ -322,7 +322,9 @@ class BalanceLoop:
             self.compensation_s = horizon
             phi = s.phi + s.phi_dot * horizon
         try:
-            u = self.pid.update(sp, phi, s.delta if cfg.steer_protection else None, dt)
+            rate = s.phi_dot if self.pid.options.derivative_input == "lean_rate" else None
+            u = self.pid.update(sp, phi, s.delta if cfg.steer_protection else None, dt,
+                                phi_rate_meas=rate)
         except BalanceInputError:  # overflow of a term: treat like a non-finite state
             self.rejected_nan += 1
             return None

@@ -91,6 +91,10 @@ PARAMS = (
     ParamSpec("setpoint_weight_p", 1.0, "b: P acts on b*phi_ref - phi [-]", 0.0, 1.0),
     ParamSpec("setpoint_weight_d", 0.0, "c: D acts on c*phi_ref - phi [-] (0 = on measurement)",
               0.0, 1.0),
+    ParamSpec("derivative_input", "lean", "D term input: lean (differences the measured lean) or "
+              "lean_rate (the state's phi_dot, filtered)"),
+    ParamSpec("setpoint_slew", 0.0, "largest rate of the lean setpoint the PID acts on [rad/s] "
+              "(0 = no limit)", 0.0, 10.0),
     ParamSpec("anti_windup", "conditional", "anti-windup: conditional, back_calculation, none"),
     ParamSpec("tracking_time", 0.0, "back-calculation time constant [s] (0 = sqrt(Kd/Ki))",
               0.0, 10.0),
@@ -145,7 +149,9 @@ def build(p: dict) -> tuple[BalancePid, LoopConfig]:
         BalanceOptions(Ts=Ts, derivative=_derivative(p["derivative"]),
                        setpoint_weight_p=p["setpoint_weight_p"],
                        setpoint_weight_d=p["setpoint_weight_d"], anti_windup=p["anti_windup"],
-                       tracking_time=p["tracking_time"] or None))
+                       tracking_time=p["tracking_time"] or None,
+                       derivative_input=p["derivative_input"],
+                       setpoint_slew=p["setpoint_slew"] or None))
     if p["trigger"] not in TRIGGERS:
         raise BalanceInputError(f"trigger must be one of {TRIGGERS}, got {p['trigger']!r}")
     if p["release_age_s"] > 0.0 and p["trigger"] != "event":

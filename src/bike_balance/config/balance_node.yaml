@@ -18,6 +18,8 @@ balance_node:
     derivative: lead                # lead (-0.5), tustin, backward, ramp_invariant, or a pole
     setpoint_weight_p: 1.0          # b
     setpoint_weight_d: 0.0          # c (0 = derivative on measurement)
+    derivative_input: lean          # lean | lean_rate (the state's phi_dot as the D input)
+    setpoint_slew: 0.0              # rad/s: largest setpoint rate the PID acts on; 0 = none
     anti_windup: conditional        # conditional | back_calculation | none
     tracking_time: 0.0              # s, back-calculation Tt; 0 = sqrt(Kd/Ki)
     # bad input

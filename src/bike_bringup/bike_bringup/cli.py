@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -18,10 +19,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except TrackError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.plant_model == "whipple" or args.mu is not None:
+        from bike_model.whipple_params import WhippleParamsError, resolve
+
+        try:
+            if args.mu is not None and not (math.isfinite(args.mu) and 0.05 <= args.mu <= 2.0):
+                raise ValueError(f"--mu must be in [0.05, 2], got {args.mu}")
+            resolve(args.whipple_params)
+        except (WhippleParamsError, ValueError) as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
                     mpc_config=args.mpc_config, timeout_s=args.timeout,
-                    realtime=not args.no_realtime)
+                    realtime=not args.no_realtime, plant_model=args.plant_model,
+                    whipple_params=args.whipple_params, mu=args.mu)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -57,6 +69,13 @@ def register(subparsers) -> None:
     p.add_argument("--plant", choices=("sim", "can"), default="sim",
                    help="sim plant node, or CAN bridge + virtual ECU")
     p.add_argument("--params", default=None, help="bike parameter YAML (default Table I)")
+    p.add_argument("--plant-model", choices=("pointmass", "whipple"), default="pointmass",
+                   help="the bike the plant node or the virtual ECU simulates: pointmass "
+                   "(Eq. 5-7, default) or whipple (Carvallo-Whipple bicycle, docs/whipple.md)")
+    p.add_argument("--whipple-params", default="paper", metavar="paper|benchmark|FILE",
+                   help="Whipple parameter set (default paper)")
+    p.add_argument("--mu", type=float, default=None,
+                   help="tyre-road friction of the Whipple plant (default 0.7)")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up after this many seconds of riding")
     p.add_argument("--mpc-config", default="improved",

@@ -62,6 +62,9 @@ class RunConfig:
     seed: int = 0
     out_dir: Path | None = None
     plant: str = "sim"            # sim | can
+    plant_model: str = "pointmass"  # the simulated bike (plant node, virtual ECU): or whipple
+    whipple_params: str = "paper"   # Whipple parameter set (name or YAML file)
+    mu: float | None = None         # Whipple tyre-road friction (None: the plant's 0.7)
     params_file: str = ""
     mpc_config: str = "improved"  # paper | improved | a bike_mpc core YAML file
     timeout_s: float | None = None
@@ -97,6 +100,10 @@ CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
 #: a timeout made the bike fall on a straight (measured in CI rehearsals); 100 ms is still far
 #: below the ~0.5 s the bike needs to fall.
 GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
+#: balance_node with ``--mpc-config improved``: the balance options of the ``improved`` setup
+#: (src/bike_sim/config/sim_improved.yaml, docs/improvements.md), so the graph runs the design
+#: `bike sim --config improved` evaluates
+IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 1.0}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
@@ -108,6 +115,15 @@ GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_node": 20}
 # (the CAN side: bike_can_bridge.plant.EMULATION_RT_PRIORITY 30 for server and ECU,
 # BRIDGE_RT_PRIORITY 25 for can_bridge_node)
+
+
+def _plant_model_params(cfg: RunConfig) -> dict:
+    if cfg.plant_model == "pointmass":
+        return {}
+    out = {"plant_model": cfg.plant_model, "whipple_params": cfg.whipple_params}
+    if cfg.mu is not None:
+        out["mu"] = float(cfg.mu)
+    return out
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
@@ -122,12 +138,13 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node",
                  {**GRAPH_BALANCE_PARAMS,
+                  **(IMPROVED_BALANCE_PARAMS if cfg.mpc_config == "improved" else {}),
                   **(CAN_BALANCE_PARAMS if cfg.plant == "can" else {})}),
     ]
     if cfg.plant == "sim":
         specs.append(NodeSpec("plant", "bike_sim", "plant_node",
                               {"track": cfg.track, "speed_kmh": cfg.speed_kmh,
-                               "seed": cfg.seed, **common}))
+                               "seed": cfg.seed, **_plant_model_params(cfg), **common}))
     for s in specs:
         s.params.update(cfg.node_params.get(s.name, {}))
         if cfg.realtime:
@@ -301,7 +318,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
             # the virtual ECU simulates the Table I bike (its firmware has no parameter file)
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
                             seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")},
-                            realtime=cfg.realtime)
+                            realtime=cfg.realtime, plant_model=cfg.plant_model,
+                            whipple_params=cfg.whipple_params, mu=cfg.mu)
         _say(cfg, f"started {len(group.procs)} processes (ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}); waiting for every subscription to match")
         t_match = time.monotonic() + cfg.match_timeout_s

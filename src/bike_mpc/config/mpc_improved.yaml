@@ -7,3 +7,7 @@ mpc:
   pid_setpoint_weight_p: 1.0       # = balance_node setpoint_weight_p
   pid_setpoint_weight_d: 0.0       # = balance_node setpoint_weight_d
   Q: [10, 40, 20, 3, 0]            # weights on [psi, x, y, phi, delta]
+  # the lean setpoint moves at most 0.1 rad per 0.1 s step (Table III: pi/3): with the
+  # balance PID's setpoint slew (1.0 rad/s) it keeps the steer accelerations the tyres carry
+  du_min: [-0.2, -0.1]            # [m/s, rad] per step
+  du_max: [0.2, 0.1]

@@ -30,6 +30,7 @@ from bike_common.node import (
     ERROR,
     OK,
     SENSOR_QOS,
+    ParameterError,
     ParamSpec,
     declare_parameters,
     diagnostic_array,
@@ -40,6 +41,7 @@ from bike_common.node import (
 )
 from bike_model.params import load_params
 from bike_model.plant import PHI, V
+from bike_model.plants import check_plant_model
 from bike_model.sim_plant import SimPlant, SimPlantConfig
 from bike_model.track import load_track
 from bike_msgs.msg import BikeState, PlantStatus, SteerRateCommand, TrackingCommand
@@ -65,9 +67,28 @@ PARAMS = (
     ParamSpec("imu_first", True, "wall time: publish each tick's IMU sample before its joint "
               "states and GNSS fix (false: joint states and GNSS first, as in batch runs)"),
     ParamSpec("real_time_factor", 1.0, "sim-time speed-up (sim_time only)", 0.1, 20.0),
+    ParamSpec("plant_model", "pointmass", "the simulated bike: pointmass (Eq. 5-7) or whipple "
+              "(Carvallo-Whipple multibody bicycle, docs/whipple.md)", read_only=True),
+    ParamSpec("whipple_params", "paper", "Whipple parameter set: paper, benchmark or a YAML "
+              "file", read_only=True),
+    ParamSpec("mu", 0.7, "tyre-road friction coefficient of the Whipple plant", 0.05, 2.0,
+              read_only=True),
     ParamSpec("steer_rate_envelope", 20.0, "commands beyond this |rate| are counted and clamped "
               "[rad/s]", 0.1, 100.0),
 )
+
+
+def _check_plant_params(p: dict) -> None:
+    """Refuse an unknown plant model or Whipple parameter set at start (exit 2)."""
+    try:
+        check_plant_model(p["plant_model"])
+        if p["plant_model"] == "whipple":
+            from bike_model.whipple_params import resolve
+
+            resolve(p["whipple_params"])
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'plant_model'/'whipple_params' refused: {exc}") \
+            from None
 
 
 class PlantNode(Node):
@@ -78,6 +99,7 @@ class PlantNode(Node):
                                                            "plant_node"))
         self.p = p
         params = load_params(p["params_file"]) if p["params_file"] else None
+        _check_plant_params(p)
         track = load_track(p["track"])
         x0 = (float(track.xy[0, 0]), float(track.xy[0, 1]), float(track.psi[0]))
         cfg = SimPlantConfig(seed=p["seed"], disturbance=p["disturbance"],
@@ -85,7 +107,9 @@ class PlantNode(Node):
                              gnss_sigma_m=p["gnss_sigma_m"], min_hold_s=p["min_hold_s"],
                              initial_lean_rad=math.radians(p["initial_lean_deg"]),
                              sensor_kwargs={"datum": (p["datum_lat"], p["datum_lon"],
-                                                      p["datum_alt"])})
+                                                      p["datum_alt"])},
+                             plant_model=p["plant_model"], whipple_params=p["whipple_params"],
+                             mu=p["mu"])
         self.sim = SimPlant(params, cfg, x0=x0, v0=p["speed_kmh"] / 3.6)
         self.gyro_var = self.sim.sensors.gyro_noise_std ** 2
         self.accel_var = self.sim.sensors.accel_noise_std ** 2

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from bike_model.yaml_file import read_yaml
 
-NAMED_SETUPS = ("paper", "improved")
+NAMED_SETUPS = ("paper", "paper-literal", "improved")
 
 
 class SimSetupError(ValueError):

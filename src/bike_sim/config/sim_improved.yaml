@@ -12,7 +12,19 @@ mpc:
   pid_setpoint_weight_d: 0.0     # ... and setpoint_weight_d (c)
   # 2. weights on [psi, x, y, phi, delta]: position x4, heading x2, lean 10 -> 3
   Q: [10, 40, 20, 3, 0]
-balance: {}          # Table II gains, lead derivative pole (docs/balance.md)
+  # 3. the lean setpoint moves at most 0.1 rad per 0.1 s step (Table III: pi/3 = 1.05 rad),
+  #    and the balance PID ramps it at 1.0 rad/s: a setpoint jump kicks the P term, a fast
+  #    steer, and on a bicycle with tyres (the Whipple plant) the steer's acceleration needs
+  #    more lateral force than the front tyre has
+  du_min: [-0.2, -0.1]
+  du_max: [0.2, 0.1]
+balance:             # Table II gains (docs/balance.md)
+  options:
+    # 4. D on the measured lean rate (the gyro's roll rate through the estimate), not on the
+    #    difference of the measured lean: the paper's lean noise through the lead pole made
+    #    +-2-4 rad/s steer-rate chatter each tick, which slides the Whipple plant's front tyre
+    derivative_input: lean_rate
+    setpoint_slew: 1.0           # rad/s
 speed_profile:
   enabled: false     # curvature-aware speed: measured, not adopted (docs/improvements.md)
   lean_max_deg: 20

@@ -18,7 +18,8 @@ from bike_sim.speed_profile import speed_profile_points
 
 JSON_KEYS = {"completed": bool, "fell": bool, "mse": float, "hausdorff_m": float,
              "cross_track_rms_m": float, "sim_time_s": float, "wall_time_s": float,
-             "plant": str, "fall_reason": (str, type(None)), "friction_use": (dict, type(None))}
+             "plant": str, "fall_reason": (str, type(None)), "friction_use": (float, type(None)),
+             "friction_use_wheels": (dict, type(None))}
 
 
 def _bike(argv):
