@@ -104,6 +104,10 @@ GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 #: (src/bike_sim/config/sim_improved.yaml, docs/improvements.md), so the graph runs the design
 #: `bike sim --config improved` evaluates
 IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 1.0}
+#: mpc_node with ``--mpc-config improved``: its lean-setpoint step bound (the node's
+#: ``dphi_ref_max`` parameter sets ``du`` over the core file's) matching that slew: an MPC
+#: that plans setpoint jumps the PID then ramps drives the lean into a limit cycle
+IMPROVED_MPC_PARAMS = {"dphi_ref_max": 0.1}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
@@ -134,7 +138,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",
-                 {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config)}),
+                 {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config),
+                  **(IMPROVED_MPC_PARAMS if cfg.mpc_config == "improved" else {})}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node",
                  {**GRAPH_BALANCE_PARAMS,

@@ -193,8 +193,9 @@ class PlantNode(Node):
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
             self.get_logger().error(
-                f"FALL at t = {self.sim.t:.2f} s: |phi| = "
-                f"{math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant stopped")
+                f"FALL at t = {self.sim.t:.2f} s ({self.sim.plant.fall_reason or 'lean'}): "
+                f"|phi| = {math.degrees(abs(self.sim.plant.state[PHI])):.1f} deg; the plant "
+                "stopped")
 
     def advance(self, now: float | None = None) -> None:
         """Integrate to ``now`` (default: the plant clock now) and publish the samples that fell

@@ -62,3 +62,25 @@ def test_refuses_out_of_range_parameter(procs, ros_env):
                               "-p", "imu_rate_hz:=5000.0"], env=ros_env)
     assert p.popen.wait(timeout=20) == 2
     assert "imu_rate_hz" in p.log_text()
+
+
+def test_whipple_plant_model_publishes_and_falls_uncontrolled(procs, ros_env):
+    """plant_model whipple: the same topics at their rates; with the steer held (zero steer
+    rate) the multibody bicycle falls, and the plant says why (lean or slide-out)."""
+    out, _ = _run(procs, ros_env, "listen", 3.0, "plant_model:=whipple")
+    for name, hz in ((topics.IMU, 100), (topics.GROUND_TRUTH, 100), (topics.GNSS, 10)):
+        assert abs(out["rates"][name] - hz) / hz < 0.1, (name, out["rates"])
+    out, log = _run(procs, ros_env, "zero", 20.0, "plant_model:=whipple", "seed:=3")
+    assert out["status"]["fallen"] is True, log
+    assert "FALL at t =" in log and ("(lean)" in log or "(slide-out)" in log), log
+
+
+@pytest.mark.parametrize("param, word", [("plant_model:=rocket", "rocket"),
+                                         ("whipple_params:=/nonexistent.yaml", "whipple")])
+def test_refuses_unknown_plant_model_or_parameter_set(procs, ros_env, param, word):
+    argv = [executable("bike_sim", "plant_node"), "--ros-args", "-p", param]
+    if "whipple_params" in param:
+        argv += ["-p", "plant_model:=whipple"]
+    p = procs.start("plant", argv, env=ros_env)
+    assert p.popen.wait(timeout=20) == 2
+    assert word in p.log_text()
