@@ -1,11 +1,18 @@
 #!/usr/bin/env python3
-"""Plant throughput benchmark: RK4 steps per second and real-time factor at 1 kHz.
+"""Plant benchmark, point mass and Whipple bicycle side by side.
 
     python bench/bench_plant.py --json
+    python bench/bench_plant.py --json --repeats 5
 
-Measures ``Plant.advance`` (the inner loop the batch runner uses: 10 plant steps per 100 Hz
-control step, with the Sec. V-A disturbance callable) and ``Plant.step`` (one call per step,
-returns an ndarray). Median of several repeats; single thread.
+Two measurements per plant, interleaved repeat by repeat (point mass, Whipple, point mass, ...)
+so that the host's load hits both alike; medians over ``--repeats``:
+
+* ``closed_loop_rtf``: the in-process closed loop (plant at 1 kHz + balance PID at 100 Hz +
+  MPC at 10 Hz, ``bike_sim.batch.simulate``, ``improved`` setup, ``short`` track at 14 km/h,
+  seed 0): simulated time over wall time on one core (goal for the Whipple plant: >= 50).
+* ``tick_ms_p50`` / ``tick_ms_p99``: what ``plant_node`` computes per 100 Hz tick:
+  ``SimPlant.advance_to(t + 0.01, exact=True)`` (ten 1 ms plant steps, the sensor samples)
+  with a balancing steer-rate command, over 20 s of riding (goal: p99 < 2 ms).
 """
 
 from __future__ import annotations
@@ -17,69 +24,74 @@ import statistics
 import sys
 import time
 
+import numpy as np
+
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "src", "bike_model"))
+for pkg in ("bike_common", "bike_model", "bike_balance", "bike_mpc", "bike_estimation",
+            "bike_sim"):
+    sys.path.insert(0, os.path.join(HERE, "..", "src", pkg))
 
-from bike_model.noise import PaperNoise  # noqa: E402
-from bike_model.plant import Plant, upright_state  # noqa: E402
+from bike_model.sim_plant import SimPlant, SimPlantConfig  # noqa: E402
+from bike_sim.batch import simulate  # noqa: E402
 
-
-def bench_advance(n_steps, with_disturbance=True):
-    noise = PaperNoise(0)
-    plant = Plant(dt=1e-3, disturbance=noise.disturbance if with_disturbance else None)
-    plant.reset(upright_state(14 / 3.6))
-    # a balancing-like input: small P feedback on lean every 10 steps (keeps the bike up)
-    t0 = time.perf_counter()
-    for _ in range(n_steps // 10):
-        s = plant.state
-        u = 20.0 * s[4] + 2.0 * s[5]
-        plant.advance(u, 14 / 3.6, 0.01)
-    dt = time.perf_counter() - t0
-    return (n_steps // 10) * 10 / dt, plant.fallen
+PLANTS = ("pointmass", "whipple")
 
 
-def bench_step(n_steps):
-    plant = Plant(dt=1e-3)
-    plant.reset(upright_state(14 / 3.6))
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
-        plant.step(0.0, 14 / 3.6)
-    return n_steps / (time.perf_counter() - t0)
+def closed_loop_rtf(plant: str) -> float:
+    res = simulate("short", 14.0, 0, "improved", plant=plant)
+    if not res.metrics.completed:
+        raise RuntimeError(f"{plant}: the benchmark ride did not complete")
+    return float(res.metrics.sim_time_s) / float(res.metrics.wall_time_s)
 
 
-def main(argv=None):
+def tick_times_ms(plant: str, seconds: float = 20.0) -> np.ndarray:
+    sim = SimPlant(None, SimPlantConfig(seed=0, min_hold_s=0.0, plant_model=plant),
+                   v0=14 / 3.6)
+    sim.command(0.0, 14 / 3.6)
+    out = []
+    t = 0.0
+    for _ in range(int(seconds / 0.01)):
+        s = sim.plant.state
+        sim.command(20.0 * float(s[4]) + 2.0 * float(s[5]), 14 / 3.6)  # keeps it up
+        t += 0.01
+        t0 = time.perf_counter()
+        sim.advance_to(t, exact=True)
+        out.append((time.perf_counter() - t0) * 1e3)
+        if sim.fallen:
+            raise RuntimeError(f"{plant}: fell during the tick benchmark")
+    return np.array(out)
+
+
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100_000, help="steps per repeat")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    adv, adv_nd, stp = [], [], []
-    fell = False
+    rtf = {p: [] for p in PLANTS}
+    p50 = {p: [] for p in PLANTS}
+    p99 = {p: [] for p in PLANTS}
+    for p in PLANTS:  # warm-up: imports, the Whipple library, OSQP set-up
+        closed_loop_rtf(p)
     for _ in range(args.repeats):
-        r, f = bench_advance(args.steps)
-        adv.append(r)
-        fell |= f
-        adv_nd.append(bench_advance(args.steps, with_disturbance=False)[0])
-        stp.append(bench_step(args.steps // 2))
-    med = statistics.median(adv)
-    out = {
-        "steps_per_s": round(med),
-        "steps_per_s_no_disturbance": round(statistics.median(adv_nd)),
-        "steps_per_s_step_api": round(statistics.median(stp)),
-        "realtime_factor_1khz": round(med / 1000.0, 1),
-        "target_steps_per_s": 100_000,
-        "meets_target": med >= 100_000,
-        "repeats": args.repeats,
-        "steps_per_repeat": args.steps,
-        "python": sys.version.split()[0],
-        "bike_fell_during_bench": fell,
-    }
+        for p in PLANTS:
+            rtf[p].append(closed_loop_rtf(p))
+            ticks = tick_times_ms(p)
+            p50[p].append(float(np.percentile(ticks, 50)))
+            p99[p].append(float(np.percentile(ticks, 99)))
+    out = {p: {"closed_loop_rtf": round(statistics.median(rtf[p]), 1),
+               "tick_ms_p50": round(statistics.median(p50[p]), 3),
+               "tick_ms_p99": round(statistics.median(p99[p]), 3)} for p in PLANTS}
+    out["whipple_over_pointmass_time"] = round(
+        out["pointmass"]["closed_loop_rtf"] / out["whipple"]["closed_loop_rtf"], 2)
+    out["goals"] = {"whipple_closed_loop_rtf_ge_50": out["whipple"]["closed_loop_rtf"] >= 50,
+                    "whipple_tick_p99_lt_2ms": out["whipple"]["tick_ms_p99"] < 2.0}
+    out["repeats"] = args.repeats
     if args.json:
         print(json.dumps(out))
     else:
         for k, v in out.items():
-            print(f"{k:32s} {v}")
-    return 0 if out["meets_target"] else 1
+            print(f"{k:28s} {v}")
+    return 0
 
 
 if __name__ == "__main__":

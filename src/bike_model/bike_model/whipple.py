@@ -422,6 +422,21 @@ class ContactReport:
     demand_peak_front: float = 0.0
 
 
+#: a wheel whose normal force is below this fraction of its upright static load has lifted
+#: off; a friction limit reached there is reported as a fall by ``lean`` (the bike is going
+#: over), not ``slide-out``
+UNLOADED_FRACTION = 0.1
+
+
+def _static_normal_loads(v: dict) -> dict:
+    """Upright static normal forces of the two wheels (N) from the bodies' masses and the
+    wheelbase: moments about the rear contact."""
+    m = v["mR"] + v["mB"] + v["mH"] + v["mF"]
+    x = (v["mB"] * v["xB"] + v["mH"] * v["xH"] + v["mF"] * v["w"]) / m
+    front = m * v["g"] * x / v["w"]
+    return {"n_rear": m * v["g"] - front, "n_front": front}
+
+
 class WhipplePlant:
     """The Whipple bicycle with the bike's actuators, in the point-mass plant's interface.
 
@@ -457,6 +472,7 @@ class WhipplePlant:
         self.dt = float(dt)
         self.disturbance = disturbance
         self.model = model if model is not None else WhippleModel(whipple, backend=backend)
+        self._static_normal = _static_normal_loads(self.model.values)
         self.mu = float(mu)
         self.cfg = WhippleModel.config(
             steer_mode=1, drive_mode=1, mu=mu, drive_tau=self.params.drive_tau_s,
@@ -556,6 +572,11 @@ class WhipplePlant:
         if status:
             self.fallen = True
             self.fall_reason = FALL_REASONS.get(status, "numerical")
+            wheel = {2: "n_rear", 3: "n_front"}.get(status)
+            if wheel and o[wheel] < UNLOADED_FRACTION * self._static_normal[wheel]:
+                # the wheel's normal force has all but vanished: it lifts off because the bike
+                # is falling over, not because the tyre slides under load
+                self.fall_reason = "lean"
 
     def _run(self, steer_rate_cmd: float, speed_cmd: float, n: int, h: float) -> None:
         if self.fallen or n <= 0:

@@ -1,0 +1,164 @@
+"""The Whipple plant as the simulation uses it: parameter files, actuation, falls, the
+comparison with the point mass, and ``bike model eigen``.
+
+Expected values: Table I (paper set's mass and centre of mass), Eq. 11 (the steer motor's
+first-order response, closed form), the drive's acceleration limit, and a reviewed regression
+of the two plants driven by one steer trajectory (bound stated in the test).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from bike_model.params import BikeParams
+from bike_model.plant import upright_state
+from bike_model.plants import make_plant
+from bike_model.whipple_derive import PARAM_NAMES
+from bike_model.whipple_params import WhippleParamsError, builtin, resolve
+
+V14 = 14 / 3.6
+
+
+def _bike(*argv):
+    return subprocess.run([sys.executable, "-m", "bike_common.cli", *argv],
+                          capture_output=True, text=True, timeout=120)
+
+
+# ------------------------------------------------------------------------ parameter sets
+def test_paper_set_has_table_one_mass_and_centre_of_mass():
+    p = resolve("paper")
+    assert set(p) == set(PARAM_NAMES)
+    m = p["mR"] + p["mB"] + p["mH"] + p["mF"]
+    assert m == pytest.approx(23.72, rel=1e-9)
+    # centre of mass ahead of the rear contact (a) and its height (h = -z, z down)
+    x = (p["mR"] * 0 + p["mB"] * p["xB"] + p["mH"] * p["xH"] + p["mF"] * p["w"]) / m
+    z = (-p["mR"] * p["rR"] + p["mB"] * p["zB"] + p["mH"] * p["zH"] - p["mF"] * p["rF"]) / m
+    assert x == pytest.approx(0.473, abs=1e-9) and -z == pytest.approx(0.515, abs=1e-9)
+    assert p["w"] == 1.08 and p["c"] == 0.087 and p["g"] == 9.82
+    assert math.degrees(p["lam"]) == pytest.approx(90 - 72.95)
+
+
+@pytest.mark.parametrize("edit, word", [
+    (lambda d: d.pop("mB"), "mB"),
+    (lambda d: d.update(bogus=1.0), "bogus"),
+    (lambda d: d.update(mH=-1.0), "mH"),
+    (lambda d: d.update(IBxz=50.0), "IB"),   # |Ixz| > sqrt(Ixx Izz): not positive definite
+    (lambda d: d.update(rF="big"), "rF"),
+])
+def test_bad_parameter_sets_are_one_line_errors_naming_the_key(tmp_path, edit, word):
+    d = dict(builtin("benchmark"))
+    edit(d)
+    with pytest.raises(WhippleParamsError, match=word) as err:
+        resolve(d)
+    assert "\n" not in str(err.value)
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(d))
+    r = _bike("model", "eigen", "--params", str(f), "--speeds", "5", "--json")
+    assert r.returncode == 2, r.stdout + r.stderr
+    err_lines = r.stderr.strip().splitlines()
+    assert len(err_lines) == 1 and word in err_lines[0] and not r.stdout
+
+
+def test_eigen_json_format():
+    r = _bike("model", "eigen", "--params", "benchmark", "--speeds", "6,8,10", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["speeds"] == [6.0, 8.0, 10.0]
+    assert np.array(out["eigenvalues"]).shape == (3, 4, 2)
+    assert out["weave_speed"] == pytest.approx(4.2924, abs=1e-4)
+    assert out["capsize_speed"] == pytest.approx(6.0243, abs=1e-4)
+
+
+# ------------------------------------------------------------------------ actuation
+def test_steer_motor_follows_eq11():
+    """Constant steer-rate command u from rest: delta' = u (1 - exp(-100 t)) (Eq. 11)."""
+    plant = make_plant("whipple", params=BikeParams())
+    plant.reset(upright_state(V14))
+    u = 0.2
+    for k in range(1, 4):
+        plant.advance(u, V14, 0.01)
+        t = 0.01 * k
+        assert plant.state[7] == pytest.approx(u * (1 - math.exp(-100 * t)), rel=1e-3)
+        # delta = u (t - (1 - exp(-100 t)) / 100)
+        assert plant.state[6] == pytest.approx(u * (t - (1 - math.exp(-100 * t)) / 100),
+                                               rel=1e-3)
+
+
+def test_drive_ramps_at_its_acceleration_limit():
+    bp = BikeParams()
+    plant = make_plant("whipple", params=bp)
+    plant.reset(upright_state(V14))
+    target = V14 + 2.0
+    plant.advance(0.0, target, 0.1)
+    dv = plant.state[3] - V14
+    # v' = clip((v_cmd - v) / tau, +-a_max): 2 m/s / tau exceeds a_max for these params
+    assert 2.0 / bp.drive_tau_s > bp.max_accel_m_s2
+    assert dv == pytest.approx(bp.max_accel_m_s2 * 0.1, rel=0.02)
+
+
+# ------------------------------------------------------------------------ falls
+def test_held_steer_falls_by_lean_and_reports_it():
+    """Steer held at zero from a 2 deg lean: the bike falls over. On mu 0.7 the tyres let go
+    first (the lateral force of a falling bike grows like tan(phi)); on high friction the
+    frame reaches the ground: reason ``lean``."""
+    slip = make_plant("whipple")
+    s = upright_state(V14)
+    s[4] = math.radians(2.0)
+    slip.reset(s)
+    for _ in range(400):
+        slip.advance(0.0, V14, 0.01)
+        if slip.fallen:
+            break
+    assert slip.fallen and slip.fall_reason == "slide-out"
+    plant = make_plant("whipple", mu=5.0)
+    s = upright_state(V14)
+    s[4] = math.radians(2.0)
+    plant.reset(s)
+    for _ in range(400):
+        plant.advance(0.0, V14, 0.01)
+        if plant.fallen:
+            break
+    assert plant.fallen and plant.fall_reason == "lean"
+    assert abs(plant.state[4]) > math.radians(30)
+
+
+def test_sharp_steer_on_slippery_ground_slides_out():
+    plant = make_plant("whipple", mu=0.1)
+    plant.reset(upright_state(V14))
+    for _ in range(100):
+        plant.advance(3.0, V14, 0.01)
+        if plant.fallen:
+            break
+    assert plant.fallen and plant.fall_reason == "slide-out"
+    assert max(plant.friction_use.values()) > 1.0
+
+
+# ------------------------------------------------------------------------ the two plants
+def test_same_steer_trajectory_lean_agrees():
+    """Both plants from upright at 14 km/h under one steer-rate command, 2 deg 1 Hz sinusoidal
+    steer: the steer is the same (the same motor, Eq. 11) and the lean agrees within 0.6 deg for
+    the first 0.6 s (|lean| up to ~14 deg) and within 12 % while |lean| < 25 deg (reviewed
+    regression; the Whipple lean grows slower as the lean gets large: its roll inertia about
+    the contact line and the steer's gyroscopic and trail coupling)."""
+    pm, wh = make_plant("pointmass"), make_plant("whipple")
+    for p in (pm, wh):
+        p.reset(upright_state(V14))
+    a, w = math.radians(2.0), 2 * math.pi
+    for k in range(90):
+        t = (k + 1) * 0.01
+        u = a * w * math.cos(w * k * 0.01)
+        pm.advance(u, V14, 0.01)
+        wh.advance(u, V14, 0.01)
+        assert wh.state[6] == pytest.approx(pm.state[6], abs=math.radians(0.05))
+        phi_p, phi_w = math.degrees(pm.state[4]), math.degrees(wh.state[4])
+        if t <= 0.6 + 1e-9:
+            assert abs(phi_w - phi_p) < 0.6, (t, phi_p, phi_w)
+        if abs(phi_p) < 25:
+            assert abs(phi_w - phi_p) <= 0.12 * abs(phi_p) + 0.3, (t, phi_p, phi_w)
