@@ -103,11 +103,11 @@ GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 #: balance_node with ``--mpc-config improved``: the balance options of the ``improved`` setup
 #: (src/bike_sim/config/sim_improved.yaml, docs/improvements.md), so the graph runs the design
 #: `bike sim --config improved` evaluates
-IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 1.0}
+IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 0.8}
 #: mpc_node with ``--mpc-config improved``: its lean-setpoint step bound (the node's
 #: ``dphi_ref_max`` parameter sets ``du`` over the core file's) matching that slew: an MPC
 #: that plans setpoint jumps the PID then ramps drives the lean into a limit cycle
-IMPROVED_MPC_PARAMS = {"dphi_ref_max": 0.1}
+IMPROVED_MPC_PARAMS = {"dphi_ref_max": 0.08}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;

@@ -26,8 +26,8 @@ from scipy.optimize import brentq
 
 from .whipple import WhippleModel
 
-__all__ = ["BenchmarkMatrices", "benchmark_matrices", "eigenvalues", "state_matrix",
-           "stability_speeds"]
+__all__ = ["BenchmarkMatrices", "benchmark_matrices", "eigenvalues", "roll_with_motor_ss",
+           "set_matrices", "state_matrix", "stability_speeds"]
 
 _H = 1e-30
 
@@ -121,3 +121,53 @@ def stability_speeds(mats: BenchmarkMatrices, v_max: float = 10.0, step: float =
                 capsize = brentq(lambda v: _max_real(mats, v), a, b, xtol=1e-14, rtol=1e-15)
                 break
     return weave, capsize
+
+
+def roll_with_motor_ss(mats: BenchmarkMatrices, v: float, motor_a: float = -100.0,
+                       motor_b: float = 100.0):
+    """The Whipple bicycle's roll driven through the steer motor, in the layout of
+    :func:`bike_model.linear.roll_with_motor_ss` (Eq. 12): state ``[delta_dot, phi_dot, phi,
+    delta]``, input the desired steer rate ``delta_dot*``, output ``phi``.
+
+    The steer follows the motor (Eq. 11), ``delta'' = A delta' + B delta_dot*``, whatever torque
+    that takes; no roll torque acts, so the roll row of Eq. 10 gives::
+
+        phi'' = -(M12 delta'' + v C1_11 phi' + v C1_12 delta' + K11 phi + K12 delta) / M11,
+        K = g K0 + v^2 K2
+
+    Unlike the point mass (Eq. 9), the steer's acceleration reacts on the roll (``M12``): a
+    steer-rate step leans the frame the other way at once (``-M12 B / M11`` per rad/s). The
+    relation is the same in the paper's signs (roll and steer both flipped). Returns a
+    :class:`bike_model.linear.StateSpace`.
+    """
+    from .linear import StateSpace
+
+    M, C1 = mats.M, mats.C1
+    K = mats.g * mats.K0 + v * v * mats.K2
+    m11 = M[0, 0]
+    A = np.zeros((4, 4))
+    A[0, 0] = motor_a
+    A[1, 0] = -(M[0, 1] * motor_a + v * C1[0, 1]) / m11
+    A[1, 1] = -v * C1[0, 0] / m11
+    A[1, 2] = -K[0, 0] / m11
+    A[1, 3] = -K[0, 1] / m11
+    A[2, 1] = 1.0
+    A[3, 0] = 1.0
+    B = np.zeros((4, 1))
+    B[0, 0] = motor_b
+    B[1, 0] = -M[0, 1] * motor_b / m11
+    C = np.zeros((1, 4))
+    C[0, 2] = 1.0
+    return StateSpace(A, B, C, np.zeros((1, 1)))
+
+
+_SET_CACHE: dict = {}
+
+
+def set_matrices(spec="paper") -> BenchmarkMatrices:
+    """:func:`benchmark_matrices` of a named parameter set or YAML file, computed once per
+    process and set."""
+    key = str(spec)
+    if key not in _SET_CACHE:
+        _SET_CACHE[key] = benchmark_matrices(WhippleModel(spec))
+    return _SET_CACHE[key]

@@ -125,6 +125,15 @@ class MpcConfig:
         are then the derivative-filter state and the integral of ``e`` (docs/mpc.md).
     pid_setpoint_weight_p, pid_setpoint_weight_d : float
         ``b`` and ``c`` of the balance PID for ``pid_model: measured_derivative`` (1, 0).
+    roll_model : {"pointmass", "whipple"}
+        Roll dynamics in the prediction model: ``"pointmass"`` (default, Eq. 9-12) or
+        ``"whipple"``, the Carvallo-Whipple bicycle linearised about upright straight running at
+        the nominal speed, driven through the steer motor
+        (:func:`bike_model.whipple_linear.roll_with_motor_ss`: the steer's acceleration reacts
+        on the roll). Needs ``pid_model: measured_derivative``.
+    roll_whipple_params : str
+        The Whipple parameter set of ``roll_model: whipple`` (``paper``, ``benchmark`` or a
+        YAML file).
     """
 
     Ts: float = 0.1
@@ -172,6 +181,8 @@ class MpcConfig:
     pid_model: str = "eq17"
     pid_setpoint_weight_p: float = 1.0
     pid_setpoint_weight_d: float = 0.0
+    roll_model: str = "pointmass"
+    roll_whipple_params: str = "paper"
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
@@ -226,7 +237,8 @@ _INTS = ("Hp", "Hu", "bound_steps", "reference_offset", "nearest_lookahead", "se
 _BOOLS = ("soft_outputs", "polish", "warm_start", "adaptive_rho", "accept_inaccurate")
 _STRS = {"output_bounds_on": _BOUND_MODES, "reference_mode": _REFERENCE_MODES,
          "frame_rotation": _ROTATIONS, "bound_tail": ("drop", "l2"),
-         "pid_model": ("eq17", "measured_derivative")}
+         "pid_model": ("eq17", "measured_derivative"), "roll_model": ("pointmass", "whipple")}
+_FREE_STRS = ("roll_whipple_params",)
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
@@ -281,6 +293,10 @@ def _coerce(key: str, value):
         if not isinstance(value, (bool, np.bool_)):
             raise MpcConfigError(f"{key}: expected true or false, got {value!r}")
         return bool(value)
+    if key in _FREE_STRS:
+        if not isinstance(value, str) or not value:
+            raise MpcConfigError(f"{key}: expected a parameter set name or file, got {value!r}")
+        return value
     if key in _STRS:
         if value not in _STRS[key]:
             raise MpcConfigError(f"{key}: expected one of {list(_STRS[key])}, got {value!r}")
@@ -332,6 +348,8 @@ def _validate(c: MpcConfig) -> None:
         need(c.y_min[i] <= c.y_max[i], "y_min", f"y_min[{i}] must be <= y_max[{i}]")
     for key in ("du_min", "du_max", "y_min", "y_max"):
         need(not any(math.isnan(v) for v in getattr(c, key)), key, "NaN is not a bound")
+    need(c.roll_model == "pointmass" or c.pid_model == "measured_derivative", "roll_model",
+         "whipple needs pid_model measured_derivative")
 
 
 def config_from_dict(d: dict | None, base: MpcConfig | None = None) -> MpcConfig:

@@ -161,9 +161,12 @@ class ModelCache:
     """
 
     def __init__(self, params, gains, Ts: float, pid_model: str = "eq17",
-                 setpoint_weights: tuple = (1.0, 0.0)):
+                 setpoint_weights: tuple = (1.0, 0.0), roll_model: str = "pointmass",
+                 roll_whipple_params: str = "paper"):
         self.params, self.gains, self.Ts = params, gains, float(Ts)
         self.pid_model = pid_model
+        self.roll_model = roll_model
+        self.roll_whipple_params = roll_whipple_params
         self.setpoint_weights = tuple(float(w) for w in setpoint_weights)
         self._cache: dict[float, tuple] = {}
 
@@ -178,8 +181,13 @@ class ModelCache:
             from bike_model.linear import c2d_zoh, mpc_model_ss
 
             if self.pid_model == "measured_derivative":
+                roll = None
+                if self.roll_model == "whipple":
+                    from bike_model.whipple_linear import roll_with_motor_ss, set_matrices
+
+                    roll = roll_with_motor_ss(set_matrices(self.roll_whipple_params), float(v))
                 sysc = measured_derivative_model_ss(self.params, float(v), self.gains,
-                                                    *self.setpoint_weights)
+                                                    *self.setpoint_weights, roll=roll)
             else:
                 sysc = mpc_model_ss(self.params, float(v), self.gains)
             sysd = c2d_zoh(sysc, self.Ts)
@@ -194,7 +202,8 @@ class ModelCache:
         return len(self._cache)
 
 
-def measured_derivative_model_ss(params, v: float, gains, b: float = 1.0, c: float = 0.0):
+def measured_derivative_model_ss(params, v: float, gains, b: float = 1.0, c: float = 0.0,
+                                 roll=None):
     """Eq. 21 with the balance PID as ``bike_balance`` implements it (``pid_model:
     measured_derivative``): P on ``b phi* - phi``, D filtered on ``y_d = c phi* - phi``, I on
     ``e = phi* - phi``::
@@ -204,11 +213,15 @@ def measured_derivative_model_ss(params, v: float, gains, b: float = 1.0, c: flo
 
     State ``[psi, x, y, xf, xi, delta_dot, phi_dot, phi, delta]`` (with ``b = c = 1`` this is
     Eq. 21 up to the change of PID coordinates), input ``[v, phi*]``, output as Eq. 21.
+    ``roll``: the roll-with-motor system (state ``[delta_dot, phi_dot, phi, delta]``) to use
+    instead of the point mass's Eq. 12 (e.g. the Whipple bicycle's,
+    :func:`bike_model.whipple_linear.roll_with_motor_ss`).
     """
     from bike_model.linear import StateSpace, lateral_ss, roll_with_motor_ss
 
     Kp, Ki, Kd, N = (float(gains.Kp), float(gains.Ki), float(gains.Kd), float(gains.N))
-    Aw, Bw, Cw, _ = roll_with_motor_ss(params, v)  # [delta_dot, phi_dot, phi, delta]
+    Aw, Bw, Cw, _ = roll if roll is not None else roll_with_motor_ss(params, v)
+    # state [delta_dot, phi_dot, phi, delta]
     Bw = Bw[:, 0]
     Cw = Cw[0]
     Ain = np.zeros((6, 6))
@@ -269,7 +282,8 @@ class MpcTracker:
         self._md = self.config.pid_model == "measured_derivative"
         self.models = ModelCache(params, gains, self.config.Ts, self.config.pid_model,
                                  (self.config.pid_setpoint_weight_p,
-                                  self.config.pid_setpoint_weight_d))
+                                  self.config.pid_setpoint_weight_d),
+                                 self.config.roll_model, self.config.roll_whipple_params)
         # QP variables for e1, e2 in units of N e (rad, rad s): see MpcQp(state_scale=...)
         n_inv = 1.0 / float(gains.N)
         self.state_scale = np.array([1.0, 1.0, 1.0, n_inv, 1.0 if self._md else n_inv,

@@ -245,3 +245,45 @@ def test_config_file_errors(tmp_path):
     p.write_text("mpc: [1, 2\n")
     with pytest.raises(MpcConfigError, match="invalid YAML"):
         load_config(p)
+
+
+# ------------------------------------------------------------------ roll_model: whipple
+def test_whipple_roll_model_is_the_benchmark_roll_row_through_the_motor():
+    """``roll_with_motor_ss`` of the Whipple set against Eq. 10's roll row written out with the
+    motor (Eq. 11): the lean acceleration of a state and input, and the steer's reaction
+    ``-M12 B / M11`` on the roll for a steer-rate command (absent on the point mass)."""
+    from bike_model.linear import roll_with_motor_ss as pointmass_rwm
+    from bike_model.params import BikeParams
+    from bike_model.whipple_linear import roll_with_motor_ss, set_matrices
+
+    mats = set_matrices("paper")
+    v = 16 / 3.6
+    A, B, C, _ = roll_with_motor_ss(mats, v)
+    x = np.array([0.3, -0.2, 0.05, 0.02])     # [delta_dot, phi_dot, phi, delta]
+    u = 0.7
+    dd = -100 * x[0] + 100 * u                 # Eq. 11
+    K = mats.g * mats.K0 + v * v * mats.K2
+    phidd = -(mats.M[0, 1] * dd + v * mats.C1[0, 0] * x[1] + v * mats.C1[0, 1] * x[0]
+              + K[0, 0] * x[2] + K[0, 1] * x[3]) / mats.M[0, 0]
+    np.testing.assert_allclose(A @ x + B[:, 0] * u, [dd, phidd, x[1], x[0]], rtol=1e-12)
+    assert C[0, 2] == 1.0
+    assert B[1, 0] == pytest.approx(-mats.M[0, 1] * 100 / mats.M[0, 0]) and B[1, 0] < 0
+    assert pointmass_rwm(BikeParams(), v).B[1, 0] == 0.0
+
+
+def test_whipple_roll_model_in_the_tracker():
+    cfg = config_from_dict({"pid_model": "measured_derivative", "roll_model": "whipple"})
+    trk = MpcTracker(config=cfg)
+    trk.set_path(_line())
+    res = trk.step(_state(y=-1.0), 0.0)  # path 1 m to the left: a left lean, as the point mass
+    assert res.status == "solved" and res.phi_ref > 0.01
+    A, _, _ = trk.models.get(14 / 3.6)
+    A0, _, _ = MpcTracker(config=config_from_dict({"pid_model": "measured_derivative"})
+                          ).models.get(14 / 3.6)
+    assert not np.allclose(A, A0)
+    with pytest.raises(MpcConfigError, match="roll_model"):
+        config_from_dict({"roll_model": "whipple"})         # needs measured_derivative
+    with pytest.raises(MpcConfigError, match="roll_model"):
+        config_from_dict({"pid_model": "measured_derivative", "roll_model": "rocket"})
+    with pytest.raises(MpcConfigError, match="roll_whipple_params"):
+        config_from_dict({"roll_whipple_params": 3})
