@@ -18,6 +18,13 @@ else
 REQS := requirements/python.txt
 VENV_FLAGS := --system-site-packages
 endif
+# Standard interface packages the wheels lack (ros2_ws/wheel_compat/README.md): built only where
+# /opt/ros/jazzy does not provide them.
+ifeq ($(wildcard /opt/ros/jazzy/share/tf2_msgs/package.xml),)
+COLCON_PATHS := --base-paths ../src ../hardware wheel_compat
+else
+COLCON_PATHS :=
+endif
 
 .PHONY: setup build test test-ride lint run bench clean help
 .DEFAULT_GOAL := help
@@ -46,7 +53,7 @@ setup: $(VENV)/.stamp-reqs
 
 # colcon, then the Whipple bicycle's generated and compiled code (cached; bike_model.whipple_codegen)
 build:
-	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build"
+	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build $(COLCON_PATHS)"
 	$(ENV) && python -m bike_model.whipple_codegen
 
 lint: setup
