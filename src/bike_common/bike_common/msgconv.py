@@ -40,7 +40,7 @@ def joint_msg(stamp, steer, steer_rate, wheel_angle, wheel_rate) -> JointState:
 def gnss_msg(stamp, lat, lon, alt, cov_enu) -> NavSatFix:
     m = NavSatFix()
     m.header.stamp = stamp
-    m.header.frame_id = "gnss_link"
+    m.header.frame_id = topics.GNSS_FRAME
     m.status.status = NavSatStatus.STATUS_FIX
     m.status.service = NavSatStatus.SERVICE_GPS
     m.latitude, m.longitude, m.altitude = float(lat), float(lon), float(alt)

@@ -18,10 +18,18 @@ PLANT_STATUS = "/bike/plant/status"    # bike_msgs/PlantStatus, 10 Hz (sim plant
 GROUND_TRUTH = "/sim/ground_truth"     # bike_msgs/BikeState, 100 Hz (sim plant only)
 DIAGNOSTICS = "/diagnostics"           # diagnostic_msgs/DiagnosticArray, 1 Hz
 CLOCK = "/clock"                       # rosgraph_msgs/Clock (sim time)
+TF = "/tf"                             # tf2_msgs/TFMessage: odom -> base_link, joints (viz_node)
+TF_STATIC = "/tf_static"               # tf2_msgs/TFMessage, latched: map -> odom, fixed joints
+ODOM = "/bike/odom"                    # nav_msgs/Odometry: the estimate, with covariance
+GROUND_TRUTH_ODOM = "/sim/ground_truth/odom"  # nav_msgs/Odometry: the sim plant's truth
+ROBOT_DESCRIPTION = "/robot_description"  # std_msgs/String (URDF), transient local
+MARKERS = "/bike/markers"              # visualization_msgs/MarkerArray (viz_node)
 
 MAP_FRAME = "map"                      # ENU, origin at the track datum
 BASE_FRAME = "base_link"               # rear-wheel contact point, x forward, z up
 IMU_FRAME = "imu_link"                 # rigidly on the rear frame: base_link leaned by phi
+GNSS_FRAME = "gnss_link"               # the GNSS antenna, rigidly on the rear frame
+ODOM_FRAME = "odom"                    # REP 105; map -> odom is the identity (bike_common.frames)
 
 #: JointState names and units: steer position [rad] and velocity [rad/s] (delta, delta_dot);
 #: rear_wheel position [rad] (wrapped to [-pi, pi)) and velocity [rad/s] = v / WHEEL_RADIUS_M.

@@ -140,8 +140,30 @@ def _model_eigen(args) -> int:
     return 0
 
 
+def _model_urdf(args) -> int:
+    from .params import ParamsError, load_params
+    from .urdf import bike_urdf
+
+    try:
+        params = load_params(args.params) if args.params else None
+        text = bike_urdf(params, **({} if args.wheel_radius is None
+                                    else {"wheel_radius": args.wheel_radius}))
+    except (ParamsError, ValueError) as exc:
+        return _err(exc)
+    if args.output:
+        try:
+            with open(args.output, "w", encoding="utf-8") as f:
+                f.write(text)
+        except OSError as exc:
+            return _err(f"{args.output}: cannot write: {exc.strerror or exc}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def register(subparsers) -> None:
-    """Add ``track`` (``import``, ``info``) and ``model`` (``closed-loop``, ``eigen``)."""
+    """Add ``track`` (``import``, ``info``) and ``model`` (``closed-loop``, ``eigen``,
+    ``urdf``)."""
     tp = subparsers.add_parser("track", help="reference tracks: import, info")
     tsub = tp.add_subparsers(dest="track_cmd", metavar="{import,info}")
     tsub.required = True
@@ -160,7 +182,7 @@ def register(subparsers) -> None:
     tn.set_defaults(func=_track_info)
 
     mp = subparsers.add_parser("model", help="linear model analysis")
-    msub = mp.add_subparsers(dest="model_cmd", metavar="{closed-loop,eigen}")
+    msub = mp.add_subparsers(dest="model_cmd", metavar="{closed-loop,eigen,urdf}")
     msub.required = True
     mc = msub.add_parser("closed-loop", help="eigenvalues of the closed loop Eq. 19")
     mc.add_argument("--speed-kmh", type=float, required=True, metavar="V")
@@ -175,6 +197,13 @@ def register(subparsers) -> None:
                     help="forward speeds, m/s (default 0,2,4,6,8,10)")
     me.add_argument("--json", action="store_true", help="print JSON")
     me.set_defaults(func=_model_eigen)
+    mu = msub.add_parser("urdf", help="the bike's URDF from its parameters (Table I), e.g. for "
+                         "robot_state_publisher's robot_description")
+    mu.add_argument("--params", default=None, metavar="FILE", help="bike parameter YAML")
+    mu.add_argument("--wheel-radius", type=float, default=None, metavar="M",
+                    help="wheel radius, m (default bike_common.topics.WHEEL_RADIUS_M, 0.35)")
+    mu.add_argument("-o", "--output", default=None, metavar="OUT.urdf")
+    mu.set_defaults(func=_model_urdf)
 
 
 def main(argv=None) -> int:
