@@ -33,6 +33,7 @@ LAYER = {
     "bike_model": 2,
     "bike_balance": 3,
     "bike_bag": 3,
+    "bike_viz": 3,
     "bike_mpc": 4,
     "bike_estimation": 4,
     "bike_sim": 5,
@@ -67,7 +68,8 @@ ROSDEP_KEYS = {
 #: Modules of ROS packages (rosdep key = module name, found in jazzy_packages.txt).
 ROS_MODULES = {"rclpy", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",
                "geometry_msgs", "lifecycle_msgs", "nav_msgs", "rcl_interfaces",
-               "rosgraph_msgs", "sensor_msgs", "std_msgs", "std_srvs"}
+               "rosgraph_msgs", "sensor_msgs", "std_msgs", "std_srvs", "tf2_msgs",
+               "visualization_msgs"}
 
 
 class Source:

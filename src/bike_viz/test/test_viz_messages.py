@@ -1,0 +1,93 @@
+"""bike_viz.messages and bike_viz.markers without a graph: what each message carries."""
+
+import math
+
+import numpy as np
+import pytest
+from visualization_msgs.msg import Marker
+
+from bike_common import frames, topics
+from bike_model.urdf import bike_joints
+from bike_viz import markers, messages
+
+P, B = math.sin(math.radians(72.95)), 1.080   # Table I
+
+
+def test_base_transform_carries_position_heading_and_lean():
+    state = [3.0, -2.0, 0.8, 4.0, 0.25, 0.0, 0.05, 0.0]
+    t = messages.base_transform(None, state)
+    assert (t.header.frame_id, t.child_frame_id) == (topics.ODOM_FRAME, topics.BASE_FRAME)
+    tr, q = t.transform.translation, t.transform.rotation
+    assert (tr.x, tr.y, tr.z) == (3.0, -2.0, 0.0)
+    assert (q.x, q.y, q.z, q.w) == pytest.approx(frames.quat_yaw_lean(0.8, 0.25))
+
+
+def test_static_transforms_map_odom_identity_and_the_fixed_joints():
+    joints = bike_joints(imu_xyz=(0.3, 0.0, 0.6), gnss_xyz=(0.2, 0.0, 1.1))
+    ts = {(t.header.frame_id, t.child_frame_id): t for t in messages.static_transforms(None,
+                                                                                        joints)}
+    assert set(ts) == {("map", "odom"), ("fork", "front_wheel"), ("base_link", "imu_link"),
+                       ("base_link", "gnss_link")}
+    m = ts[("map", "odom")].transform
+    assert (m.translation.x, m.translation.y, m.rotation.w) == (0.0, 0.0, 1.0)
+    imu = ts[("base_link", "imu_link")].transform.translation
+    assert (imu.x, imu.y, imu.z) == (0.3, 0.0, 0.6)
+
+
+def test_joint_transforms_only_for_the_joints_given():
+    joints = bike_joints()
+    ts = messages.joint_transforms(None, joints, {"steer": 0.2})
+    assert [(t.header.frame_id, t.child_frame_id) for t in ts] == [("base_link", "fork")]
+    both = messages.joint_transforms(None, joints, {"steer": 0.2, "rear_wheel": 1.0})
+    wheel = next(t for t in both if t.child_frame_id == "rear_wheel").transform
+    # rolling about base_link's y by 1 rad, at the hub (0, 0, r)
+    assert wheel.translation.z == topics.WHEEL_RADIUS_M
+    assert (wheel.rotation.y, wheel.rotation.w) == pytest.approx((math.sin(0.5), math.cos(0.5)))
+
+
+def test_odometry_of_the_estimate_and_of_the_truth():
+    cov = np.diag([0.04, 0.09, 0.01, 0.02, 0.0025, 0.003, 1e-4, 0.01]).reshape(-1)
+    state = [1.0, 2.0, 0.3, 4.0, 0.1, -0.2, 0.05, 0.0]
+    m = messages.odometry(None, state, cov, P, B)
+    assert (m.header.frame_id, m.child_frame_id) == ("odom", "base_link")
+    assert m.pose.covariance[0] == 0.04 and m.pose.covariance[35] == 0.01   # x, yaw
+    assert m.pose.covariance[21] == 0.0025                                  # roll
+    assert m.twist.twist.linear.x == 4.0 and m.twist.twist.angular.x == 0.2
+    assert m.twist.covariance[0] == 0.02                                    # vx = v
+    truth = messages.odometry(None, state, None, P, B, frame_id="map")
+    assert truth.header.frame_id == "map" and not any(truth.pose.covariance)
+
+
+def test_path_ahead_on_a_straight_and_around_a_closed_track():
+    line = np.column_stack([np.arange(0.0, 100.0, 1.0), np.zeros(100)])
+    ahead = markers.path_ahead(line, 10.2, 0.5, 5.0)
+    assert ahead[0] == pytest.approx([10.0, 0.0]) and ahead[-1] == pytest.approx([15.0, 0.0])
+    assert len(markers.path_ahead(line, 98.0, 0.0, 20.0)) == 2     # an open path ends
+    ring = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 100, endpoint=False)),
+                            np.sin(np.linspace(0, 2 * np.pi, 100, endpoint=False))]) * 10.0
+    around = markers.path_ahead(ring, 10.0, -0.5, 10.0, closed=True)  # starts near index 99
+    assert around[0] == pytest.approx(ring[99]) and around[1] == pytest.approx(ring[0])
+    assert len(markers.path_ahead(np.zeros((0, 2)), 0, 0, 5.0)) == 0
+
+
+def test_lean_arrows_point_along_the_leaned_up_direction():
+    assert markers.lean_up(0.0, 0.3) == pytest.approx((0.0, math.sin(0.3), math.cos(0.3)))
+    assert markers.lean_up(0.7, 0.2) == pytest.approx(
+        tuple(frames.rotate(frames.quat_yaw_lean(0.7, 0.2), (0, 0, 1))))
+    ms = markers.lean_markers(None, 5.0, 1.0, 0.0, 0.05, 0.2, 4.0, math.pi / 6)
+    by_ns = {}
+    for m in ms:
+        by_ns.setdefault(m.ns, []).append(m)
+    tip = by_ns["lean_setpoint"][0].points[1]
+    assert (tip.x, tip.y, tip.z) == pytest.approx(
+        (5.0, 1.0 + markers.ARROW_M * math.sin(0.2), markers.ARROW_M * math.cos(0.2)))
+    assert len(by_ns["lean_limits"]) == 2
+    assert by_ns["lean_text"][0].text == "lean +2.9 deg, setpoint +11.5 deg, v 14.4 km/h"
+
+
+def test_a_line_of_fewer_than_two_points_deletes_the_marker():
+    (m,) = markers.line_markers(None, "prediction", np.zeros((1, 2)), markers.PREDICTION_COLOR)
+    assert m.action == Marker.DELETE
+    ms = markers.line_markers(None, "prediction", np.array([[0, 0], [1, 1.0]]),
+                              markers.PREDICTION_COLOR, dots=True)
+    assert [m.type for m in ms] == [Marker.LINE_STRIP, Marker.SPHERE_LIST]

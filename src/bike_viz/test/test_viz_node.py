@@ -1,0 +1,69 @@
+"""viz_node in its own process against a probe: /tf, /tf_static, odometry, the robot description
+and the markers it derives from the graph's topics, and the inputs it rejects."""
+
+import json
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from bike_common import frames
+from bike_common.rosenv import executable
+from bike_common.waiting import wait_until
+
+pytestmark = pytest.mark.ros
+PROBE = Path(__file__).with_name("viz_probe.py")
+#: tf2_msgs/msg/TFMessage's type hash in ROS 2 Jazzy (its rosidl type description, as listed by
+#: type-hash tables of Jazzy tooling): the stand-in of ros2_ws/wheel_compat must equal it
+TF_MESSAGE_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
+
+
+def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_env):
+    viz = procs.start("viz", [executable("bike_viz", "viz_node"), "--ros-args",
+                              "-p", "imu_xyz:=[0.3, 0.0, 0.6]", "-p", "path_ahead_m:=10.0"],
+                      env=ros_env)
+    probe = procs.start("probe", [sys.executable, PROBE, "30"], env=ros_env)
+    probe.popen.wait(timeout=60)
+    out = json.loads(probe.log_text().strip().splitlines()[-1])
+    assert out["missing"] == [], (out, viz.log_text())
+
+    assert TF_MESSAGE_HASH in out["tf_type_hash"][0]
+    tf = {(t["parent"], t["child"]): t for t in out["tf"]}
+    base = tf[("odom", "base_link")]
+    assert base["xyz"] == pytest.approx([3.0, -1.0, 0.0])
+    assert base["q"] == pytest.approx(list(frames.quat_yaw_lean(0.6, 0.2)))
+    assert {("base_link", "fork"), ("base_link", "rear_wheel")} <= set(tf)
+    assert tf[("base_link", "fork")]["q"] != pytest.approx([0, 0, 0, 1])   # steered 0.05 rad
+    assert ["map", "odom"] in out["tf_static"] and ["base_link", "imu_link"] in out["tf_static"]
+
+    assert (out["odom"]["frame"], out["odom"]["child"]) == ("odom", "base_link")
+    assert (out["odom"]["pose_cov_xx"], out["odom"]["pose_cov_yy"]) == (0.04, 0.09)
+    assert out["odom"]["vx"] == 4.0 and out["truth_frame"] == "map"
+
+    robot = ET.fromstring(out["description"])
+    movable = {j.get("name") for j in robot.iter("joint") if j.get("type") != "fixed"}
+    assert movable == {"steer", "rear_wheel"}
+    imu = next(j for j in robot.iter("joint") if j.find("child").get("link") == "imu_link")
+    assert [float(v) for v in imu.find("origin").get("xyz").split()] == [0.3, 0.0, 0.6]
+
+    assert {"reference_ahead", "prediction", "lean_setpoint", "lean_limits",
+            "lean_text"} <= set(out["marker_ns"])
+    # path points every 0.5 m from the bike's position: 10 m ahead is 21 points
+    assert out["reference_points"] == 21
+
+    assert viz.stop() == 0, viz.log_text()
+    line = wait_until(lambda: next((ln for ln in viz.log_text().splitlines()
+                                    if ln.startswith("viz_node summary ")), None), 5.0)
+    counts = json.loads(line.split(" ", 2)[2])
+    # counted, not published (a best-effort depth-1 reader may also miss one of them)
+    assert out["bad_sent"] == 3
+    assert 1 <= counts["state_rejected"] <= 3 and 1 <= counts["joints_rejected"] <= 3
+    assert counts["state"] >= 1 and counts["tf"] == counts["state"]
+
+
+def test_refuses_a_bad_wheel_radius(procs, ros_env):
+    p = procs.start("viz", [executable("bike_viz", "viz_node"), "--ros-args",
+                            "-p", "wheel_radius:=-1.0"], env=ros_env)
+    assert p.popen.wait(timeout=20) == 2
+    assert "wheel_radius" in p.log_text()
