@@ -21,7 +21,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
                     mpc_config=args.mpc_config, timeout_s=args.timeout,
-                    realtime=not args.no_realtime)
+                    realtime=not args.no_realtime, viz=not args.no_viz)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -65,6 +65,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-realtime", action="store_true",
                    help="run the control chain with normal scheduling (default: plant, "
                    "estimator, balance and MPC at SCHED_FIFO where permitted)")
+    p.add_argument("--no-viz", action="store_true",
+                   help="without viz_node (/tf, /tf_static, /bike/odom, "
+                   "/sim/ground_truth/odom, /robot_description, /bike/markers)")
     p.set_defaults(func=_cmd_run)
 
 

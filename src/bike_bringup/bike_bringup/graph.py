@@ -70,6 +70,7 @@ class RunConfig:
     node_params: dict = field(default_factory=dict)   # name -> extra params
     realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
     executor: str | None = None   # $BIKE_EXECUTOR of every node (None: inherited, default lean)
+    viz: bool = True              # viz_node: /tf, odometry, robot description, markers
 
 
 @dataclass
@@ -111,10 +112,12 @@ RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_nod
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
-    """The graph, in start order (recorder first so it sees the latched path, plant last)."""
+    """The graph, in start order (recorder first so it sees the latched path, plant last;
+    viz_node, outside the control chain, at normal scheduling)."""
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
     specs = [
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
+        *([NodeSpec("viz_node", "bike_viz", "viz_node", dict(common))] if cfg.viz else []),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",

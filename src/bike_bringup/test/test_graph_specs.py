@@ -27,7 +27,7 @@ def test_control_chain_is_realtime_and_the_rest_is_not():
     # the plant (physics) first, then the sensor -> motor chain, then the 10 Hz MPC
     assert specs["plant"].rt_priority > specs["balance_node"].rt_priority \
         > specs["mpc_node"].rt_priority
-    for name in ("recorder", "path_publisher"):
+    for name in ("recorder", "path_publisher", "viz_node"):
         assert specs[name].rt_priority is None
         assert RT_PRIORITY_ENV not in spec_env(specs[name], {RT_PRIORITY_ENV: "50"})
 
@@ -48,3 +48,11 @@ def test_node_refuses_a_bad_priority_with_exit_2(ros_env):
                          text=True, timeout=60)
     assert out.returncode == 2
     assert RT_PRIORITY_ENV in out.stderr and "1..99" in out.stderr
+
+
+def test_viz_node_is_part_of_the_graph_unless_turned_off():
+    from bike_bringup.graph import RunConfig, node_specs
+
+    names = [s.name for s in node_specs(RunConfig(), mcap_path="x.mcap")]
+    assert names.index("viz_node") == names.index("recorder") + 1
+    assert "viz_node" not in [s.name for s in node_specs(RunConfig(viz=False), "x.mcap")]
