@@ -44,6 +44,13 @@ case ":$PATH:" in
   *) export PATH="$BIKE_ROOT/ros2_ws/install/bike_common/lib/bike_common:$PATH" ;;
 esac
 
+# ros2cli is not among the PyPI wheels: a small `ros2` (run, topic list|echo|hz, param get|set;
+# bike_common.ros2_shim) only where no real one is on PATH.
+case ":$PATH:" in
+  *":$BIKE_ROOT/scripts/ros2shim:"*) ;;
+  *) if ! command -v ros2 >/dev/null 2>&1; then export PATH="$BIKE_ROOT/scripts/ros2shim:$PATH"; fi ;;
+esac
+
 # DDS rules: loopback and shared memory only, no multicast.
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 export FASTRTPS_DEFAULT_PROFILES_FILE="$BIKE_ROOT/config/fastdds_loopback.xml"

@@ -1,0 +1,401 @@
+"""A small ``ros2`` for the route where ROS 2 comes from the PyPI wheels, which have no ros2cli.
+
+``scripts/env.sh`` puts ``scripts/ros2shim/ros2`` (which runs this module) on ``PATH`` only
+where no real ``ros2`` exists, so the README's instructions read the same on both routes. It
+does what the project's instructions use, the way ros2cli does it:
+
+* ``ros2 run [--prefix PREFIX] PKG EXE [ARGS ...]``: ros2run's lookup (the package's prefix
+  from the ament index, then ``<prefix>/lib/PKG/EXE``), ``--prefix`` put in front of the
+  command (e.g. ``--prefix 'chrt -f 25'``), every argument after EXE (``--ros-args ...``)
+  passed through; the executable replaces this process, so signals reach it directly;
+* ``ros2 topic list [-t]``, ``ros2 topic echo TOPIC [--once] [-n N]`` (YAML, ``---`` between
+  messages), ``ros2 topic hz TOPIC [--window N]``: without a daemon, discovery for
+  ``--spin-time`` seconds; the subscription's reliability and durability follow the
+  publishers' (ros2topic's choice);
+* ``ros2 param get NODE NAME`` and ``ros2 param set NODE NAME VALUE`` through rclpy's
+  parameter services (VALUE is YAML: ``0.1``, ``true``, ``[1.0, 2.0]``, ``text``).
+
+Any other verb exits 2 with one line naming the supported ones and where the full CLI comes
+from. Exit codes: 0 done, 1 not found or refused, 2 usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+SUPPORTED = "run, topic list|echo|hz, param get|set"
+FULL_CLI = ("the full ros2 CLI comes with ROS 2 Jazzy from apt (ros-jazzy-ros2cli, part of "
+            "ros-jazzy-ros-base) or in the project's Docker image")
+
+
+def _usage_error(text: str) -> int:
+    print(f"ros2 (bike shim): {text}; supported: {SUPPORTED}; {FULL_CLI}", file=sys.stderr)
+    return 2
+
+
+# ---------------------------------------------------------------------------- run
+def find_executable(package: str, executable: str) -> Path:
+    """``<prefix>/lib/<package>/<executable>`` (ros2run's lookup); LookupError naming what is
+    missing."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise LookupError(f"Package '{package}' not found") from None
+    path = Path(prefix) / "lib" / package / executable
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        have = sorted(p.name for p in (Path(prefix) / "lib" / package).glob("*")
+                      if p.is_file() and os.access(p, os.X_OK))
+        raise LookupError(f"No executable '{executable}' in package '{package}' (has: "
+                          f"{', '.join(have) or 'none'})")
+    return path
+
+
+def _run(args) -> int:
+    try:
+        path = find_executable(args.package, args.executable)
+    except LookupError as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    cmd = [*shlex.split(args.prefix or ""), str(path), *args.argv]
+    try:
+        os.execvp(cmd[0], cmd)
+    except OSError as exc:
+        print(f"cannot run {cmd[0]}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    return 0  # pragma: no cover - execvp does not return
+
+
+# ---------------------------------------------------------------------------- graph helpers
+class _Node:
+    """An rclpy node of this command (its own context)."""
+
+    def __init__(self, name: str):
+        import rclpy
+        from rclpy.node import Node
+
+        self.rclpy = rclpy
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(f"{name}_{os.getpid()}", context=self.context,
+                         start_parameter_services=False)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def spin_until(self, condition, timeout: float):
+        end = time.monotonic() + timeout
+        while True:
+            value = condition()
+            if value or time.monotonic() >= end:
+                return value
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the Python message class (ImportError/AttributeError if absent)."""
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def to_plain(msg):
+    """A message as plain Python data (dicts in field order, lists), for YAML output."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {f: to_plain(getattr(msg, f)) for f in msg.get_fields_and_field_types()}
+    if isinstance(msg, (bytes, bytearray)):
+        return list(msg)
+    if isinstance(msg, (list, tuple)) or type(msg).__name__ in ("array", "ndarray"):
+        return [to_plain(v) for v in msg]
+    if isinstance(msg, float) and not math.isfinite(msg):
+        return str(msg)
+    if hasattr(msg, "item"):          # numpy scalars
+        return msg.item()
+    return msg
+
+
+def _topic_qos(node, topic: str):
+    """A subscription QoS every publisher of ``topic`` can serve (ros2topic's choice)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    infos = node.get_publishers_info_by_topic(topic)
+    qos = QoSProfile(depth=10)
+    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                     for i in infos):
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    return qos
+
+
+def _topic_type(n: _Node, topic: str, timeout: float) -> str | None:
+    def found():
+        for name, types in n.node.get_topic_names_and_types():
+            if name == topic and types:
+                return types[0]
+        return None
+
+    return n.spin_until(found, timeout)
+
+
+def _topic_list(args) -> int:
+    n = _Node("ros2_topic_list")
+    try:
+        n.spin_for(args.spin_time)
+        for name, types in sorted(n.node.get_topic_names_and_types()):
+            print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+    finally:
+        n.close()
+    return 0
+
+
+def _subscribe(args, callback):
+    n = _Node("ros2_topic")
+    type_name = _topic_type(n, args.topic, args.spin_time)
+    if type_name is None:
+        n.close()
+        print(f"topic {args.topic!r} not found (no publisher seen within {args.spin_time:g} s)",
+              file=sys.stderr)
+        return None
+    try:
+        cls = message_class(type_name)
+    except (ImportError, AttributeError, ValueError):
+        n.close()
+        print(f"message type {type_name!r} of {args.topic} is not installed here",
+              file=sys.stderr)
+        return None
+    n.node.create_subscription(cls, args.topic, callback, _topic_qos(n.node, args.topic))
+    return n
+
+
+def _topic_echo(args) -> int:
+    import yaml
+
+    limit = 1 if args.once else args.count
+    seen = [0]
+
+    def cb(msg):
+        if limit and seen[0] >= limit:
+            return
+        sys.stdout.write(yaml.safe_dump(to_plain(msg), sort_keys=False,
+                                        default_flow_style=False))
+        sys.stdout.write("---\n")
+        sys.stdout.flush()
+        seen[0] += 1
+
+    n = _subscribe(args, cb)
+    if n is None:
+        return 1
+    try:
+        while not (limit and seen[0] >= limit):
+            n.executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        n.close()
+    return 0
+
+
+def hz_stats(stamps: list[float]) -> dict | None:
+    """ros2 topic hz's figures from arrival times [s]: rate, min/max/std of the periods."""
+    if len(stamps) < 2:
+        return None
+    d = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    mean = sum(d) / len(d)
+    std = math.sqrt(sum((x - mean) ** 2 for x in d) / len(d))
+    return {"rate": 1.0 / mean if mean > 0 else math.inf, "min": min(d), "max": max(d),
+            "std": std, "window": len(stamps)}
+
+
+def _topic_hz(args) -> int:
+    stamps: list[float] = []
+
+    def cb(_msg):
+        stamps.append(time.monotonic())
+        del stamps[:-args.window - 1]
+
+    n = _subscribe(args, cb)
+    if n is None:
+        return 1
+    try:
+        next_print = time.monotonic() + 1.0
+        while True:
+            n.executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() >= next_print:
+                next_print += 1.0
+                s = hz_stats(stamps)
+                if s is None:
+                    print("no new messages", flush=True)
+                    continue
+                print(f"average rate: {s['rate']:.3f}\n\tmin: {s['min']:.3f}s max: "
+                      f"{s['max']:.3f}s std dev: {s['std']:.5f}s window: {s['window']}",
+                      flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        n.close()
+    return 0
+
+
+# ---------------------------------------------------------------------------- param
+_VALUE_NAMES = {1: ("Boolean value is:", "bool_value"), 2: ("Integer value is:", "integer_value"),
+                3: ("Double value is:", "double_value"), 4: ("String value is:", "string_value"),
+                5: ("Byte values are:", "byte_array_value"),
+                6: ("Boolean values are:", "bool_array_value"),
+                7: ("Integer values are:", "integer_array_value"),
+                8: ("Double values are:", "double_array_value"),
+                9: ("String values are:", "string_array_value")}
+
+
+def format_value(value) -> str:
+    """ros2param's line for an rcl_interfaces/ParameterValue."""
+    if value.type not in _VALUE_NAMES:
+        return "Parameter not set."
+    label, field = _VALUE_NAMES[value.type]
+    v = getattr(value, field)
+    if value.type >= 5:
+        v = list(v)
+    return f"{label} {v}"
+
+
+def _node_name(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+def _call(n: _Node, srv_type, service: str, request, timeout: float):
+    client = n.node.create_client(srv_type, service)
+    if not n.spin_until(client.service_is_ready, timeout):
+        return None
+    future = client.call_async(request)
+    n.spin_until(future.done, timeout)
+    return future.result() if future.done() else None
+
+
+def _param_get(args) -> int:
+    from rcl_interfaces.srv import GetParameters
+
+    n = _Node("ros2_param")
+    try:
+        node = _node_name(args.node)
+        res = _call(n, GetParameters, f"{node}/get_parameters",
+                    GetParameters.Request(names=[args.name]), args.timeout)
+    finally:
+        n.close()
+    if res is None:
+        print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
+              file=sys.stderr)
+        return 1
+    line = format_value(res.values[0]) if res.values else "Parameter not set."
+    print(line)
+    return 0 if line != "Parameter not set." else 1
+
+
+def _param_set(args) -> int:
+    from rcl_interfaces.msg import Parameter
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import get_parameter_value
+
+    n = _Node("ros2_param")
+    try:
+        node = _node_name(args.node)
+        req = SetParameters.Request(parameters=[Parameter(
+            name=args.name, value=get_parameter_value(args.value))])
+        res = _call(n, SetParameters, f"{node}/set_parameters", req, args.timeout)
+    finally:
+        n.close()
+    if res is None:
+        print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
+              file=sys.stderr)
+        return 1
+    result = res.results[0]
+    if result.successful:
+        print("Set parameter successful")
+        return 0
+    print(f"Setting parameter failed: {result.reason}", file=sys.stderr)
+    return 1
+
+
+# ---------------------------------------------------------------------------- main
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, like every usage error of the shim
+        raise SystemExit(_usage_error(message))
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ros2", description=f"ros2 (bike shim): {SUPPORTED}. {FULL_CLI}.")
+    sub = p.add_subparsers(dest="verb", parser_class=_Parser)
+    r = sub.add_parser("run", help="run an executable of a package")
+    r.add_argument("--prefix", default=None, help="command put in front of the executable")
+    r.add_argument("package")
+    r.add_argument("executable")
+    r.add_argument("argv", nargs=argparse.REMAINDER)
+    r.set_defaults(func=_run)
+    t = sub.add_parser("topic", help="list, echo, hz")
+    tsub = t.add_subparsers(dest="topic_cmd", parser_class=_Parser)
+    for name, func, help_ in (("list", _topic_list, "topics of the graph"),
+                              ("echo", _topic_echo, "print the messages of a topic"),
+                              ("hz", _topic_hz, "rate of a topic, once a second")):
+        s = tsub.add_parser(name, help=help_)
+        if name != "list":
+            s.add_argument("topic")
+        else:
+            s.add_argument("-t", "--show-types", action="store_true")
+        s.add_argument("--spin-time", type=float, default=2.0,
+                       help="seconds to wait for discovery (default 2)")
+        if name == "echo":
+            s.add_argument("--once", action="store_true")
+            s.add_argument("-n", "--count", type=int, default=0, help="stop after N messages")
+        if name == "hz":
+            s.add_argument("-w", "--window", type=int, default=10000)
+        s.set_defaults(func=func)
+    pa = sub.add_parser("param", help="get, set")
+    psub = pa.add_subparsers(dest="param_cmd", parser_class=_Parser)
+    for name, func in (("get", _param_get), ("set", _param_set)):
+        s = psub.add_parser(name)
+        s.add_argument("node")
+        s.add_argument("name")
+        if name == "set":
+            s.add_argument("value")
+        s.add_argument("--timeout", type=float, default=5.0,
+                       help="seconds to wait for the node's parameter service (default 5)")
+        s.set_defaults(func=func)
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in ("run", "topic", "param", "-h", "--help"):
+        return _usage_error(f"'{argv[0]}' is not supported")
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # usage errors (one line, 2) and --help (0)
+        return int(exc.code or 0)
+    if getattr(args, "func", None) is None:
+        return _usage_error("a verb and its command are needed")
+    if args.verb == "run" and args.argv[:1] == ["--"]:
+        args.argv = args.argv[1:]
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

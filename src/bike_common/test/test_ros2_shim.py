@@ -1,0 +1,94 @@
+"""The project's ``ros2`` (scripts/ros2shim, bike_common.ros2_shim) against real nodes: viz_node
+started with ``ros2 run`` (its ``--ros-args`` passed through), the plant for a 100 Hz topic;
+``topic list|echo|hz`` and ``param get|set`` (applied, or refused with the reason)."""
+
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from bike_common import ros2_shim
+from bike_common.rosenv import executable, repo_root
+from bike_common.waiting import wait_until
+
+SHIM = repo_root() / "scripts" / "ros2shim" / "ros2"
+
+
+def test_unsupported_verbs_exit_2_with_one_line(capsys):
+    assert ros2_shim.main(["launch", "bike_bringup", "sim.launch.xml"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "run, topic list|echo|hz, param get|set" in err[0] and "apt" in err[0]
+    assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String"]) == 2
+    assert ros2_shim.main([]) == 2
+
+
+def test_run_lookup_and_prefix(capsys):
+    path = ros2_shim.find_executable("bike_sim", "plant_node")
+    assert path == executable("bike_sim", "plant_node")
+    with pytest.raises(LookupError, match="No executable 'nope'.*plant_node"):
+        ros2_shim.find_executable("bike_sim", "nope")
+    with pytest.raises(LookupError, match="Package 'no_such_pkg' not found"):
+        ros2_shim.find_executable("no_such_pkg", "x")
+
+
+def test_hz_figures():
+    s = ros2_shim.hz_stats([0.0, 0.01, 0.02, 0.04])
+    assert s["rate"] == pytest.approx(1 / (0.04 / 3))
+    assert (s["min"], s["max"], s["window"]) == (pytest.approx(0.01), pytest.approx(0.02), 4)
+    assert ros2_shim.hz_stats([1.0]) is None
+
+
+def _shim(env, *args, timeout=60):
+    return subprocess.run([str(SHIM), *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.ros
+def test_against_the_real_nodes(procs, ros_env):
+    env = {**ros_env, "PATH": os.environ["PATH"]}
+    # env.sh puts the shim on PATH only where no real ros2 exists
+    assert shutil.which("ros2", path=env["PATH"]) in (str(SHIM), None) or \
+        "ros2shim" not in env["PATH"]
+    viz = procs.start("viz", [str(SHIM), "run", "bike_viz", "viz_node", "--ros-args",
+                              "-p", "path_ahead_m:=12.0"], env=env)
+    procs.start("plant", [executable("bike_sim", "plant_node"), "--ros-args",
+                          "-p", "min_hold_s:=0.5"], env=env)
+    assert viz.wait_for_log("viz_node up", 30.0), viz.log_text()
+
+    out = _shim(env, "param", "get", "viz_node", "path_ahead_m")
+    assert (out.returncode, out.stdout.strip()) == (0, "Double value is: 12.0"), out
+    out = _shim(env, "param", "set", "/viz_node", "path_ahead_m", "5.0")
+    assert (out.returncode, out.stdout.strip()) == (0, "Set parameter successful"), out
+    assert _shim(env, "param", "get", "viz_node", "path_ahead_m").stdout.strip() == \
+        "Double value is: 5.0"
+    out = _shim(env, "param", "set", "viz_node", "wheel_radius", "0.3")
+    assert out.returncode == 1 and "read-only" in out.stderr, out
+    out = _shim(env, "param", "set", "viz_node", "path_ahead_m", "5000.0")
+    assert out.returncode == 1 and "Setting parameter failed" in out.stderr, out
+    out = _shim(env, "param", "get", "no_such_node", "x", "--timeout", "1")
+    assert out.returncode == 1 and "Node not found" in out.stderr
+
+    def listed():
+        r = _shim(env, "topic", "list", "-t")
+        return r.stdout if "/sim/ground_truth/odom [nav_msgs/msg/Odometry]" in r.stdout \
+            else None
+    text = wait_until(listed, 30.0, interval=0.5, what="topic list")
+    assert "/robot_description [std_msgs/msg/String]" in text
+    assert "/tf_static [tf2_msgs/msg/TFMessage]" in text
+
+    out = _shim(env, "topic", "echo", "/robot_description", "--once")
+    assert out.returncode == 0 and "riderless_bicycle" in out.stdout and "---" in out.stdout
+    out = _shim(env, "topic", "echo", "/sim/ground_truth/odom", "-n", "2")
+    assert out.returncode == 0 and out.stdout.count("---") == 2, out
+    assert "child_frame_id: base_link" in out.stdout and "frame_id: map" in out.stdout
+
+    hz = procs.start("hz", [str(SHIM), "topic", "hz", "/sim/ground_truth/odom"], env=env)
+    text = wait_until(lambda: hz.log_text() if hz.log_text().count("average rate:") >= 3
+                      else None, 30.0, interval=0.2, what="three rate lines")
+    rate = float(re.findall(r"average rate: ([\d.]+)", text)[-1])
+    assert rate == pytest.approx(100.0, rel=0.15)
+    assert hz.stop() == 0
+    assert viz.stop() == 0, viz.log_text()   # SIGINT reached the node itself (exec)
