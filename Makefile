@@ -7,15 +7,17 @@ ROOT := $(CURDIR)
 VENV := $(ROOT)/.venv
 ROS_NATIVE := $(wildcard /opt/ros/jazzy/setup.bash)
 ENV := source $(ROOT)/scripts/env.sh
-COLCON := cd $(ROOT)/ros2_ws && COLCON_DEFAULTS_FILE=$(ROOT)/ros2_ws/colcon_defaults.yaml colcon
+# colcon runs under the venv's interpreter, so the entry points' shebang is one that sees every
+# Python dependency (scripts/venv_colcon.py)
+COLCON := cd $(ROOT)/ros2_ws && COLCON_DEFAULTS_FILE=$(ROOT)/ros2_ws/colcon_defaults.yaml python $(ROOT)/scripts/venv_colcon.py
 PYTEST_ARGS ?=
 RUN_ARGS ?= --track short --speed-kmh 14
 
 ifeq ($(ROS_NATIVE),)
-REQS := requirements/ros-wheels.txt requirements/python.txt
+REQS := requirements/ros-wheels.txt requirements/python.txt requirements/dev.txt
 VENV_FLAGS :=
 else
-REQS := requirements/python.txt
+REQS := requirements/python.txt requirements/dev.txt
 VENV_FLAGS := --system-site-packages
 endif
 # Standard interface packages the wheels lack (ros2_ws/wheel_compat/README.md): built only where

@@ -1,5 +1,5 @@
-# The bike's image: native ROS 2 Jazzy (apt) plus the project's Python dependencies in a venv
-# that sees the system site-packages (rclpy comes from /opt/ros/jazzy). Build from the repo root:
+# The bike's image: native ROS 2 Jazzy (apt) plus the project's run-time Python dependencies in
+# a venv that sees the system site-packages (rclpy comes from /opt/ros/jazzy); no test tools. Build from the repo root:
 #   docker build -f docker/Dockerfile -t bike-stack .
 FROM ros:jazzy-ros-base
 
@@ -21,9 +21,12 @@ COPY hardware/ hardware/
 
 # Every package of the workspace (tests/test_docker.py checks this list against src/ and hardware/).
 ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_sim bike_bag bike_viz bike_can_bridge bike_bringup"
+# colcon under the venv's interpreter: every entry point's shebang is /opt/bike/.venv/bin/python,
+# which sees /opt/ros/jazzy and the venv (scripts/venv_colcon.py).
 RUN source /opt/ros/jazzy/setup.bash \
  && cd ros2_ws \
- && COLCON_DEFAULTS_FILE=/opt/bike/ros2_ws/colcon_defaults.yaml colcon build --packages-select ${BIKE_PACKAGES}
+ && COLCON_DEFAULTS_FILE=/opt/bike/ros2_ws/colcon_defaults.yaml \
+    /opt/bike/.venv/bin/python /opt/bike/scripts/venv_colcon.py build --packages-select ${BIKE_PACKAGES}
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

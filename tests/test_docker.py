@@ -55,3 +55,41 @@ def test_installs_the_pinned_python_requirements():
 
 def test_entrypoint_sources_env():
     assert "scripts/env.sh" in (ROOT / "docker" / "entrypoint.sh").read_text()
+
+
+def test_colcon_runs_under_the_venv_interpreter():
+    """The entry points' shebang is then the venv's python, which sees /opt/ros/jazzy
+    (--system-site-packages) and the venv (scripts/venv_colcon.py; tests/test_entry_points.py
+    runs the same split here)."""
+    runs = [rest for word, rest in _instructions() if word == "RUN"]
+    venv = next(r for r in runs if "python3 -m venv" in r)
+    assert "--system-site-packages" in venv and ".venv/bin/pip install" in venv
+    build = next(r for r in runs if "venv_colcon.py build" in r)
+    assert "/opt/bike/.venv/bin/python /opt/bike/scripts/venv_colcon.py build" in build
+    assert not re.search(r"(^|&&)\s*colcon\b", build), "plain colcon writes /usr/bin/python3"
+    assert (ROOT / "scripts" / "venv_colcon.py").is_file()
+
+
+TEST_TOOLS = ("pytest", "hypothesis", "ruff", "dynamicisttoolkit")
+
+
+def test_no_test_tools_in_the_runtime_image():
+    runs = " ".join(rest for word, rest in _instructions() if word == "RUN")
+    assert "requirements/dev.txt" not in runs
+    runtime = [ln.split("==")[0].strip().lower() for ln in
+               (ROOT / "requirements" / "python.txt").read_text().splitlines()
+               if ln.strip() and not ln.startswith("#")]
+    assert runtime and not [r for r in runtime if r.startswith(TEST_TOOLS)], runtime
+    dev = (ROOT / "requirements" / "dev.txt").read_text()
+    assert all(t in dev for t in TEST_TOOLS)
+
+
+def test_dockerignore_keeps_local_state_out_of_the_context():
+    ignored = {ln.strip().rstrip("/") for ln in
+               (ROOT / ".dockerignore").read_text().splitlines()
+               if ln.strip() and not ln.startswith("#")}
+    assert {".git", ".venv", "ros2_ws/build", "ros2_ws/install", "ros2_ws/log",
+            "runs"} <= ignored
+    copied = [shlex.split(rest)[0] for word, rest in _instructions() if word == "COPY"]
+    for src in copied:
+        assert src.rstrip("/") not in ignored, f"{src} is copied but ignored"
