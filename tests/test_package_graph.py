@@ -280,11 +280,33 @@ def _resolvable_keys() -> set[str]:
     return keys
 
 
+#: Stand-ins for standard interface packages the PyPI wheels lack (ros2_ws/wheel_compat).
+WHEEL_COMPAT = ROOT / "ros2_ws" / "wheel_compat"
+
+
+def _compat_packages() -> dict[str, Path]:
+    return {ET.parse(x).getroot().findtext("name"): x.parent
+            for x in sorted(WHEEL_COMPAT.glob("*/package.xml"))}
+
+
+def test_wheel_compat_packages_stand_in_for_jazzy_ones(graph):
+    """Each is a released Jazzy package of the same name (built only where /opt/ros/jazzy lacks
+    it: the Makefile), never a project package, and only defines messages."""
+    packages, _ = graph
+    compat = _compat_packages()
+    assert "tf2_msgs" in compat
+    jazzy = set((ROSDEP_SNAPSHOT / "jazzy_packages.txt").read_text().split())
+    assert set(compat) <= jazzy and not set(compat) & set(packages)
+    for name, d in compat.items():
+        assert {p.name for p in d.iterdir()} <= {"package.xml", "CMakeLists.txt", "msg"}, name
+    assert "wheel_compat" in (ROOT / "Makefile").read_text()
+
+
 def test_every_declared_key_resolves(graph):
     packages, _ = graph
     keys = _resolvable_keys() | set(packages)
     bad = []
-    for name, pkg_dir in packages.items():
+    for name, pkg_dir in {**packages, **_compat_packages()}.items():
         root = ET.parse(pkg_dir / "package.xml").getroot()
         for tag in ("depend", "exec_depend", "test_depend", "build_depend",
                     "buildtool_depend"):

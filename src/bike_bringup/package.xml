@@ -20,6 +20,9 @@
   <exec_depend>bike_msgs</exec_depend>
   <exec_depend>bike_sim</exec_depend>
   <exec_depend>bike_viz</exec_depend>
+  <!-- launch/*.launch.xml (apt installs; bike run does not use launch) -->
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>launch_xml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
