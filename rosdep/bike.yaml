@@ -18,3 +18,7 @@ python3-dynamicisttoolkit-pip:
   ubuntu:
     pip:
       packages: [dynamicisttoolkit]
+python3-foxglove-sdk-pip:
+  ubuntu:
+    pip:
+      packages: [foxglove-sdk]

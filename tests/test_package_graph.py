@@ -64,6 +64,8 @@ ROSDEP_KEYS = {
     "mcap_ros2": "mcap-ros2-support",
     "sympy": "python3-sympy",
     "dtk": "python3-dynamicisttoolkit-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
+    "websocket": "python3-websocket",
 }
 #: Modules of ROS packages (rosdep key = module name, found in jazzy_packages.txt).
 ROS_MODULES = {"rclpy", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",

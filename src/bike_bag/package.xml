@@ -23,6 +23,9 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <!-- mcap and mcap-ros2-support come from requirements/python.txt (pip) -->
 
+  <!-- live_view: the Foxglove WebSocket server (PyPI only: rosdep/bike.yaml) -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <test_depend>python3-websocket</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>sensor_msgs</test_depend>

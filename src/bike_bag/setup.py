@@ -21,6 +21,7 @@ setup(
         "console_scripts": [
             "recorder = bike_bag.recorder_node:main",
             "replayer = bike_bag.replayer_node:main",
+            "live_view = bike_bag.live_view_node:main",
         ],
     },
 )

@@ -137,6 +137,17 @@ def subscription_policies(offered: Sequence[dict]) -> tuple[str, str]:
     return rel, dur
 
 
+def live_view_policies(offered: Sequence[dict]) -> tuple[str, str]:
+    """(reliability, durability) of the live view's subscriptions: best effort, so a viewer
+    never makes a writer of the control chain wait for acknowledgements, except on latched
+    topics (every publisher transient local), which are read reliable and transient local (as
+    the recorder does) so a late viewer gets the last sample."""
+    rel, dur = subscription_policies(offered)
+    if dur == "transient_local" and offered:
+        return rel, dur
+    return "best_effort", "volatile"
+
+
 def compatible(offered: dict, reliability: str, durability: str) -> bool:
     """Whether a subscription with these policies matches a publisher offering ``offered``."""
     p = normalise(offered)

@@ -21,7 +21,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
                     mpc_config=args.mpc_config, timeout_s=args.timeout,
-                    realtime=not args.no_realtime, viz=not args.no_viz)
+                    realtime=not args.no_realtime, viz=not args.no_viz, view=args.view,
+                    view_host=args.view_host, view_port=args.view_port)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -68,6 +69,13 @@ def register(subparsers) -> None:
     p.add_argument("--no-viz", action="store_true",
                    help="without viz_node (/tf, /tf_static, /bike/odom, "
                    "/sim/ground_truth/odom, /robot_description, /bike/markers)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view: a Foxglove WebSocket server relaying every "
+                   "topic (connect Foxglove to ws://HOST:PORT; config/foxglove_layout.json)")
+    p.add_argument("--view-host", default="127.0.0.1", metavar="HOST",
+                   help="address the live view binds (default 127.0.0.1)")
+    p.add_argument("--view-port", type=int, default=8765, metavar="PORT",
+                   help="port of the live view (default 8765)")
     p.set_defaults(func=_cmd_run)
 
 

@@ -71,6 +71,9 @@ class RunConfig:
     realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
     executor: str | None = None   # $BIKE_EXECUTOR of every node (None: inherited, default lean)
     viz: bool = True              # viz_node: /tf, odometry, robot description, markers
+    view: bool = False            # live_view: Foxglove WebSocket server (bike run --view)
+    view_host: str = "127.0.0.1"
+    view_port: int = 8765
 
 
 @dataclass
@@ -118,6 +121,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     specs = [
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
         *([NodeSpec("viz_node", "bike_viz", "viz_node", dict(common))] if cfg.viz else []),
+        *([NodeSpec("live_view", "bike_bag", "live_view",
+                    {"host": cfg.view_host, "port": cfg.view_port})] if cfg.view else []),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",

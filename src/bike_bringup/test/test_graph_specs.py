@@ -56,3 +56,13 @@ def test_viz_node_is_part_of_the_graph_unless_turned_off():
     names = [s.name for s in node_specs(RunConfig(), mcap_path="x.mcap")]
     assert names.index("viz_node") == names.index("recorder") + 1
     assert "viz_node" not in [s.name for s in node_specs(RunConfig(viz=False), "x.mcap")]
+
+
+def test_view_adds_the_live_view_on_loopback_by_default():
+    from bike_bringup.graph import RunConfig, node_specs
+
+    assert "live_view" not in [s.name for s in node_specs(RunConfig(), "x.mcap")]
+    specs = {s.name: s for s in node_specs(RunConfig(view=True), "x.mcap")}
+    view = specs["live_view"]
+    assert (view.package, view.executable) == ("bike_bag", "live_view")
+    assert view.params == {"host": "127.0.0.1", "port": 8765} and view.rt_priority is None
