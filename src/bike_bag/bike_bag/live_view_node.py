@@ -6,9 +6,10 @@ Foxglove channel with the ROS 2 ``ros2msg`` schema the recorder writes
 relayed as the serialized CDR the subscription received (``raw=True``: no decode and
 re-encode). Subscriptions are best effort except on latched topics
 (:func:`bike_bag.qos.live_view_policies`), so a viewer never holds up a control-chain writer.
+A topic's ROS subscription exists only while some client is subscribed to its channel (taken
+at the next poll), so with no viewer connected the node costs the graph nothing but discovery.
 A latched topic's last message (``/robot_description``, ``/tf_static``, the reference path) is
-kept and sent again at the next poll after a client subscribes to it, as a late ROS subscriber
-would get it.
+kept and sent again when another client subscribes, as a late ROS subscriber would get it.
 
 The server listens on ``host``:``port`` (parameters; default ``127.0.0.1:8765``; port 0 picks a
 free port, logged as ``live view on ws://HOST:PORT``). On the bike, apt's Jazzy ships
@@ -20,6 +21,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections import deque
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,13 +61,16 @@ class LiveView(Node):
 
         self._fox = foxglove
         self.latched: dict[str, bytes] = {}     # topic -> last message of a latched topic
-        self.resend: set[str] = set()           # latched topics a client subscribed to
-
+        # (topic, +1 | -1) from the SDK's thread; the executor applies them at the next poll
+        self.events: deque = deque()
         view = self
 
         class Listener(foxglove.ServerListener):
-            def on_subscribe(self, client, channel) -> None:  # SDK thread: only a set add
-                view.resend.add(channel.topic)
+            def on_subscribe(self, client, channel) -> None:
+                view.events.append((channel.topic, 1))
+
+            def on_unsubscribe(self, client, channel) -> None:
+                view.events.append((channel.topic, -1))
 
         try:
             self.server = foxglove.start_server(name="bike", host=p["host"], port=p["port"],
@@ -74,6 +79,8 @@ class LiveView(Node):
             raise ParameterError(f"parameter host/port: cannot listen on "
                                  f"{p['host']}:{p['port']}: {exc}") from exc
         self.channels: dict[str, object] = {}
+        self.specs: dict[str, tuple] = {}        # topic -> (message class, QoS, latched)
+        self.viewers: dict[str, int] = {}
         self.subs: dict[str, object] = {}
         self.skipped: dict[str, str] = {}
         self.relayed = 0
@@ -82,10 +89,22 @@ class LiveView(Node):
         self.get_logger().info(f"live view on ws://{p['host']}:{self.server.port}")
 
     def _poll(self) -> None:
-        while self.resend:
-            topic = self.resend.pop()
-            if topic in self.latched:
+        self._advertise_new_topics()
+        resend = set()
+        while self.events:
+            topic, delta = self.events.popleft()
+            self.viewers[topic] = max(0, self.viewers.get(topic, 0) + delta)
+            if delta > 0:
+                resend.add(topic)
+        for topic, n in self.viewers.items():
+            if n > 0 and topic not in self.subs and topic in self.specs:
+                self._subscribe(topic)      # a latched topic's last sample arrives with it
+            elif n > 0 and topic in resend and topic in self.latched:
                 self.channels[topic].log(self.latched[topic], log_time=time.time_ns())
+            elif n == 0 and topic in self.subs:
+                self.destroy_subscription(self.subs.pop(topic))
+
+    def _advertise_new_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self.channels or topic in self.skipped or not self._wanted(topic):
                 continue
@@ -101,23 +120,27 @@ class LiveView(Node):
                 self.get_logger().error(f"not relaying {topic}: {exc}")
                 continue
             rel, dur = bagqos.live_view_policies([profile_dict(i.qos_profile) for i in infos])
-            channel = self._fox.Channel(topic, message_encoding="cdr", schema=self._fox.Schema(
-                name=type_name, encoding="ros2msg", data=definition.encode()))
-            self.channels[topic] = channel
-
-            latched = dur == "transient_local"
-
-            def relay(data, channel=channel, topic=topic, latched=latched):
-                data = bytes(data)
-                if latched:
-                    self.latched[topic] = data
-                channel.log(data, log_time=time.time_ns())
-                self.relayed += 1
-
+            self.channels[topic] = self._fox.Channel(
+                topic, message_encoding="cdr", schema=self._fox.Schema(
+                    name=type_name, encoding="ros2msg", data=definition.encode()))
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=_REL[rel], durability=_DUR[dur])
-            self.subs[topic] = self.create_subscription(msg_type, topic, relay, qos, raw=True)
-            self.get_logger().info(f"relaying {topic} [{type_name}] {rel}/{dur}")
+            self.specs[topic] = (msg_type, qos, dur == "transient_local")
+            self.get_logger().info(f"advertising {topic} [{type_name}] {rel}/{dur}")
+
+    def _subscribe(self, topic: str) -> None:
+        """The ROS subscription exists only while a viewer is subscribed to the channel."""
+        msg_type, qos, latched = self.specs[topic]
+        channel = self.channels[topic]
+
+        def relay(data, channel=channel, topic=topic, latched=latched):
+            data = bytes(data)
+            if latched:
+                self.latched[topic] = data
+            channel.log(data, log_time=time.time_ns())
+            self.relayed += 1
+
+        self.subs[topic] = self.create_subscription(msg_type, topic, relay, qos, raw=True)
 
     def on_shutdown(self) -> None:
         self.server.stop()
