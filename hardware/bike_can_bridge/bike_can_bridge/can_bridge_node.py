@@ -74,7 +74,7 @@ PARAMS = (
 class CanBridgeNode(LifecycleNode):
     def __init__(self):
         super().__init__("can_bridge_node")
-        self.p = declare_parameters(self, PARAMS)
+        self.p = declare_parameters(self, PARAMS, read_only=True)
         p = self.p
         self.cfg = BridgeConfig(steer_timeout_s=p["steer_timeout_s"],
                                 driver_timeout_s=p["driver_timeout_s"],

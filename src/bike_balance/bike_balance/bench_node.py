@@ -52,7 +52,7 @@ class RelayNode(Node):
         p = declare_parameters(self, (
             ParamSpec("state_topic", topics.STATE, "BikeState input"),
             ParamSpec("cmd_topic", topics.STEER_RATE_CMD, "SteerRateCommand output"),
-        ))
+        ), read_only=True)
         self._clock = self.get_clock()
         self._msg = SteerRateCommand(enable=True)
         self._msg.header.frame_id = topics.BASE_FRAME

@@ -137,9 +137,13 @@ def yaml_defaults(path: Path | None, node_name: str) -> dict:
 
 
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
-                       defaults: dict | None = None) -> dict:
+                       defaults: dict | None = None, read_only: bool = False) -> dict:
     """Declare every spec on ``node`` (YAML ``defaults`` override the spec defaults, command-line
     overrides win over both) and return ``{name: value}``.
+
+    ``read_only``: every parameter is read-only (``ros2 param set`` is refused with rclpy's
+    "read-only" reason), for a node that reads its parameters once at start: a node applies a
+    set or refuses it, never accepts and ignores it (tests/test_node_params.py).
 
     A value outside its range or of the wrong type raises :class:`ParameterError` naming the
     parameter, the value and the allowed range; later ``set_parameters`` calls outside the range
@@ -157,8 +161,10 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
         default = defaults.get(spec.name, spec.default)
         if isinstance(spec.default, float) and isinstance(default, int):
             default = float(default)
+        descriptor = spec.descriptor()
+        descriptor.read_only = descriptor.read_only or read_only
         try:
-            param = node.declare_parameter(spec.name, default, spec.descriptor())
+            param = node.declare_parameter(spec.name, default, descriptor)
         except Exception as exc:  # rclpy raises several exception types here
             rng = f" (allowed {spec.min} .. {spec.max})" if spec.min is not None else ""
             raise ParameterError(f"parameter '{spec.name}' refused{rng}: {exc}") from exc

@@ -68,6 +68,9 @@ def test_against_the_real_nodes(procs, ros_env):
     assert out.returncode == 1 and "read-only" in out.stderr, out
     out = _shim(env, "param", "set", "viz_node", "path_ahead_m", "5000.0")
     assert out.returncode == 1 and "Setting parameter failed" in out.stderr, out
+    # the plant reads its parameters once at start: a set is refused, not ignored
+    out = _shim(env, "param", "set", "plant_node", "seed", "5")
+    assert out.returncode == 1 and "read-only" in out.stderr, out
     out = _shim(env, "param", "get", "no_such_node", "x", "--timeout", "1")
     assert out.returncode == 1 and "Node not found" in out.stderr
 
@@ -89,6 +92,8 @@ def test_against_the_real_nodes(procs, ros_env):
     text = wait_until(lambda: hz.log_text() if hz.log_text().count("average rate:") >= 3
                       else None, 30.0, interval=0.2, what="three rate lines")
     rate = float(re.findall(r"average rate: ([\d.]+)", text)[-1])
-    assert rate == pytest.approx(100.0, rel=0.15)
+    # the plant's 100 Hz truth, converted by viz_node; wide bounds: the host is shared, the
+    # test checks the shim's figure, not the machine's timing
+    assert rate == pytest.approx(100.0, rel=0.3)
     assert hz.stop() == 0
     assert viz.stop() == 0, viz.log_text()   # SIGINT reached the node itself (exec)

@@ -189,7 +189,8 @@ class EstimatorNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         p = declare_parameters(self, PARAMS, yaml_defaults(
-            package_config("bike_estimation", "estimator_node.yaml"), NODE_NAME))
+            package_config("bike_estimation", "estimator_node.yaml"), NODE_NAME),
+            read_only=True)   # the filter is configured once, at start
         h0 = _finite_float(p["initial_heading"])
         if math.isfinite(h0) and abs(h0) > 4.0 * math.pi:
             raise ParameterError(f"parameter 'initial_heading' refused: {h0} outside +-4 pi "

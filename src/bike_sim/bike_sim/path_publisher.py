@@ -35,7 +35,7 @@ def _stamp(t: float) -> TimeMsg:
 class PathPublisher(Node):
     def __init__(self):
         super().__init__("path_publisher")
-        p = declare_parameters(self, PARAMS)
+        p = declare_parameters(self, PARAMS, read_only=True)
         try:
             track = load_track(p["track"], way=p["way"] or None)
         except TrackError as exc:

@@ -75,7 +75,7 @@ class PlantNode(Node):
         super().__init__("plant_node")
         p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_sim",
                                                                           "plant.yaml"),
-                                                           "plant_node"))
+                                                           "plant_node"), read_only=True)
         self.p = p
         params = load_params(p["params_file"]) if p["params_file"] else None
         track = load_track(p["track"])
