@@ -92,3 +92,8 @@ def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
     print(f"{sum(counts.values())} messages on {len(counts)} topics decode "
           f"({time.monotonic() - t0:.0f} s)")
     assert counts.get("/bike/reference_path", 0) >= 1  # latched, published before the ride
+    # the bike as ROS tools see it (viz_node): frames, odometry, description, markers
+    assert counts.get("/tf_static", 0) >= 1 and counts.get("/robot_description", 0) >= 1
+    for topic in ("/tf", "/bike/odom", "/sim/ground_truth/odom"):
+        assert counts.get(topic, 0) > 0.8 * 100 * 6, (topic, counts.get(topic))
+    assert counts.get("/bike/markers", 0) > 0.5 * 10 * 6, counts.get("/bike/markers")
