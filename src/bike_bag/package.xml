@@ -25,7 +25,8 @@
 
   <!-- live_view: the Foxglove WebSocket server (PyPI only: rosdep/bike.yaml) -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
-  <test_depend>python3-websocket</test_depend>
+  <!-- view_client: a headless Foxglove WebSocket client (the view variant of bike bench graph) -->
+  <exec_depend>python3-websocket</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>sensor_msgs</test_depend>

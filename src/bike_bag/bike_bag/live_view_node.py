@@ -6,8 +6,10 @@ Foxglove channel with the ROS 2 ``ros2msg`` schema the recorder writes
 relayed as the serialized CDR the subscription received (``raw=True``: no decode and
 re-encode). Subscriptions are best effort except on latched topics
 (:func:`bike_bag.qos.live_view_policies`), so a viewer never holds up a control-chain writer.
-A topic's ROS subscription exists only while some client is subscribed to its channel (taken
-at the next poll), so with no viewer connected the node costs the graph nothing but discovery.
+A topic's ROS subscription is taken when a client first subscribes to its channel (at the next
+poll), so until a viewer connects the node costs the graph nothing but discovery. It is kept
+after the viewer leaves: the lean executor (bike_common.executor) fails on a subscription
+destroyed while it spins ("subscription argument is null"), and relaying to no client is cheap.
 A latched topic's last message (``/robot_description``, ``/tf_static``, the reference path) is
 kept and sent again when another client subscribes, as a late ROS subscriber would get it.
 
@@ -101,8 +103,6 @@ class LiveView(Node):
                 self._subscribe(topic)      # a latched topic's last sample arrives with it
             elif n > 0 and topic in resend and topic in self.latched:
                 self.channels[topic].log(self.latched[topic], log_time=time.time_ns())
-            elif n == 0 and topic in self.subs:
-                self.destroy_subscription(self.subs.pop(topic))
 
     def _advertise_new_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -129,7 +129,7 @@ class LiveView(Node):
             self.get_logger().info(f"advertising {topic} [{type_name}] {rel}/{dur}")
 
     def _subscribe(self, topic: str) -> None:
-        """The ROS subscription exists only while a viewer is subscribed to the channel."""
+        """The ROS subscription of a channel, from its first viewer on."""
         msg_type, qos, latched = self.specs[topic]
         channel = self.channels[topic]
 

@@ -6,6 +6,7 @@ subscribing decodes with those schemas (mcap_ros2's CDR decoder) to the values p
 import json
 import re
 import struct
+import subprocess
 import sys
 from pathlib import Path
 
@@ -105,6 +106,14 @@ def test_a_foxglove_client_sees_decodes_tf_and_state(procs, ros_env):
     assert (base.header.frame_id, base.transform.translation.x) == ("odom", 7.5)
     desc = _decoder(channels["/robot_description"])(by_topic["/robot_description"])
     assert "riderless_bicycle" in desc.data
+    # the headless client of bike_bag.view_client, after the first client left
+    out = subprocess.run([sys.executable, "-m", "bike_bag.view_client",
+                          f"ws://127.0.0.1:{line.group(1)}", "--seconds", "3",
+                          "--topics", "^/(tf|bike/state)$"], capture_output=True, text=True,
+                         timeout=60, env=ros_env)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1].split(" ", 2)[2])
+    assert summary["subscribed"] == 2 and set(summary["messages"]) == {"/tf", "/bike/state"}
     assert view.stop() == 0, view.log_text()
     assert "live_view summary" in view.log_text()
 

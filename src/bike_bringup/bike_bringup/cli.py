@@ -97,6 +97,9 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
                    help="extra parameter of one process in every run, e.g. "
                    "estimator_node.watchdog_rate_hz=50.0 (value parsed as YAML; repeatable)")
+    p.add_argument("--view", choices=("off", "on", "both"), default="off",
+                   help="the live view with a headless viewer subscribed to every channel: "
+                   "off, on, or both side by side (each seed once per variant, interleaved)")
     p.add_argument("--ab", default=None, metavar="PROC.NAME=V1,V2[,...]",
                    help="side by side over the values of one parameter, e.g. "
                    "plant.imu_first=true,false (each seed once per value, interleaved)")
@@ -112,7 +115,8 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
         ab = parse_node_param_values(args.ab) if getattr(args, "ab", None) else None
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
                           args.timeout, progress, scheduling=args.scheduling,
-                          executor=args.executor, node_params=node_params, ab=ab)
+                          executor=args.executor, node_params=node_params, ab=ab,
+                          view=args.view)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

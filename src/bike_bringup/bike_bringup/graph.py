@@ -73,7 +73,8 @@ class RunConfig:
     viz: bool = True              # viz_node: /tf, odometry, robot description, markers
     view: bool = False            # live_view: Foxglove WebSocket server (bike run --view)
     view_host: str = "127.0.0.1"
-    view_port: int = 8765
+    view_port: int = 8765         # 0: a free port picked at start
+    view_client: bool = False     # a headless viewer subscribed to every channel (benchmarks)
 
 
 @dataclass
@@ -292,6 +293,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
         expect = {k: ([("can_bridge_node" if n == "plant_node" else n) for n in p],
                       [("can_bridge_node" if n == "plant_node" else n) for n in s])
                   for k, (p, s) in MATCHES.items()}
+    if cfg.view and cfg.view_port == 0:
+        cfg.view_port = _free_port(cfg.view_host)
     wall0 = time.monotonic()
     group = ProcessGroup(log_dir=out / "logs", env=env)
     monitor = None
@@ -303,6 +306,11 @@ def run_graph(cfg: RunConfig) -> RunResult:
             group.start(spec.name, spec.argv(), env=spec_env(spec, env, cfg.executor))
             if spec.name == "recorder":
                 monitor.spin(1.0)  # let the recorder come up before the latched path
+        if cfg.view and cfg.view_client:
+            import sys
+
+            group.start("view_client", [sys.executable, "-m", "bike_bag.view_client",
+                                        f"ws://{cfg.view_host}:{cfg.view_port}"], env=env)
         if cfg.plant == "can":
             from bike_can_bridge.plant import start_can_plant
 
@@ -358,6 +366,15 @@ def run_graph(cfg: RunConfig) -> RunResult:
     result = RunResult(out, mcap_path, codes, reason, matched_after)
     _say(cfg, f"stopped ({reason}); exit codes {codes}")
     return result
+
+
+def _free_port(host: str) -> int:
+    """A TCP port free on ``host`` now (the live view binds it moments later)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
 
 
 def _start_monitor(env: dict) -> _Monitor:
