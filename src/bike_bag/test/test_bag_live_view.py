@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from bike_bag.qos import live_view_policies
+from bike_common.netcheck import bound_addresses, non_local
 from bike_common.rosenv import executable
 from bike_common.waiting import wait_until
 
@@ -50,6 +51,10 @@ def test_a_foxglove_client_sees_decodes_tf_and_state(procs, ros_env):
     procs.start("probe", [sys.executable, PROBE], env=ros_env)
     line = wait_until(lambda: re.search(r"live view on ws://127\.0\.0\.1:(\d+)",
                                         view.log_text()), 30.0, what="live view up")
+    port = int(line.group(1))
+    # the WebSocket server listens on loopback only (the default host), like every DDS socket
+    tcp = [s for s in bound_addresses(view.pid) if s[0].startswith("tcp")]
+    assert ("tcp", "127.0.0.1", port) in tcp and non_local(tcp) == [], tcp
     ws = websocket.create_connection(f"ws://127.0.0.1:{line.group(1)}",
                                      subprotocols=["foxglove.sdk.v1"], timeout=2.0)
     try:
