@@ -116,7 +116,7 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
                           args.timeout, progress, scheduling=args.scheduling,
                           executor=args.executor, node_params=node_params, ab=ab,
-                          view=args.view)
+                          view=getattr(args, "view", "off"))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -28,10 +28,12 @@ def fake_runs(monkeypatch):
     calls = []
 
     def fake(i, track, speed_kmh, seed, out, timeout_s, progress, realtime, executor,
-             node_params=None):
+             node_params=None, view=False):
         call = (seed, realtime) if executor == "lean" else (seed, realtime, executor)
         if node_params:
             call += (node_params,)
+        if view:
+            call += ("view",)
         calls.append(call)
         return _row(i, seed, realtime)
 
@@ -109,3 +111,11 @@ def test_cli_parses_node_params_and_ab_and_refuses_bad_ones(fake_runs, capsys):
     ns.node_param = ["no_dot=3"]
     assert bringup_cli._cmd_bench_graph(ns) == 2
     assert "PROC.NAME=VALUE" in capsys.readouterr().err
+
+
+def test_view_both_rides_each_seed_without_and_with_the_view(fake_runs):
+    rep = bench.bench_graph(runs=2, seed=5, view="both")
+    assert rep["variants"] == ["view-off", "view-on"] and rep["view"] == "both"
+    assert fake_runs == [(5, True), (5, True, "view"), (6, True), (6, True, "view")]
+    with pytest.raises(ValueError, match="view"):
+        bench.bench_graph(runs=1, view="sometimes")
