@@ -27,6 +27,16 @@ PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 LIBRARY = "bike_bag"
+#: The metadata record rosbag2's MCAP storage plugin writes when it closes a bag (its
+#: ``update_metadata``): name ``rosbag2``, one key ``ROS_DISTRO``; ``ros2 bag info`` reads the
+#: distribution from it. Channels carry ``offered_qos_profiles`` and ``topic_type_hash``.
+ROSBAG2_METADATA = "rosbag2"
+TYPE_HASH_KEY = "topic_type_hash"
+
+
+def ros_distro() -> str:
+    """``$ROS_DISTRO`` (set by /opt/ros/jazzy/setup.bash), else ``jazzy`` (the wheels' ROS)."""
+    return os.environ.get("ROS_DISTRO", "").strip() or "jazzy"
 MAGIC = b"\x89MCAP0\r\n"
 
 
@@ -212,11 +222,13 @@ class BagWriter:
         self.timer.closed(self._clock() if now is None else now)
 
     def finish(self) -> None:
-        """Last chunk, summary (schemas, channels, statistics, indexes), footer; close."""
+        """The ``rosbag2`` metadata record (as rosbag2 writes it on closing a bag), last chunk,
+        summary (schemas, channels, statistics, indexes), footer; close."""
         if self.finished:
             return
         self.finished = True
         try:
+            self._writer.add_metadata(ROSBAG2_METADATA, {"ROS_DISTRO": ros_distro()})
             self._writer.finish()
             self._file.flush()
             os.fsync(self._file.fileno())

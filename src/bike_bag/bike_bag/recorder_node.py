@@ -27,7 +27,7 @@ from rclpy.qos import (
 )
 
 from bike_bag import qos as bagqos
-from bike_bag.bagfile import BagError, BagWriter
+from bike_bag.bagfile import TYPE_HASH_KEY, BagError, BagWriter
 from bike_bag.schema import SchemaError, definition_text, full_type_name
 from bike_bag.selection import TopicFilter
 from bike_common import topics
@@ -185,8 +185,11 @@ class Recorder(Node):
             return
         offered = [profile_dict(i.qos_profile) for i in infos]
         rel, dur = bagqos.subscription_policies(offered)
+        # rosbag2's channel metadata: the offered QoS and the type hash (RIHS01_...)
+        hashes = sorted({str(i.topic_type_hash) for i in infos if i.topic_type_hash})
         cid = self.writer.add_topic(topic, type_name, definition, {
-            bagqos.METADATA_KEY: bagqos.profiles_to_yaml(offered)})
+            bagqos.METADATA_KEY: bagqos.profiles_to_yaml(offered),
+            TYPE_HASH_KEY: hashes[0] if hashes else ""})
         rec = TopicRecord(topic, type_name, cid, rel, dur)
         rec.publishers = len(infos)
         rec.sub = self._subscribe(rec, msg_type)

@@ -148,6 +148,12 @@ def test_recorded_qos_metadata(scenario):
     assert state[0]["history"] in ("unknown", "keep_last", "system_default")
     schemas = {summary.schemas[c.schema_id].name for c in summary.channels.values()}
     assert {"bike_msgs/msg/BikeState", "nav_msgs/msg/Path", "sensor_msgs/msg/Imu"} <= schemas
+    # rosbag2's other channel key and its metadata record (ros2 bag info reads the distro)
+    for t in PUBLISHED_TOPICS:
+        assert re.fullmatch(r"RIHS01_[0-9a-f]{64}", by_topic[t].metadata["topic_type_hash"]), t
+    with open(scenario["tmp"] / "A.mcap", "rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert records["rosbag2"] == {"ROS_DISTRO": "jazzy"}
 
 
 def test_check_mcap_conformance(scenario):

@@ -129,3 +129,62 @@ def test_bad_files_exit_2_with_one_clear_line(tmp_path, recording, ros_env):
             if p.poll() is None:
                 p.kill()
                 p.wait()
+
+
+#: offered_qos_profiles in rosbag2's YAML form (string policies; one with durations, one without)
+ROSBAG2_QOS = {
+    "/bike/state": "- history: unknown\n  depth: 0\n  reliability: reliable\n"
+                   "  durability: volatile\n  deadline:\n    sec: 9223372036\n"
+                   "    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n"
+                   "  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 9223372036\n"
+                   "    nsec: 854775807\n  avoid_ros_namespace_conventions: false\n",
+    "/bike/reference_path": "- history: unknown\n  depth: 0\n  reliability: reliable\n"
+                            "  durability: transient_local\n"
+                            "  liveliness: automatic\n  avoid_ros_namespace_conventions: false\n",
+}
+
+
+def write_rosbag2_layout(path: Path, n_state: int = 40) -> dict[str, int]:
+    """An MCAP laid out as rosbag2's MCAP storage plugin writes one, made with the mcap
+    library: profile ros2, chunks without compression, one ros2msg schema per type, channels
+    with ``offered_qos_profiles`` and ``topic_type_hash``, messages with sequence 0 and
+    publish time = log time, the ``rosbag2`` metadata record {ROS_DISTRO: jazzy}."""
+    from mcap.writer import CompressionType, Writer
+
+    from bike_bag.synthetic import encoder, stamp
+
+    enc_state, txt_state = encoder("bike_msgs/msg/BikeState")
+    enc_path, txt_path = encoder("nav_msgs/msg/Path")
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE)
+        w.start(profile="ros2", library="libmcap 1.4.0")
+        s_state = w.register_schema("bike_msgs/msg/BikeState", "ros2msg", txt_state.encode())
+        s_path = w.register_schema("nav_msgs/msg/Path", "ros2msg", txt_path.encode())
+        c_state = w.register_channel("/bike/state", "cdr", s_state, {
+            "offered_qos_profiles": ROSBAG2_QOS["/bike/state"],
+            "topic_type_hash": "RIHS01_" + "0" * 64})
+        c_path = w.register_channel("/bike/reference_path", "cdr", s_path, {
+            "offered_qos_profiles": ROSBAG2_QOS["/bike/reference_path"],
+            "topic_type_hash": "RIHS01_" + "1" * 64})
+        t0 = T0
+        w.add_message(c_path, log_time=t0, publish_time=t0, sequence=0, data=bytes(enc_path(
+            {"header": {"stamp": stamp(t0), "frame_id": "map"}, "poses": []})))
+        for i in range(n_state):
+            t = t0 + i * 20_000_000
+            w.add_message(c_state, log_time=t, publish_time=t, sequence=0, data=bytes(enc_state(
+                {"header": {"stamp": stamp(t), "frame_id": "map"}, "x": float(i),
+                 "covariance": [0.0] * 64, "valid": True})))
+        w.add_metadata("rosbag2", {"ROS_DISTRO": "jazzy"})
+        w.finish()
+    return {"/bike/reference_path": 1, "/bike/state": n_state}
+
+
+def test_replays_a_file_laid_out_as_rosbag2_writes_it(procs, ros_env, tmp_path):
+    path = tmp_path / "rosbag2_layout.mcap"
+    counts = write_rosbag2_layout(path)
+    got, log = _replay(procs, ros_env, tmp_path, path, [], [
+        "/bike/state=bike_msgs/msg/BikeState",
+        "/bike/reference_path=nav_msgs/msg/Path:latched"], counts)
+    assert {t: got[t]["count"] for t in counts} == counts, log
+    span = got["/bike/state"]["last"] - got["/bike/state"]["first"]
+    assert span == pytest.approx(39 * 0.02, abs=0.2)   # played with the recorded timing
