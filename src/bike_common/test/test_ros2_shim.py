@@ -25,7 +25,8 @@ def test_unsupported_verbs_exit_2_with_one_line(capsys):
     assert ros2_shim.main([]) == 2
 
 
-def test_run_lookup_and_prefix(capsys):
+@pytest.mark.ros  # the ament index of the built workspace
+def test_run_lookup():
     path = ros2_shim.find_executable("bike_sim", "plant_node")
     assert path == executable("bike_sim", "plant_node")
     with pytest.raises(LookupError, match="No executable 'nope'.*plant_node"):
