@@ -33,6 +33,15 @@ def test_run_lookup():
         ros2_shim.find_executable("bike_sim", "nope")
     with pytest.raises(LookupError, match="Package 'no_such_pkg' not found"):
         ros2_shim.find_executable("no_such_pkg", "x")
+    # --prefix goes in front, every argument after EXE (--ros-args ...) is passed through
+    out = subprocess.run([str(SHIM), "run", "--prefix", "echo PREFIX", "bike_sim",
+                          "path_publisher", "--ros-args", "-p", "track:=short"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["PREFIX", str(path).replace("plant_node", "path_publisher"),
+                                  "--ros-args", "-p", "track:=short"], out
+    out = subprocess.run([str(SHIM), "run", "bike_sim", "nope"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 1 and "No executable 'nope'" in out.stderr
 
 
 def test_hz_figures():
