@@ -48,9 +48,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the node graph (each node its own process) and record it to MCAP",
-        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC and "
-        "recorder as separate processes, ride the track, stop cleanly, and write "
-        "run.mcap, metrics.json and trajectory.png to the output directory.")
+        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC, "
+        "recorder and viz_node (/tf, odometry, robot description, markers) as separate "
+        "processes, ride the track, stop cleanly, and write run.mcap, metrics.json and "
+        "trajectory.png to the output directory.")
     p.add_argument("--track", default="short", help="built-in track name or a track file")
     p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
