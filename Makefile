@@ -7,16 +7,25 @@ ROOT := $(CURDIR)
 VENV := $(ROOT)/.venv
 ROS_NATIVE := $(wildcard /opt/ros/jazzy/setup.bash)
 ENV := source $(ROOT)/scripts/env.sh
-COLCON := cd $(ROOT)/ros2_ws && COLCON_DEFAULTS_FILE=$(ROOT)/ros2_ws/colcon_defaults.yaml colcon
+# colcon runs under the venv's interpreter, so the entry points' shebang is one that sees every
+# Python dependency (scripts/venv_colcon.py)
+COLCON := cd $(ROOT)/ros2_ws && COLCON_DEFAULTS_FILE=$(ROOT)/ros2_ws/colcon_defaults.yaml python $(ROOT)/scripts/venv_colcon.py
 PYTEST_ARGS ?=
 RUN_ARGS ?= --track short --speed-kmh 14
 
 ifeq ($(ROS_NATIVE),)
-REQS := requirements/ros-wheels.txt requirements/python.txt
+REQS := requirements/ros-wheels.txt requirements/python.txt requirements/dev.txt
 VENV_FLAGS :=
 else
-REQS := requirements/python.txt
+REQS := requirements/python.txt requirements/dev.txt
 VENV_FLAGS := --system-site-packages
+endif
+# Standard interface packages the wheels lack (ros2_ws/wheel_compat/README.md): built only where
+# /opt/ros/jazzy does not provide them.
+ifeq ($(wildcard /opt/ros/jazzy/share/tf2_msgs/package.xml),)
+COLCON_PATHS := --base-paths ../src ../hardware wheel_compat
+else
+COLCON_PATHS :=
 endif
 
 .PHONY: setup build test test-ride lint run bench clean help
@@ -46,7 +55,7 @@ setup: $(VENV)/.stamp-reqs
 
 # colcon, then the Whipple bicycle's generated and compiled code (cached; bike_model.whipple_codegen)
 build:
-	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build"
+	$(ENV) && flock $(ROOT)/ros2_ws/.colcon.lock -c "$(COLCON) build $(COLCON_PATHS)"
 	$(ENV) && python -m bike_model.whipple_codegen
 
 lint: setup

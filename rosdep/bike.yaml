@@ -30,3 +30,7 @@ python3-pyarrow-pip:
   ubuntu:
     pip:
       packages: [pyarrow]
+python3-foxglove-sdk-pip:
+  ubuntu:
+    pip:
+      packages: [foxglove-sdk]

@@ -33,6 +33,7 @@ LAYER = {
     "bike_model": 2,
     "bike_balance": 3,
     "bike_bag": 3,
+    "bike_viz": 3,
     "bike_mpc": 4,
     "bike_estimation": 4,
     "bike_sim": 5,
@@ -68,11 +69,14 @@ ROSDEP_KEYS = {
     "pyarrow": "python3-pyarrow-pip",
     "tqdm": "python3-tqdm",
     "psutil": "python3-psutil",
+    "foxglove": "python3-foxglove-sdk-pip",
+    "websocket": "python3-websocket",
 }
 #: Modules of ROS packages (rosdep key = module name, found in jazzy_packages.txt).
 ROS_MODULES = {"rclpy", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",
                "geometry_msgs", "lifecycle_msgs", "nav_msgs", "rcl_interfaces",
-               "rosgraph_msgs", "sensor_msgs", "std_msgs", "std_srvs"}
+               "rosgraph_msgs", "sensor_msgs", "std_msgs", "std_srvs", "tf2_msgs",
+               "visualization_msgs"}
 
 
 class Source:
@@ -283,11 +287,33 @@ def _resolvable_keys() -> set[str]:
     return keys
 
 
+#: Stand-ins for standard interface packages the PyPI wheels lack (ros2_ws/wheel_compat).
+WHEEL_COMPAT = ROOT / "ros2_ws" / "wheel_compat"
+
+
+def _compat_packages() -> dict[str, Path]:
+    return {ET.parse(x).getroot().findtext("name"): x.parent
+            for x in sorted(WHEEL_COMPAT.glob("*/package.xml"))}
+
+
+def test_wheel_compat_packages_stand_in_for_jazzy_ones(graph):
+    """Each is a released Jazzy package of the same name (built only where /opt/ros/jazzy lacks
+    it: the Makefile), never a project package, and only defines messages."""
+    packages, _ = graph
+    compat = _compat_packages()
+    assert "tf2_msgs" in compat
+    jazzy = set((ROSDEP_SNAPSHOT / "jazzy_packages.txt").read_text().split())
+    assert set(compat) <= jazzy and not set(compat) & set(packages)
+    for name, d in compat.items():
+        assert {p.name for p in d.iterdir()} <= {"package.xml", "CMakeLists.txt", "msg"}, name
+    assert "wheel_compat" in (ROOT / "Makefile").read_text()
+
+
 def test_every_declared_key_resolves(graph):
     packages, _ = graph
     keys = _resolvable_keys() | set(packages)
     bad = []
-    for name, pkg_dir in packages.items():
+    for name, pkg_dir in {**packages, **_compat_packages()}.items():
         root = ET.parse(pkg_dir / "package.xml").getroot()
         for tag in ("depend", "exec_depend", "test_depend", "build_depend",
                     "buildtool_depend"):

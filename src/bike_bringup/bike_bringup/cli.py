@@ -33,7 +33,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
                     mpc_config=args.mpc_config, timeout_s=args.timeout,
                     realtime=not args.no_realtime, plant_model=args.plant_model,
-                    whipple_params=args.whipple_params, mu=args.mu)
+                    whipple_params=args.whipple_params, mu=args.mu, viz=not args.no_viz,
+                    view=args.view, view_host=args.view_host, view_port=args.view_port)
     t0 = time.monotonic()
     try:
         result = run_graph(cfg)
@@ -59,9 +60,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the node graph (each node its own process) and record it to MCAP",
-        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC and "
-        "recorder as separate processes, ride the track, stop cleanly, and write "
-        "run.mcap, metrics.json and trajectory.png to the output directory.")
+        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC, "
+        "recorder and viz_node (/tf, odometry, robot description, markers) as separate "
+        "processes, ride the track, stop cleanly, and write run.mcap, metrics.json and "
+        "trajectory.png to the output directory.")
     p.add_argument("--track", default="short", help="built-in track name or a track file")
     p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
@@ -84,6 +86,16 @@ def register(subparsers) -> None:
     p.add_argument("--no-realtime", action="store_true",
                    help="run the control chain with normal scheduling (default: plant, "
                    "estimator, balance and MPC at SCHED_FIFO where permitted)")
+    p.add_argument("--no-viz", action="store_true",
+                   help="without viz_node (/tf, /tf_static, /bike/odom, "
+                   "/sim/ground_truth/odom, /robot_description, /bike/markers)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view: a Foxglove WebSocket server relaying every "
+                   "topic (connect Foxglove to ws://HOST:PORT; config/foxglove_layout.json)")
+    p.add_argument("--view-host", default="127.0.0.1", metavar="HOST",
+                   help="address the live view binds (default 127.0.0.1)")
+    p.add_argument("--view-port", type=int, default=8765, metavar="PORT",
+                   help="port of the live view (default 8765)")
     p.set_defaults(func=_cmd_run)
 
 
@@ -105,6 +117,9 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--node-param", action="append", default=[], metavar="PROC.NAME=VALUE",
                    help="extra parameter of one process in every run, e.g. "
                    "estimator_node.watchdog_rate_hz=50.0 (value parsed as YAML; repeatable)")
+    p.add_argument("--view", choices=("off", "on", "both"), default="off",
+                   help="the live view with a headless viewer subscribed to every channel: "
+                   "off, on, or both side by side (each seed once per variant, interleaved)")
     p.add_argument("--ab", default=None, metavar="PROC.NAME=V1,V2[,...]",
                    help="side by side over the values of one parameter, e.g. "
                    "plant.imu_first=true,false (each seed once per value, interleaved)")
@@ -120,7 +135,8 @@ def _cmd_bench_graph(args: argparse.Namespace) -> int:
         ab = parse_node_param_values(args.ab) if getattr(args, "ab", None) else None
         rep = bench_graph(args.runs, args.track, args.speed_kmh, args.seed, args.out,
                           args.timeout, progress, scheduling=args.scheduling,
-                          executor=args.executor, node_params=node_params, ab=ab)
+                          executor=args.executor, node_params=node_params, ab=ab,
+                          view=getattr(args, "view", "off"))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
