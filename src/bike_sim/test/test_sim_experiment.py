@@ -47,7 +47,8 @@ def test_results_do_not_depend_on_the_number_of_workers():
 
 def test_compare_improved_beats_paper_at_16_and_18_kmh(tmp_path):
     """Point-mass plant, evaluation seeds: improved completes with a lower MSE than paper (at
-    10-14 and 20 km/h its bounded lean-setpoint rate and curve speeds cost MSE: docs/improvements.md)."""
+    10-14 and 20 km/h its bounded lean-setpoint rate and curve speeds cost MSE:
+    docs/improvements.md)."""
     out = tmp_path / "cmp"
     rc = _bike(["experiment", "compare", "--configs", "paper,improved", "--out", str(out),
                 "--jobs", "2", "--speeds", "16,18", "--seeds", "2", "--tracks", "short",
