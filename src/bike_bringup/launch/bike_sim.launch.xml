@@ -27,6 +27,8 @@
     <param name="speed_kmh" value="$(var speed_kmh)"/>
     <param name="params_file" value="$(var params_file)"/>
     <param name="mpc_config" value="$(var mpc_config)"/>
+    <!-- improved's lean-setpoint step (the node parameter sets du over the file's) -->
+    <param name="dphi_ref_max" value="0.08"/>
     <env name="BIKE_RT_PRIORITY" value="20"/>
   </node>
   <node pkg="bike_estimation" exec="estimator_node">
@@ -35,6 +37,9 @@
   </node>
   <node pkg="bike_balance" exec="balance_node">
     <param name="state_timeout_s" value="0.1"/>
+    <!-- improved's balance options: D on the lean rate, setpoint slew 0.8 rad/s -->
+    <param name="derivative_input" value="lean_rate"/>
+    <param name="setpoint_slew" value="0.8"/>
     <env name="BIKE_RT_PRIORITY" value="25"/>
   </node>
   <node pkg="bike_sim" exec="plant_node">
