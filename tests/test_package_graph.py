@@ -35,6 +35,7 @@ LAYER = {
     "bike_bag": 3,
     "bike_mpc": 4,
     "bike_estimation": 4,
+    "bike_supervisor": 4,
     "bike_sim": 5,
     "bike_can_bridge": 6,
     "bike_bringup": 7,

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MpcStatus.msg"
   "msg/BalanceStatus.msg"
   "msg/PlantStatus.msg"
+  "msg/SupervisorStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

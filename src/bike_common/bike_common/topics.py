@@ -15,6 +15,7 @@ MPC_STATUS = "/bike/mpc/status"        # bike_msgs/MpcStatus, 10 Hz
 MPC_PREDICTION = "/bike/mpc/prediction"  # nav_msgs/Path, 10 Hz
 BALANCE_STATUS = "/bike/balance/status"  # bike_msgs/BalanceStatus, 100 Hz
 PLANT_STATUS = "/bike/plant/status"    # bike_msgs/PlantStatus, 10 Hz (sim plant, CAN bridge)
+SUPERVISOR_STATUS = "/bike/supervisor/status"  # bike_msgs/SupervisorStatus, 20 Hz
 GROUND_TRUTH = "/sim/ground_truth"     # bike_msgs/BikeState, 100 Hz (sim plant only)
 DIAGNOSTICS = "/diagnostics"           # diagnostic_msgs/DiagnosticArray, 1 Hz
 CLOCK = "/clock"                       # rosgraph_msgs/Clock (sim time)

@@ -1,0 +1,1 @@
+"""Safety supervisor of the riderless bicycle: modes, transitions, command-gate limits."""

@@ -1,0 +1,422 @@
+"""The safety supervisor's decision core (no rclpy; docs/safety.md has the transition table).
+
+:class:`Supervisor` is fed what the node receives (``on_imu``, ``on_state``, ``on_mpc_status``,
+...) with a monotonic time ``now`` [s] of the caller's choosing (the node passes
+``time.monotonic()``, tests an injected clock), and :meth:`Supervisor.tick` (20 Hz) evaluates
+the inputs into reasons and the reasons into a mode:
+
+* ``fatal`` reasons (a fall, an operator e-stop) -> ESTOP, latched until
+  :meth:`Supervisor.release_estop` (an explicit operator action);
+* ``stop`` reasons (state, IMU, encoders or balance lost, lean estimate uncertain, DEGRADED for
+  too long, start-up not finished in time, goal reached) -> STOPPING, then STOPPED once the
+  speed limit has reached 0 and the bike is slower than ``stopped_speed``;
+* ``degrade`` reasons (GNSS lost, MPC lost or in its safe stop, position estimate uncertain, a
+  sensor rate too low, a node's diagnostics at ERROR) -> DEGRADED, back to TRACKING once none
+  has been present for ``recover_hold_s``;
+* STARTUP -> TRACKING once every input is present, no reason is active and the estimate has
+  converged (position and lean std below the ``converge_*`` bounds) for ``converge_hold_s``.
+
+The command gate's limits (published in the status, applied by the consumers with
+:class:`bike_common.command_gate.CommandGate`) follow the mode: the lean-setpoint limit moves
+to the mode's target at ``lean_limit_rate`` (so the MPC's first commands after STARTUP are
+bounded by a ramp from 0), the speed limit falls from the bike's speed to the mode's target at
+``decel_*`` (DEGRADED: ``degraded_speed``; STOPPING: 0), is 0 at once in STOPPED and ESTOP, and
+jumps back to "no limit" in TRACKING.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from bike_common.command_gate import (
+    DEGRADED,
+    ESTOP,
+    MODE_NAMES,
+    STARTUP,
+    STOPPED,
+    STOPPING,
+    TRACKING,
+)
+
+__all__ = ["INPUTS", "Supervisor", "SupervisorConfig", "SupervisorError", "Snapshot"]
+
+#: The inputs watched for freshness: name -> what loses it means.
+INPUTS = ("imu", "joints", "gnss", "state", "mpc", "balance", "plant")
+#: MpcStatus codes (bike_msgs/MpcStatus).
+MPC_SOLVED, MPC_FALLBACK, MPC_SAFE_STOP, MPC_GOAL, MPC_NO_PATH, MPC_NO_STATE, MPC_STANDBY = \
+    range(7)
+#: BalanceStatus codes (bike_msgs/BalanceStatus).
+BAL_OK, BAL_NO_TRACKING, BAL_ERROR, BAL_FALLBACK = range(4)
+
+
+class SupervisorError(ValueError):
+    """A configuration value was refused."""
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Thresholds of the supervisor (SI units; parameters of ``supervisor``)."""
+
+    #: an input is lost when its newest message is older than this [s]
+    timeouts: dict = field(default_factory=lambda: {
+        "imu": 0.15, "joints": 0.15, "gnss": 0.5, "state": 0.15, "mpc": 0.5,
+        "balance": 0.15, "plant": 0.5})
+    #: nominal rates [Hz]; a rate below ``min_rate_fraction`` of it over ``rate_window_s`` is
+    #: a degrade reason
+    rates_hz: dict = field(default_factory=lambda: {
+        "imu": 100.0, "joints": 100.0, "gnss": 10.0, "state": 100.0})
+    min_rate_fraction: float = 0.5
+    rate_window_s: float = 1.0
+    #: estimate: 1-sigma bounds [m], [rad]
+    converge_pos_std: float = 0.5
+    converge_lean_std: float = math.radians(2.0)
+    converge_hold_s: float = 0.5
+    degraded_pos_std: float = 2.0
+    stop_lean_std: float = math.radians(5.0)
+    #: time limits [s]
+    recover_hold_s: float = 1.0
+    degraded_max_s: float = 15.0
+    startup_timeout_s: float = 60.0
+    #: gate profile
+    max_lean: float = math.pi / 6
+    degraded_lean: float = math.radians(10.0)
+    lean_limit_rate: float = math.radians(10.0)
+    degraded_speed: float = 3.0
+    decel_degraded: float = 0.5
+    decel_stopping: float = 1.0
+    stopped_speed: float = 0.3
+    #: nodes whose /diagnostics at ERROR is a degrade reason ("" = none)
+    diag_nodes: tuple = ("estimator_node", "mpc_node", "can_bridge_node")
+
+    def __post_init__(self) -> None:
+        for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
+                     "converge_lean_std", "degraded_pos_std", "stop_lean_std", "recover_hold_s",
+                     "degraded_max_s", "startup_timeout_s", "lean_limit_rate", "decel_degraded",
+                     "decel_stopping"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise SupervisorError(f"{name} must be finite and > 0, got {v!r}")
+        for name in ("converge_hold_s", "max_lean", "degraded_lean", "degraded_speed",
+                     "stopped_speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise SupervisorError(f"{name} must be finite and >= 0, got {v!r}")
+        if set(self.timeouts) != set(INPUTS):
+            raise SupervisorError(f"timeouts must name exactly {INPUTS}")
+        for k, v in self.timeouts.items():
+            if not (math.isfinite(v) and v > 0):
+                raise SupervisorError(f"timeout of {k} must be finite and > 0, got {v!r}")
+        if self.degraded_lean > self.max_lean:
+            raise SupervisorError("degraded_lean must be <= max_lean")
+        if self.converge_pos_std > self.degraded_pos_std:
+            raise SupervisorError("converge_pos_std must be <= degraded_pos_std")
+
+
+@dataclass
+class Snapshot:
+    """What the status message carries after one :meth:`Supervisor.tick`."""
+
+    mode: int
+    mode_name: str
+    reasons: tuple
+    speed_limit: float
+    lean_limit: float
+    time_in_mode: float
+    transitions: int
+    degraded_entries: int
+    inputs_stale: int
+    rejected_inputs: int
+
+
+class _Input:
+    __slots__ = ("last", "seen", "stamps", "lost")
+
+    def __init__(self):
+        self.last: float | None = None
+        self.seen = False
+        self.stamps: deque = deque()
+        self.lost = False
+
+
+class Supervisor:
+    """See the module docstring. ``now`` is the monotonic time of the first tick's clock."""
+
+    def __init__(self, config: SupervisorConfig | None = None, now: float = 0.0):
+        self.cfg = config if config is not None else SupervisorConfig()
+        self.t0 = float(now)
+        self.inputs = {k: _Input() for k in INPUTS}
+        self.mode = STARTUP
+        self.t_mode = float(now)
+        self.t_last_tick: float | None = None
+        self.reasons: tuple = ("waiting_for_inputs",)
+        self.transitions = 0
+        self.degraded_entries = 0
+        self.inputs_stale = 0
+        self.rejected_inputs = 0
+        self.history: list[tuple[float, str, str]] = [(float(now), "STARTUP", "start")]
+        # newest input values
+        self.state_valid = False
+        self.state_fallen = False
+        self.v = 0.0
+        self.pos_std = math.inf
+        self.lean_std = math.inf
+        self.mpc_status: int | None = None
+        self.balance_state: int | None = None
+        self.plant_fallen = False
+        self.gnss_fix = True
+        self.diag_errors: dict[str, bool] = {}
+        self.estop_requested = False
+        self._converged_since: float | None = None
+        self._clear_since: float | None = None
+        self.speed_limit = math.inf
+        self.lean_limit = 0.0
+
+    # ------------------------------------------------------------------ inputs
+    def _arrive(self, name: str, now: float) -> None:
+        inp = self.inputs[name]
+        inp.last = now
+        inp.seen = True
+        if name in self.cfg.rates_hz:
+            inp.stamps.append(now)
+            while inp.stamps and now - inp.stamps[0] > self.cfg.rate_window_s:
+                inp.stamps.popleft()
+
+    def on_imu(self, now: float) -> None:
+        self._arrive("imu", now)
+
+    def on_joints(self, now: float) -> None:
+        self._arrive("joints", now)
+
+    def on_gnss(self, now: float, fix: bool = True) -> None:
+        """A GNSS message; ``fix`` False (NavSatFix STATUS_NO_FIX) counts as no GNSS."""
+        if fix:
+            self._arrive("gnss", now)
+
+    def on_state(self, now: float, valid: bool, v: float, pos_std: float, lean_std: float,
+                 fallen: bool = False) -> bool:
+        """A /bike/state. Non-finite speed or std is refused (counted); the message still
+        proves the estimator alive only when it is valid."""
+        if not all(math.isfinite(x) or (x == math.inf) for x in (pos_std, lean_std)) \
+                or not math.isfinite(v):
+            self.rejected_inputs += 1
+            return False
+        self.state_valid = bool(valid)
+        self.state_fallen = bool(fallen) and bool(valid)
+        if valid:
+            self._arrive("state", now)
+            self.v = float(v)
+            self.pos_std = float(pos_std)
+            self.lean_std = float(lean_std)
+        return True
+
+    def on_mpc_status(self, now: float, status: int) -> None:
+        if int(status) not in range(7):
+            self.rejected_inputs += 1
+            return
+        self._arrive("mpc", now)
+        self.mpc_status = int(status)
+
+    def on_balance_status(self, now: float, state: int) -> None:
+        if int(state) not in range(4):
+            self.rejected_inputs += 1
+            return
+        self._arrive("balance", now)
+        self.balance_state = int(state)
+
+    def on_plant_status(self, now: float, fallen: bool) -> None:
+        self._arrive("plant", now)
+        self.plant_fallen = self.plant_fallen or bool(fallen)
+
+    def on_diagnostic(self, name: str, level: int) -> None:
+        """One DiagnosticStatus (``name``: the node's name, e.g. its hardware_id); only nodes
+        of ``diag_nodes`` count."""
+        if name in self.cfg.diag_nodes:
+            self.diag_errors[name] = int(level) >= 2
+
+    def request_estop(self) -> None:
+        """An operator (or a fault detector) asks for the e-stop: ESTOP at the next tick."""
+        self.estop_requested = True
+
+    def release_estop(self) -> bool:
+        """The explicit operator action that leaves ESTOP (to STOPPED: the ride is over, a new
+        ride needs a new start). False when not in ESTOP or while a fatal reason holds."""
+        if self.mode != ESTOP:
+            return False
+        self.estop_requested = False
+        if self._fatal():
+            return False
+        self._enter(STOPPED, "operator_release", self.t_last_tick or self.t0)
+        return True
+
+    # ------------------------------------------------------------------ evaluation
+    def _fresh(self, name: str, now: float) -> bool:
+        inp = self.inputs[name]
+        return inp.last is not None and now - inp.last <= self.cfg.timeouts[name]
+
+    def _rate_low(self, name: str, now: float) -> bool:
+        inp = self.inputs[name]
+        nominal = self.cfg.rates_hz.get(name)
+        if nominal is None or inp.last is None or not inp.stamps:
+            return False
+        if now - self.t_first_seen(name) < self.cfg.rate_window_s:
+            return False   # not a whole window yet
+        while inp.stamps and now - inp.stamps[0] > self.cfg.rate_window_s:
+            inp.stamps.popleft()
+        return len(inp.stamps) / self.cfg.rate_window_s < self.cfg.min_rate_fraction * nominal
+
+    def t_first_seen(self, name: str) -> float:
+        inp = self.inputs[name]
+        return inp.stamps[0] if inp.stamps else (inp.last or 0.0)
+
+    def _fatal(self) -> list[str]:
+        r = []
+        if self.plant_fallen or self.state_fallen:
+            r.append("fallen")
+        if self.estop_requested:
+            r.append("operator_estop")
+        return r
+
+    def evaluate(self, now: float) -> tuple[list[str], list[str], list[str]]:
+        """(fatal, stop, degrade) reasons at ``now``."""
+        c = self.cfg
+        stop, degrade = [], []
+        fresh = {k: self._fresh(k, now) for k in INPUTS}
+        for k in INPUTS:
+            inp = self.inputs[k]
+            lost = inp.seen and not fresh[k]
+            if lost and not inp.lost:
+                self.inputs_stale += 1
+            inp.lost = lost
+        if self.inputs["state"].seen and not fresh["state"]:
+            stop.append("state_lost")
+        if self.inputs["imu"].seen and not fresh["imu"]:
+            stop.append("imu_lost")
+        if self.inputs["joints"].seen and not fresh["joints"]:
+            stop.append("joints_lost")
+        if self.inputs["balance"].seen and not fresh["balance"]:
+            stop.append("balance_lost")
+        elif fresh["balance"] and self.balance_state == BAL_ERROR:
+            stop.append("balance_error")
+        if fresh["state"] and self.lean_std > c.stop_lean_std and self.mode != STARTUP:
+            stop.append("lean_uncertain")
+        if self.mpc_status == MPC_GOAL and fresh["mpc"]:
+            stop.append("goal")
+        if self.mode == DEGRADED and now - self.t_mode > c.degraded_max_s:
+            stop.append("degraded_too_long")
+        if self.mode == STARTUP and now - self.t0 > c.startup_timeout_s:
+            stop.append("startup_timeout")
+        if self.inputs["gnss"].seen and not fresh["gnss"]:
+            degrade.append("gnss_lost")
+        if self.inputs["mpc"].seen and not fresh["mpc"]:
+            degrade.append("mpc_lost")
+        elif fresh["mpc"] and self.mpc_status == MPC_SAFE_STOP:
+            degrade.append("mpc_safe_stop")
+        elif fresh["mpc"] and self.mpc_status == MPC_NO_STATE and self.mode != STARTUP:
+            degrade.append("mpc_no_state")
+        if fresh["state"] and self.pos_std > c.degraded_pos_std:
+            degrade.append("position_uncertain")
+        for k in c.rates_hz:
+            if fresh[k] and self._rate_low(k, now):
+                degrade.append(f"{k}_rate_low")
+        for name, err in sorted(self.diag_errors.items()):
+            if err:
+                degrade.append(f"{name}_error")
+        return self._fatal(), stop, degrade
+
+    def _ready(self, now: float) -> bool:
+        """STARTUP -> TRACKING: every input fresh and the estimate converged."""
+        c = self.cfg
+        need = ("imu", "joints", "gnss", "state", "mpc", "balance")
+        return (all(self._fresh(k, now) for k in need) and self.state_valid
+                and self.pos_std <= c.converge_pos_std and self.lean_std <= c.converge_lean_std)
+
+    def _enter(self, mode: int, reason: str, now: float) -> None:
+        if mode == self.mode:
+            return
+        if mode in (STOPPING, DEGRADED):
+            # the deceleration starts from the bike's speed, not from "no limit"
+            self.speed_limit = min(self.speed_limit, max(self.v, 0.0))
+        if mode == DEGRADED:
+            self.degraded_entries += 1
+        self.mode = mode
+        self.t_mode = now
+        self.transitions += 1
+        self._clear_since = None
+        self.history.append((now, MODE_NAMES[mode], reason))
+
+    def tick(self, now: float) -> Snapshot:
+        """Evaluate and move the mode and the gate limits to ``now``."""
+        dt = 0.0 if self.t_last_tick is None else max(0.0, now - self.t_last_tick)
+        self.t_last_tick = now
+        fatal, stop, degrade = self.evaluate(now)
+        m = self.mode
+        if fatal and m != ESTOP:
+            self._enter(ESTOP, fatal[0], now)
+        elif m == STARTUP:
+            started = all(self.inputs[k].seen for k in ("imu", "joints", "state", "balance"))
+            if stop and (started or "startup_timeout" in stop):
+                self._enter(STOPPING, stop[0], now)
+            elif not stop and not degrade and self._ready(now):
+                if self._converged_since is None:
+                    self._converged_since = now
+                if now - self._converged_since >= self.cfg.converge_hold_s:
+                    self._enter(TRACKING, "converged", now)
+            else:
+                self._converged_since = None
+        elif m == TRACKING:
+            if stop:
+                self._enter(STOPPING, stop[0], now)
+            elif degrade:
+                self._enter(DEGRADED, degrade[0], now)
+        elif m == DEGRADED:
+            if stop:
+                self._enter(STOPPING, stop[0], now)
+            elif degrade:
+                self._clear_since = None
+            else:
+                if self._clear_since is None:
+                    self._clear_since = now
+                if now - self._clear_since >= self.cfg.recover_hold_s:
+                    self._enter(TRACKING, "recovered", now)
+        elif m == STOPPING:
+            slow = self.v <= self.cfg.stopped_speed or not self._fresh("state", now)
+            if self.speed_limit <= 0.0 and slow:
+                self._enter(STOPPED, "stopped", now)
+        if self.mode == STARTUP:
+            self.reasons = tuple(stop + degrade) or (
+                ("converging",) if self.inputs["state"].seen else ("waiting_for_inputs",))
+        else:
+            self.reasons = tuple(fatal + stop + degrade)
+        self._move_limits(dt)
+        return self.snapshot(now)
+
+    def _move_limits(self, dt: float) -> None:
+        c = self.cfg
+        m = self.mode
+        lean_target = {STARTUP: 0.0, TRACKING: c.max_lean, DEGRADED: c.degraded_lean}.get(m, 0.0)
+        step = c.lean_limit_rate * dt
+        if self.lean_limit < lean_target:
+            self.lean_limit = min(lean_target, self.lean_limit + step)
+        else:
+            self.lean_limit = max(lean_target, self.lean_limit - step)
+        if m in (STARTUP, TRACKING):
+            self.speed_limit = math.inf
+        elif m == DEGRADED:
+            target = c.degraded_speed
+            if self.speed_limit > target:
+                self.speed_limit = max(target, self.speed_limit - c.decel_degraded * dt)
+            else:
+                self.speed_limit = target if math.isinf(self.speed_limit) else self.speed_limit
+        elif m == STOPPING:
+            self.speed_limit = max(0.0, self.speed_limit - c.decel_stopping * dt)
+        else:  # STOPPED, ESTOP
+            self.speed_limit = 0.0
+            if m == ESTOP:
+                self.lean_limit = 0.0
+
+    def snapshot(self, now: float) -> Snapshot:
+        return Snapshot(self.mode, MODE_NAMES[self.mode], self.reasons, self.speed_limit,
+                        self.lean_limit, now - self.t_mode, self.transitions,
+                        self.degraded_entries, self.inputs_stale, self.rejected_inputs)

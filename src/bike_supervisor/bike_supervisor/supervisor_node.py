@@ -1,0 +1,238 @@
+"""``supervisor``: the safety supervisor on the graph (thin wrapper of :class:`Supervisor`).
+
+Subscribes every sensor topic, /bike/state, /bike/mpc/status, /bike/balance/status,
+/bike/plant/status and /diagnostics; publishes /bike/supervisor/status (SupervisorStatus) at
+``rate_hz`` (20 Hz) and /diagnostics (1 Hz and on every mode change). Every age is taken on
+``time.monotonic()`` at the message's arrival (never a header stamp), so sim time and clock
+steps do not move the watchdogs. Services: ``~/estop`` (std_srvs/Trigger, any node may ask for
+the e-stop) and, only with ``operator_release: true``, ``~/release_estop`` (the explicit
+operator action; without it the e-stop stays latched until the supervisor is restarted).
+The exit summary prints the mode history (``supervisor summary {...}``). docs/safety.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
+from std_srvs.srv import Trigger
+
+from bike_common import topics
+from bike_common.node import (
+    CONTROL_QOS,
+    DEFAULT_PUB_QOS,
+    DEFAULT_QOS,
+    ERROR,
+    OK,
+    SENSOR_QOS,
+    WARN,
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_array,
+    package_config,
+    run_node,
+    yaml_defaults,
+)
+from bike_msgs.msg import BalanceStatus, BikeState, MpcStatus, PlantStatus, SupervisorStatus
+from bike_supervisor.supervisor import (
+    ESTOP,
+    STARTUP,
+    STOPPED,
+    STOPPING,
+    TRACKING,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorError,
+)
+
+NODE_NAME = "supervisor"
+_D = SupervisorConfig()
+
+PARAMS = (
+    ParamSpec("rate_hz", 20.0, "status rate [Hz]", 5.0, 100.0),
+    ParamSpec("imu_timeout_s", _D.timeouts["imu"], "IMU lost after [s]", 0.01, 5.0),
+    ParamSpec("joints_timeout_s", _D.timeouts["joints"], "encoders lost after [s]", 0.01, 5.0),
+    ParamSpec("gnss_timeout_s", _D.timeouts["gnss"], "GNSS lost after [s]", 0.05, 10.0),
+    ParamSpec("state_timeout_s", _D.timeouts["state"], "estimator lost after [s]", 0.01, 5.0),
+    ParamSpec("mpc_timeout_s", _D.timeouts["mpc"], "MPC lost after [s]", 0.05, 10.0),
+    ParamSpec("balance_timeout_s", _D.timeouts["balance"], "balance lost after [s]",
+              0.01, 5.0),
+    ParamSpec("plant_timeout_s", _D.timeouts["plant"], "plant/bridge status lost after [s]",
+              0.05, 10.0),
+    ParamSpec("converge_pos_std", _D.converge_pos_std, "STARTUP -> TRACKING: position std "
+              "below [m]", 0.01, 10.0),
+    ParamSpec("converge_lean_std", _D.converge_lean_std, "STARTUP -> TRACKING: lean std "
+              "below [rad]", 1e-4, 0.5),
+    ParamSpec("converge_hold_s", _D.converge_hold_s, "converged this long first [s]",
+              0.0, 10.0),
+    ParamSpec("degraded_pos_std", _D.degraded_pos_std, "position std above: DEGRADED [m]",
+              0.01, 100.0),
+    ParamSpec("stop_lean_std", _D.stop_lean_std, "lean std above: STOPPING [rad]", 1e-4, 1.0),
+    ParamSpec("recover_hold_s", _D.recover_hold_s, "DEGRADED -> TRACKING after this long "
+              "without a reason [s]", 0.05, 60.0),
+    ParamSpec("degraded_max_s", _D.degraded_max_s, "DEGRADED longer: STOPPING [s]",
+              0.5, 600.0),
+    ParamSpec("startup_timeout_s", _D.startup_timeout_s, "STARTUP longer: STOPPING [s]",
+              1.0, 600.0),
+    ParamSpec("max_lean", _D.max_lean, "lean-setpoint limit in TRACKING [rad]", 0.0, 1.0),
+    ParamSpec("degraded_lean", _D.degraded_lean, "lean-setpoint limit in DEGRADED [rad]",
+              0.0, 1.0),
+    ParamSpec("lean_limit_rate", _D.lean_limit_rate, "the lean limit moves at most this fast "
+              "[rad/s]", 0.001, 10.0),
+    ParamSpec("degraded_speed", _D.degraded_speed, "speed limit in DEGRADED [m/s]", 0.0, 20.0),
+    ParamSpec("decel_degraded", _D.decel_degraded, "deceleration to degraded_speed [m/s^2]",
+              0.01, 10.0),
+    ParamSpec("decel_stopping", _D.decel_stopping, "deceleration in STOPPING [m/s^2]",
+              0.01, 10.0),
+    ParamSpec("stopped_speed", _D.stopped_speed, "STOPPING -> STOPPED below [m/s]", 0.0, 5.0),
+    ParamSpec("operator_release", False, "offer ~/release_estop (the operator's e-stop "
+              "release); false: the e-stop stays latched"),
+)
+
+
+def _config(p: dict) -> SupervisorConfig:
+    timeouts = {k: p[f"{k}_timeout_s"] for k in ("imu", "joints", "gnss", "state", "mpc",
+                                                 "balance", "plant")}
+    names = ("converge_pos_std", "converge_lean_std", "converge_hold_s", "degraded_pos_std",
+             "stop_lean_std", "recover_hold_s", "degraded_max_s", "startup_timeout_s",
+             "max_lean", "degraded_lean", "lean_limit_rate", "degraded_speed",
+             "decel_degraded", "decel_stopping", "stopped_speed")
+    return SupervisorConfig(timeouts=timeouts, **{k: p[k] for k in names})
+
+
+def _std(cov, i: int) -> float:
+    v = cov[i * 9]   # diagonal element (i, i) of a row-major 8x8
+    return math.sqrt(v) if v >= 0.0 else math.inf
+
+
+class SupervisorNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_supervisor",
+                                                                          "supervisor.yaml"),
+                                                           NODE_NAME))
+        try:
+            cfg = _config(p)
+        except SupervisorError as exc:
+            raise ParameterError(f"supervisor parameters refused: {exc}") from exc
+        self.p = p
+        self.core = Supervisor(cfg, now=time.monotonic())
+        self.pub_status = self.create_publisher(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                                DEFAULT_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                              DEFAULT_PUB_QOS)
+        c = self.core
+        now = time.monotonic
+        self.create_subscription(Imu, topics.IMU, lambda m: c.on_imu(now()), SENSOR_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, lambda m: c.on_joints(now()),
+                                 SENSOR_QOS)
+        self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
+        self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
+        self.create_subscription(MpcStatus, topics.MPC_STATUS,
+                                 lambda m: c.on_mpc_status(now(), m.status), DEFAULT_QOS)
+        self.create_subscription(BalanceStatus, topics.BALANCE_STATUS,
+                                 lambda m: c.on_balance_status(now(), m.state), DEFAULT_QOS)
+        self.create_subscription(PlantStatus, topics.PLANT_STATUS,
+                                 lambda m: c.on_plant_status(now(), m.fallen), DEFAULT_QOS)
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diag, DEFAULT_QOS)
+        self.create_service(Trigger, "~/estop", self.on_estop)
+        if p["operator_release"]:
+            self.create_service(Trigger, "~/release_estop", self.on_release)
+        self._msg = SupervisorStatus()
+        self._msg.header.frame_id = topics.BASE_FRAME
+        self._logged_mode = STARTUP
+        self.create_timer(1.0 / p["rate_hz"], self.on_tick)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(f"supervisor at {p['rate_hz']:g} Hz: STARTUP until every input "
+                               "is fresh and the estimate has converged")
+
+    # ------------------------------------------------------------------ inputs
+    def on_gnss(self, msg: NavSatFix) -> None:
+        self.core.on_gnss(time.monotonic(), msg.status.status >= NavSatStatus.STATUS_FIX)
+
+    def on_state(self, msg: BikeState) -> None:
+        cov = msg.covariance
+        pos = max(_std(cov, 0), _std(cov, 1))
+        lean = _std(cov, 4)
+        if not self.core.on_state(time.monotonic(), msg.valid, msg.v, pos, lean, msg.fallen):
+            self.get_logger().warn("rejected /bike/state with NaN/Inf speed or covariance",
+                                   throttle_duration_sec=1.0)
+
+    def on_diag(self, msg: DiagnosticArray) -> None:
+        for s in msg.status:
+            if s.hardware_id != NODE_NAME:
+                self.core.on_diagnostic(s.hardware_id, s.level[0] if isinstance(
+                    s.level, (bytes, bytearray)) else int(s.level))
+
+    def on_estop(self, request, response):
+        self.core.request_estop()
+        self.get_logger().error("e-stop requested through ~/estop")
+        response.success, response.message = True, "e-stop requested"
+        return response
+
+    def on_release(self, request, response):
+        ok = self.core.release_estop()
+        response.success = ok
+        response.message = "e-stop released: STOPPED" if ok else "not released (not in ESTOP " \
+            "or a fatal reason holds)"
+        self.get_logger().warn(f"operator e-stop release: {response.message}")
+        return response
+
+    # ------------------------------------------------------------------ output
+    def on_tick(self) -> None:
+        snap = self.core.tick(time.monotonic())
+        m = self._msg
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.mode = snap.mode
+        m.mode_name = snap.mode_name
+        m.reasons = list(snap.reasons)
+        m.speed_limit = snap.speed_limit
+        m.lean_setpoint_limit = snap.lean_limit
+        m.time_in_mode = snap.time_in_mode
+        m.transitions = snap.transitions
+        m.degraded_entries = snap.degraded_entries
+        m.inputs_stale = snap.inputs_stale
+        m.rejected_inputs = snap.rejected_inputs
+        self.pub_status.publish(m)
+        if snap.mode != self._logged_mode:
+            self._logged_mode = snap.mode
+            t, name, reason = self.core.history[-1]
+            text = f"mode {name} ({reason}); reasons {list(snap.reasons)}"
+            if snap.mode in (TRACKING, STOPPED):
+                self.get_logger().info(text)
+            elif snap.mode in (STOPPING, ESTOP):
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warn(text)
+            self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        c = self.core
+        level = {TRACKING: OK, STARTUP: WARN}.get(c.mode, ERROR if c.mode in
+                                                  (STOPPING, STOPPED, ESTOP) else WARN)
+        self.pub_diag.publish(diagnostic_array(self, level, c.history[-1][1], {
+            "reasons": ",".join(c.reasons), "speed_limit_m_s": f"{c.speed_limit:.3f}",
+            "lean_limit_rad": f"{c.lean_limit:.4f}", "transitions": c.transitions,
+            "inputs_stale": c.inputs_stale, "rejected_inputs": c.rejected_inputs}))
+
+    def on_shutdown(self) -> None:
+        c = self.core
+        t0 = c.history[0][0]
+        summary = {"modes": [[round(t - t0, 3), name, reason] for t, name, reason in c.history],
+                   "transitions": c.transitions, "inputs_stale": c.inputs_stale,
+                   "rejected_inputs": c.rejected_inputs}
+        print("supervisor summary " + json.dumps(summary), flush=True)
+
+
+def main(args=None):
+    sys.exit(run_node(SupervisorNode, args))
+
+
+if __name__ == "__main__":
+    main()

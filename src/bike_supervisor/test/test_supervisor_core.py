@@ -1,0 +1,281 @@
+"""The supervisor's transition table (docs/safety.md), driven with an injected clock.
+
+Each test feeds the inputs a healthy graph produces (IMU and encoders at 100 Hz, GNSS at
+10 Hz, valid states with converged covariance, MPC and balance statuses), then removes or
+spoils one of them and checks the mode and the gate limits the consumers receive. Expected
+values come from the defaults of :class:`SupervisorConfig` (timeouts, decelerations, rates).
+"""
+
+import math
+
+import pytest
+
+from bike_common.command_gate import (
+    DEGRADED,
+    ESTOP,
+    STARTUP,
+    STOPPED,
+    STOPPING,
+    TRACKING,
+)
+from bike_supervisor.supervisor import (
+    BAL_ERROR,
+    BAL_OK,
+    MPC_GOAL,
+    MPC_SOLVED,
+    MPC_STANDBY,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorError,
+)
+
+DT = 0.01   # the feeder's step: the 100 Hz sensor period
+
+
+class Graph:
+    """A healthy graph around a Supervisor: which inputs flow is switched per name."""
+
+    def __init__(self, cfg=None):
+        self.t = 0.0
+        self.sup = Supervisor(cfg, now=0.0)
+        self.on = {k: True for k in ("imu", "joints", "gnss", "state", "mpc", "balance",
+                                     "plant")}
+        self.v = 4.0
+        self.pos_std = 0.05
+        self.lean_std = math.radians(0.5)
+        self.mpc = MPC_SOLVED
+        self.balance = BAL_OK
+        self.fallen = False
+        self.valid = True
+        self._k = 0
+
+    def run(self, seconds: float):
+        """Feed the inputs for ``seconds``, ticking the supervisor at 20 Hz."""
+        snap = None
+        for _ in range(int(round(seconds / DT))):
+            self.t += DT
+            self._k += 1
+            s, t = self.sup, self.t
+            if self.on["imu"]:
+                s.on_imu(t)
+            if self.on["joints"]:
+                s.on_joints(t)
+            if self.on["state"]:
+                s.on_state(t, self.valid, self.v, self.pos_std, self.lean_std, self.fallen)
+            if self.on["balance"]:
+                s.on_balance_status(t, self.balance)
+            if self._k % 10 == 0:
+                if self.on["gnss"]:
+                    s.on_gnss(t)
+                if self.on["mpc"]:
+                    s.on_mpc_status(t, self.mpc)
+                if self.on["plant"]:
+                    s.on_plant_status(t, self.fallen)
+            if self._k % 5 == 0:
+                snap = s.tick(t)
+        return snap
+
+    def tracking(self):
+        snap = self.run(2.0)
+        assert snap.mode == TRACKING, snap
+        return snap
+
+
+def test_startup_waits_for_inputs_and_convergence():
+    g = Graph()
+    g.pos_std = 1.5   # not converged: GNSS not yet fused (converge_pos_std 0.5 m)
+    g.mpc = MPC_STANDBY
+    snap = g.run(3.0)
+    assert snap.mode == STARTUP and snap.reasons == ("converging",)
+    assert snap.lean_limit == 0.0 and snap.speed_limit == math.inf
+    g.pos_std = 0.1
+    snap = g.run(0.3)
+    assert snap.mode == STARTUP   # converged for less than converge_hold_s (0.5 s)
+    snap = g.run(0.4)
+    assert snap.mode == TRACKING
+    assert g.sup.history[-1][1:] == ("TRACKING", "converged")
+
+
+def test_startup_nothing_seen_stays_in_startup_until_its_timeout():
+    sup = Supervisor(SupervisorConfig(startup_timeout_s=5.0), now=0.0)
+    assert sup.tick(4.9).mode == STARTUP
+    assert sup.tick(5.1).mode == STOPPING
+    assert sup.history[-1][2] == "startup_timeout"
+
+
+def test_lean_limit_ramps_up_after_startup():
+    """The MPC's first commands are bounded by a lean limit rising from 0 at lean_limit_rate
+    (10 deg/s): 0.5 s into TRACKING it is at most 5 deg."""
+    g = Graph()
+    g.run(0.7)   # converged hold 0.5 s, TRACKING shortly after
+    assert g.sup.mode == TRACKING
+    t_enter = g.sup.t_mode
+    snap = g.run(0.5)
+    # (+ one 50 ms tick: the limit moves in the tick that enters TRACKING)
+    assert snap.lean_limit <= math.radians(10.0) * (g.t - t_enter + 0.05) + 1e-9
+    snap = g.run(3.0)
+    assert snap.lean_limit == pytest.approx(math.pi / 6)
+
+
+def test_gnss_lost_degrades_slows_and_recovers():
+    g = Graph()
+    g.tracking()
+    g.on["gnss"] = False
+    snap = g.run(0.6)   # gnss timeout 0.5 s
+    assert snap.mode == DEGRADED and "gnss_lost" in snap.reasons
+    # speed limit falls from the bike's 4 m/s at decel_degraded 0.5 m/s^2 to degraded_speed 3
+    snap = g.run(1.0)
+    assert 3.0 < snap.speed_limit < 4.0 - 0.4
+    snap = g.run(2.0)
+    assert snap.speed_limit == pytest.approx(3.0)
+    assert snap.lean_limit == pytest.approx(math.radians(10.0))
+    g.on["gnss"] = True
+    snap = g.run(0.5)
+    assert snap.mode == DEGRADED   # clear for less than recover_hold_s (1 s)
+    snap = g.run(1.0)
+    assert snap.mode == TRACKING and snap.speed_limit == math.inf
+    assert g.sup.degraded_entries == 1
+
+
+def test_gnss_lost_for_good_ends_in_a_controlled_stop():
+    g = Graph()
+    g.tracking()
+    g.on["gnss"] = False
+    g.run(0.6)
+    t_degraded = g.sup.t_mode
+    snap = g.run(15.0)   # degraded_max_s 15 s
+    assert snap.mode == STOPPING and g.sup.history[-1][2] == "degraded_too_long"
+    assert g.sup.t_mode - t_degraded == pytest.approx(15.0, abs=0.06)
+
+
+@pytest.mark.parametrize("lost, reason", [("state", "state_lost"), ("imu", "imu_lost"),
+                                          ("joints", "joints_lost"),
+                                          ("balance", "balance_lost")])
+def test_losing_a_chain_input_stops(lost, reason):
+    g = Graph()
+    g.tracking()
+    g.on[lost] = False
+    snap = g.run(0.2)   # those timeouts are 0.15 s
+    assert snap.mode == STOPPING and reason in snap.reasons
+    assert g.sup.history[-1][2] == reason
+
+
+def test_stopping_decelerates_to_stopped():
+    """STOPPING: the speed limit falls from the bike's speed at decel_stopping (1 m/s^2);
+    STOPPED once it is 0 and the bike is slower than stopped_speed (0.3 m/s)."""
+    g = Graph()
+    g.tracking()
+    g.on["mpc"] = False   # first DEGRADED (mpc_lost) ...
+    g.run(0.6)
+    assert g.sup.mode == DEGRADED
+    g.on["balance"] = False   # ... then a stop reason
+    snap = g.run(0.2)
+    assert snap.mode == STOPPING
+    limit0 = snap.speed_limit
+    snap = g.run(1.0)
+    assert snap.speed_limit == pytest.approx(limit0 - 1.0, abs=0.06)
+    assert snap.lean_limit < math.radians(10.0)
+    snap = g.run(4.0)
+    assert snap.mode == STOPPING and snap.speed_limit == 0.0   # bike still at 4 m/s here
+    g.v = 0.2
+    snap = g.run(0.1)
+    assert snap.mode == STOPPED and snap.speed_limit == 0.0
+    g.on["balance"] = True
+    assert g.run(3.0).mode == STOPPED   # no way back from STOPPED
+
+
+def test_mpc_lost_degrades_and_mpc_goal_stops():
+    g = Graph()
+    g.tracking()
+    g.on["mpc"] = False
+    assert g.run(0.6).mode == DEGRADED
+    g.on["mpc"] = True
+    g.mpc = MPC_GOAL
+    snap = g.run(0.2)
+    assert snap.mode == STOPPING and "goal" in snap.reasons
+
+
+def test_estimator_covariance():
+    g = Graph()
+    g.tracking()
+    g.pos_std = 3.0   # > degraded_pos_std 2 m
+    assert g.run(0.1).mode == DEGRADED
+    g.pos_std = 0.1
+    g.lean_std = math.radians(6.0)   # > stop_lean_std 5 deg
+    snap = g.run(0.1)
+    assert snap.mode == STOPPING and "lean_uncertain" in snap.reasons
+
+
+def test_balance_error_stops_and_a_low_rate_degrades():
+    g = Graph()
+    g.tracking()
+    g.balance = BAL_ERROR
+    assert g.run(0.1).mode == STOPPING
+    g = Graph()
+    g.tracking()
+    # IMU at 33 Hz (< 0.5 x 100 Hz) but never older than its timeout
+    g.on["imu"] = False
+    for _ in range(100):
+        g.run(0.03)
+        g.sup.on_imu(g.t)
+    assert g.sup.mode == DEGRADED and "imu_rate_low" in g.sup.reasons
+
+
+def test_fall_is_an_estop_released_only_by_the_operator():
+    g = Graph()
+    g.tracking()
+    g.fallen = True
+    snap = g.run(0.1)
+    assert snap.mode == ESTOP and snap.speed_limit == 0.0 and snap.lean_limit == 0.0
+    g.fallen = False
+    assert g.run(2.0).mode == ESTOP   # latched although the inputs are fine again
+    g.sup.plant_fallen = False
+    assert g.sup.release_estop() is True
+    assert g.sup.mode == STOPPED and g.sup.history[-1][2] == "operator_release"
+
+
+def test_estop_request_and_release_refused_while_fatal():
+    g = Graph()
+    g.tracking()
+    g.sup.request_estop()
+    assert g.run(0.1).mode == ESTOP
+    g.fallen = True
+    g.run(0.1)
+    assert g.sup.release_estop() is False   # the bike lies on the ground
+    assert g.sup.mode == ESTOP
+
+
+def test_bad_inputs_are_counted_not_fatal():
+    g = Graph()
+    g.tracking()
+    assert g.sup.on_state(g.t, True, math.nan, 0.1, 0.01) is False
+    g.sup.on_mpc_status(g.t, 42)
+    g.sup.on_balance_status(g.t, 9)
+    assert g.sup.rejected_inputs == 3
+    assert g.run(0.5).mode == TRACKING
+
+
+def test_clock_steps_of_the_ros_clock_do_not_matter():
+    """The node gives the core time.monotonic() at arrival, never message stamps: a state
+    whose stamp jumps (sim time backwards, a wall-clock step) is just a state. What the core
+    sees is arrival times; a monotonic gap, however, is a real gap."""
+    g = Graph()
+    g.tracking()
+    # a host stall of 100 ms (every input late, below every timeout but the IMU's 150 ms)
+    g.t += 0.1
+    assert g.run(0.5).mode == TRACKING
+    # a 200 ms stall of every input: a real loss of the chain
+    g.t += 0.2
+    g.sup.tick(g.t)
+    assert g.sup.mode == STOPPING
+
+
+def test_config_refuses_bad_values():
+    with pytest.raises(SupervisorError):
+        SupervisorConfig(decel_stopping=0.0)
+    with pytest.raises(SupervisorError):
+        SupervisorConfig(degraded_lean=1.0, max_lean=0.5)
+    with pytest.raises(SupervisorError):
+        SupervisorConfig(timeouts={"imu": 0.1})
+    with pytest.raises(SupervisorError):
+        SupervisorConfig(converge_pos_std=math.nan)
