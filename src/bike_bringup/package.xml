@@ -19,6 +19,7 @@
   <exec_depend>bike_mpc</exec_depend>
   <exec_depend>bike_msgs</exec_depend>
   <exec_depend>bike_sim</exec_depend>
+  <exec_depend>bike_supervisor</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -12,10 +12,18 @@ pytest:
   ``dt`` = the difference of the state stamps (the measurement times), the nominal ``Ts`` for
   the first sample after a (re)start;
 * :meth:`BalanceLoop.tick` is the periodic watchdog (100 Hz): once the newest used state is
-  older than ``state_timeout_s`` it returns a zero, disabled command every period
-  (``STATE_ERROR``, ``rejected_stale`` counts those periods) and the next used state restarts
-  the PID from a clean state (:meth:`BalancePid.reset`). Before the first used state it
-  returns nothing to publish: the plant's launcher holds the bike until the first command;
+  older than ``state_timeout_s`` the **fallback** takes over (``STATE_FALLBACK``): every
+  period the PID runs on the lean and lean rate of :class:`bike_balance.imu_lean.ImuLean`
+  (``/bike/imu`` through :meth:`BalanceLoop.on_imu`, seeded from every used state, so it starts
+  from the last good one), the steer angle dead-reckoned from the last good state with the
+  commanded rates, and a lean setpoint ramping to 0 at ``setpoint_ramp_rate``; the next used
+  state takes over again without a PID reset (bumpless). Only when the IMU is lost too (no
+  sample for ``imu_timeout_s``, or ``fallback`` off) it returns a zero, disabled command every
+  period (``STATE_ERROR``, ``rejected_stale`` counts those periods) and the next used state
+  restarts the PID from a clean state (:meth:`BalancePid.reset`). Before the first used state
+  it returns nothing to publish: the plant's launcher holds the bike until the first command;
+* ``lean_limit`` (set by the node from the supervisor's status through
+  :class:`bike_common.command_gate.CommandGate`) clamps the lean setpoint further;
 * the lean setpoint is the newest tracking command's ``lean_setpoint`` (clamped to
   ``+-max_lean_setpoint``) while that command is at most ``tracking_timeout_s`` old; after
   that, or before the first one, it ramps to zero at ``setpoint_ramp_rate`` rad/s
@@ -40,10 +48,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from .imu_lean import ImuLean
 from .pid import BalanceInputError, BalancePid
 
 __all__ = [
     "STATE_ERROR",
+    "STATE_FALLBACK",
     "STATE_NO_TRACKING",
     "STATE_OK",
     "TRIGGERS",
@@ -54,7 +64,7 @@ __all__ = [
 ]
 
 #: Same values as ``bike_msgs/BalanceStatus``.
-STATE_OK, STATE_NO_TRACKING, STATE_ERROR = 0, 1, 2
+STATE_OK, STATE_NO_TRACKING, STATE_ERROR, STATE_FALLBACK = 0, 1, 2, 3
 TRIGGERS = ("event", "timer")
 
 
@@ -99,9 +109,13 @@ class LoopConfig:
     max_compensation_s: float = 0.03
     age_smoothing: float = 0.05
     release_age_s: float = 0.0
+    fallback: bool = True
+    imu_timeout_s: float = 0.05
+    imu_tau_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("Ts", "state_timeout_s", "tracking_timeout_s", "setpoint_ramp_rate"):
+        for name in ("Ts", "state_timeout_s", "tracking_timeout_s", "setpoint_ramp_rate",
+                     "imu_timeout_s", "imu_tau_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise BalanceInputError(f"{name} must be finite and > 0, got {v!r}")
@@ -129,6 +143,7 @@ class StateSample:
     phi: float
     delta: float
     phi_dot: float = 0.0
+    v: float = math.nan
 
 
 @dataclass
@@ -194,6 +209,15 @@ class BalanceLoop:
         self._track_stamp: int | None = None
         self.age_s: float | None = None            # smoothed age of used states at arrival
         self.compensation_s = 0.0                   # prediction horizon of the last sample
+        # fallback: lean from the IMU, steer dead-reckoned from the last good state
+        self.imu = ImuLean(tau_s=self.cfg.imu_tau_s)
+        self._imu_rx_ns: int | None = None          # node clock at the newest IMU sample
+        self._delta_est = 0.0
+        self._fb_prev_ns: int | None = None
+        self.fallback_cycles = 0
+        self.fallbacks_entered = 0
+        self.rejected_imu = 0
+        self.lean_limit = math.inf                  # the supervisor's gate (node sets it)
 
     # ------------------------------------------------------------------ configuration
     def configure(self, pid: BalancePid | None = None, config: LoopConfig | None = None) -> None:
@@ -222,6 +246,19 @@ class BalanceLoop:
         self._track_stamp = stamp_ns
         return True
 
+    def on_imu(self, gyro, accel, stamp_ns: int, now_ns: int) -> bool:
+        """An IMU sample for the fallback's lean filter; False (counted) if not finite."""
+        if not all(math.isfinite(x) for x in (*gyro, *accel)):
+            self.rejected_imu += 1
+            return False
+        self._imu_rx_ns = now_ns
+        self.imu.update(gyro, accel, stamp_ns)
+        return True
+
+    def imu_fresh(self, now_ns: int) -> bool:
+        return (self._imu_rx_ns is not None
+                and now_ns - self._imu_rx_ns <= self.cfg.imu_timeout_s * 1e9)
+
     def accept_state(self, sample: StateSample, now_ns: int, finite: bool = True,
                      valid: bool = True, fallen: bool = False) -> bool:
         """Gate a state; True if it is used (then it is the newest state)."""
@@ -246,6 +283,8 @@ class BalanceLoop:
         self._last = sample
         self._pending = sample
         self.states_used += 1
+        self.imu.seed(sample.phi, sample.phi_dot, sample.v, sample.stamp_ns)
+        self._delta_est = sample.delta
         return True
 
     def on_state(self, sample: StateSample, now_ns: int, finite: bool = True,
@@ -272,6 +311,8 @@ class BalanceLoop:
         if self._last is None:
             return None  # nothing used yet: publish nothing, the launcher keeps holding
         if now_ns - self._last.stamp_ns > self.cfg.state_timeout_s * 1e9:
+            if self.cfg.fallback and self.imu.seeded and self.imu_fresh(now_ns):
+                return self._fallback(now_ns)
             return self._zero(now_ns)
         if self.cfg.trigger == "timer" and self._pending is not None:
             return self._control(now_ns)
@@ -295,12 +336,51 @@ class BalanceLoop:
                        lean_measured=last.phi if last is not None else 0.0,
                        loop_period=self._period(now_ns))
 
+    def _fallback(self, now_ns: int) -> Command | None:
+        """One PID sample on the IMU's lean (see the module docstring)."""
+        cfg = self.cfg
+        if self.mode != STATE_FALLBACK:
+            self.fallbacks_entered += 1
+            self._fb_prev_ns = None
+        self.fallback_cycles += 1
+        self.rejected_stale += 1
+        dt = cfg.Ts if self._fb_prev_ns is None else min(
+            max((now_ns - self._fb_prev_ns) * 1e-9, 1e-4), 5 * cfg.Ts)
+        self._fb_prev_ns = now_ns
+        if self._restart:
+            self.pid.reset()
+            self._restart = False
+        step = cfg.setpoint_ramp_rate * dt
+        sp = self.setpoint
+        sp = 0.0 if abs(sp) <= step else sp - math.copysign(step, sp)
+        phi = self.imu.phi
+        if cfg.latency_compensation:
+            phi += self.imu.phi_dot * min(cfg.max_compensation_s, cfg.actuation_delay_s)
+        try:
+            u = self.pid.update(sp, phi, self._delta_est if cfg.steer_protection else None, dt)
+        except BalanceInputError:
+            self.rejected_nan += 1
+            return self._zero(now_ns)
+        self._delta_est += u * dt
+        self.setpoint = sp
+        self.mode = STATE_FALLBACK
+        self._pending = None
+        self._prev_ctrl_stamp = None   # the next used state continues with dt = Ts
+        dg = self.pid.diagnostics
+        return Command(steer_rate=u, enable=True, state_stamp_ns=0, state=STATE_FALLBACK,
+                       lean_setpoint=sp, lean_measured=self.imu.phi, error=dg.error, p=dg.p,
+                       i=dg.i, d=dg.d, u_unsat=dg.u_unsat, rate_saturated=dg.rate_saturated,
+                       angle_limited=dg.angle_limited, windup_active=dg.windup_active,
+                       loop_period=self._period(now_ns))
+
     def _control(self, now_ns: int) -> Command | None:
         s = self._pending
         self._pending = None
         cfg = self.cfg
-        if self._restart or self._prev_ctrl_stamp is None:
+        if self._restart:
             self.pid.reset()
+            dt = cfg.Ts
+        elif self._prev_ctrl_stamp is None:   # first sample, or back from the fallback
             dt = cfg.Ts
         else:
             dt = (s.stamp_ns - self._prev_ctrl_stamp) * 1e-9
@@ -315,6 +395,8 @@ class BalanceLoop:
             sp = self.setpoint
             sp = 0.0 if abs(sp) <= step else sp - math.copysign(step, sp)
             state = STATE_NO_TRACKING
+        lim = self.lean_limit   # the supervisor's gate
+        sp = min(max(sp, -lim), lim)
         phi = s.phi
         if cfg.latency_compensation:
             age = max(self.age_s or 0.0, cfg.release_age_s)   # the state's age at publish

@@ -1,16 +1,21 @@
 """``balance_node``: the 100 Hz balance PID on the graph (thin wrapper of :class:`BalanceLoop`).
 
-Subscribes ``/bike/state`` (BikeState) and ``/bike/tracking_cmd`` (TrackingCommand), publishes
+Subscribes ``/bike/state`` (BikeState), ``/bike/tracking_cmd`` (TrackingCommand), ``/bike/imu``
+(the fallback's lean filter, :mod:`bike_balance.imu_lean`) and ``/bike/supervisor/status`` (its
+lean-setpoint limit, through :class:`bike_common.command_gate.CommandGate` on
+``time.monotonic()``: 0, ramped, once a supervisor seen is missing for 200 ms), publishes
 ``/bike/cmd/steer_rate`` (SteerRateCommand), ``/bike/balance/status`` (BalanceStatus) and
 ``/diagnostics`` (1 Hz and on every change of state).
 
 Timing (``trigger``, default ``event``): each used state is answered at once in its callback
 (the command is published before anything else is done), and a timer at ``rate_hz`` is the
-watchdog that commands zero steer rate (``enable`` false) once the newest used state is older
-than ``state_timeout_s``. With ``trigger:=timer`` the timer also runs the PID on the newest
-state (the periodic design, for comparison; see docs/balance.md). With ``release_age_s`` > 0 (event
-trigger, wall time) the callback holds each command until its state is that old, so commands
-leave at the sensor's period rather than with the chain's varying latency. Ages are node-clock time
+watchdog: once the newest used state is older than ``state_timeout_s`` it balances on the
+IMU (STATE_FALLBACK, lean setpoint ramping to 0) and commands zero steer rate (``enable``
+false) only when the IMU is lost too. With ``trigger:=timer`` the timer also runs the PID on
+the newest state (the periodic design, for comparison; see docs/balance.md). With
+``release_age_s`` > 0 (event trigger, wall time) the callback holds each command until its
+state is that old, so commands leave at the sensor's period rather than with the chain's
+varying latency. Ages are node-clock time
 minus header stamps, so ``use_sim_time`` works. Nothing is published on /bike/cmd/steer_rate
 before the first used state (the plant's launcher holds the bike until the first command).
 
@@ -29,9 +34,11 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from sensor_msgs.msg import Imu
 
 from bike_balance.balance_loop import (
     STATE_ERROR,
+    STATE_FALLBACK,
     STATE_NO_TRACKING,
     TRIGGERS,
     BalanceLoop,
@@ -48,13 +55,16 @@ from bike_balance.pid import (
     Gains,
 )
 from bike_common import topics
+from bike_common.command_gate import CommandGate, GateConfig
 from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_PUB_QOS,
     CONTROL_QOS,
     DEFAULT_PUB_QOS,
+    DEFAULT_QOS,
     ERROR,
     OK,
+    SENSOR_QOS,
     WARN,
     ParameterError,
     ParamSpec,
@@ -64,7 +74,13 @@ from bike_common.node import (
     run_node,
     yaml_defaults,
 )
-from bike_msgs.msg import BalanceStatus, BikeState, SteerRateCommand, TrackingCommand
+from bike_msgs.msg import (
+    BalanceStatus,
+    BikeState,
+    SteerRateCommand,
+    SupervisorStatus,
+    TrackingCommand,
+)
 
 NODE_NAME = "balance_node"
 CONFIG_FILE = "balance_node.yaml"
@@ -113,10 +129,21 @@ PARAMS = (
               "old, then publish (fixed delay instead of the chain's varying one; 0 = at once; "
               "off with use_sim_time) [s]", 0.0, 0.02),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate [Hz]", 0.1, 10.0),
+    ParamSpec("fallback", True, "state stale or invalid: balance on the IMU's lean (false: "
+              "zero steer rate at once)"),
+    ParamSpec("imu_timeout_s", 0.05, "no IMU sample this long: the fallback stops (zero steer "
+              "rate) [s]", 0.005, 1.0),
+    ParamSpec("imu_tau_s", 0.5, "time constant of the fallback's accelerometer correction [s]",
+              0.01, 10.0),
+    ParamSpec("require_supervisor", False, "lean setpoint 0 (ramped) while no supervisor "
+              "status arrives (else only once one has been seen)"),
+    ParamSpec("supervisor_timeout_s", 0.2, "supervisor status missing this long: lean limit "
+              "ramps to 0 [s]", 0.02, 5.0),
 )
 PARAM_NAMES = frozenset(s.name for s in PARAMS)
 #: Changing these at runtime would need new timers: refused.
-RESTART_ONLY = frozenset(("rate_hz", "diagnostics_rate_hz", "trigger", "release_age_s"))
+RESTART_ONLY = frozenset(("rate_hz", "diagnostics_rate_hz", "trigger", "release_age_s",
+                          "imu_tau_s", "require_supervisor", "supervisor_timeout_s"))
 
 
 def _derivative(text: str):
@@ -159,12 +186,13 @@ def build(p: dict) -> tuple[BalancePid, LoopConfig]:
                      latency_compensation=p["latency_compensation"],
                      actuation_delay_s=p["actuation_delay_s"],
                      max_compensation_s=p["max_compensation_s"],
-                     release_age_s=p["release_age_s"])
+                     release_age_s=p["release_age_s"], fallback=p["fallback"],
+                     imu_timeout_s=p["imu_timeout_s"], imu_tau_s=p["imu_tau_s"])
     return pid, cfg
 
 
 _isfinite = math.isfinite
-_STATE_NAMES = {0: "OK", 1: "NO_TRACKING", 2: "ERROR"}
+_STATE_NAMES = {0: "OK", 1: "NO_TRACKING", 2: "ERROR", 3: "FALLBACK"}
 
 
 class BalanceNode(Node):
@@ -192,6 +220,12 @@ class BalanceNode(Node):
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
         self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
                                  CONTROL_QOS)
+        self.create_subscription(Imu, topics.IMU, self.on_imu, SENSOR_QOS)
+        self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self.on_supervisor,
+                                 DEFAULT_QOS)
+        self.gate = CommandGate(GateConfig(status_timeout_s=p["supervisor_timeout_s"],
+                                           require_supervisor=p["require_supervisor"]),
+                                now=time.monotonic(), max_lean=cfg.max_lean_setpoint)
         # reused messages: publish() serialises at once, so refilling them is safe
         self._cmd = SteerRateCommand()
         self._cmd.header.frame_id = topics.BASE_FRAME
@@ -227,6 +261,8 @@ class BalanceNode(Node):
                   and _isfinite(msg.v_dot))
         now_ns = self._clock.now().nanoseconds
         self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6, sample.stamp_ns)
+        sample.v = msg.v
+        self.loop.lean_limit = self.gate.lean_limit_now(time.monotonic())
         cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen)
         if cmd is not None:
             if self.loop.cfg.release_age_s > 0.0:
@@ -253,8 +289,23 @@ class BalanceNode(Node):
             self.get_logger().warn("tracking command with a NaN/Inf lean setpoint rejected",
                                    throttle_duration_sec=1.0)
 
+    def on_imu(self, msg: Imu) -> None:
+        w, a = msg.angular_velocity, msg.linear_acceleration
+        st = msg.header.stamp
+        if not self.loop.on_imu((w.x, w.y, w.z), (a.x, a.y, a.z),
+                                st.sec * 1_000_000_000 + st.nanosec,
+                                self._clock.now().nanoseconds):
+            self.get_logger().warn("IMU sample with NaN/Inf rejected", throttle_duration_sec=1.0)
+
+    def on_supervisor(self, msg: SupervisorStatus) -> None:
+        if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit,
+                                   time.monotonic()):
+            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
+                                   throttle_duration_sec=1.0)
+
     def on_tick(self) -> None:
         t0 = time.perf_counter()
+        self.loop.lean_limit = self.gate.lean_limit_now(time.monotonic())
         cmd = self.loop.tick(self._clock.now().nanoseconds)
         if cmd is not None:
             self.publish_command(cmd, t0)
@@ -299,7 +350,12 @@ class BalanceNode(Node):
         log = self.get_logger()
         if mode == STATE_ERROR:
             log.error(f"no valid {topics.STATE} for {self.loop.cfg.state_timeout_s * 1e3:.0f} "
-                      "ms: commanding zero steer rate (enable false)")
+                      f"ms and no {topics.IMU} for the fallback: commanding zero steer rate "
+                      "(enable false)")
+        elif mode == STATE_FALLBACK:
+            log.error(f"no valid {topics.STATE} for {self.loop.cfg.state_timeout_s * 1e3:.0f} "
+                      f"ms: FALLBACK, balancing on the lean from {topics.IMU}, lean setpoint "
+                      "ramps to 0")
         elif mode == STATE_NO_TRACKING:
             log.warn(f"no fresh {topics.TRACKING_CMD}: lean setpoint ramps to zero")
         elif self._diag_mode is not None:
@@ -312,7 +368,9 @@ class BalanceNode(Node):
         if not lp.started:
             level, text = WARN, f"waiting for the first valid {topics.STATE}"
         elif lp.mode == STATE_ERROR:
-            level, text = ERROR, f"{topics.STATE} stale or invalid: zero steer rate"
+            level, text = ERROR, f"{topics.STATE} and {topics.IMU} stale: zero steer rate"
+        elif lp.mode == STATE_FALLBACK:
+            level, text = ERROR, f"{topics.STATE} stale or invalid: FALLBACK on {topics.IMU}"
         elif lp.mode == STATE_NO_TRACKING:
             level, text = WARN, f"{topics.TRACKING_CMD} stale: lean setpoint ramps to zero"
         else:
@@ -324,7 +382,9 @@ class BalanceNode(Node):
             "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
             "rejected_invalid": lp.rejected_invalid, "rejected_order": lp.rejected_order,
             "stale_tracking": lp.stale_tracking, "rejected_tracking": lp.rejected_tracking,
-            "errors_entered": lp.errors_entered,
+            "errors_entered": lp.errors_entered, "fallbacks_entered": lp.fallbacks_entered,
+            "fallback_cycles": lp.fallback_cycles, "rejected_imu": lp.rejected_imu,
+            "lean_limit_rad": f"{lp.lean_limit:.4f}",
             "lean_setpoint_rad": f"{lp.setpoint:.5f}", "speed_cmd_m_s": f"{self.speed_cmd:.3f}",
         }))
 
@@ -351,7 +411,7 @@ class BalanceNode(Node):
         gains_changed = any(p[k] != self.p[k] for k in p
                             if k not in ("state_timeout_s", "tracking_timeout_s",
                                          "setpoint_ramp_rate", "max_lean_setpoint",
-                                         "steer_protection"))
+                                         "steer_protection", "fallback", "imu_timeout_s"))
         self.loop.configure(pid if gains_changed else None, cfg)
         self.p = p
         self.get_logger().info("parameters set: " + ", ".join(
@@ -364,6 +424,8 @@ class BalanceNode(Node):
         summary = {"commands": self.commands, "commands_disabled": self.commands_disabled,
                    "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
                    "stale_tracking": lp.stale_tracking,
+                   "fallbacks_entered": lp.fallbacks_entered,
+                   "fallback_cycles": lp.fallback_cycles,
                    "release_age_s": lp.cfg.release_age_s,
                    "released_held": self.released_held, "released_late": self.released_late,
                    "state_age_at_entry": self.age_entry.summary(),

@@ -25,6 +25,12 @@ balance_node:
     tracking_timeout_s: 0.3         # s: older tracking command -> lean setpoint ramps to 0
     setpoint_ramp_rate: 0.17453292519943295  # rad/s (10 deg/s)
     max_lean_setpoint: 0.5235987755982988    # rad (pi/6, Table III)
+    # fallback and supervisor (docs/safety.md)
+    fallback: true                  # state stale/invalid: balance on the IMU's lean
+    imu_timeout_s: 0.05             # s: no IMU this long -> zero steer rate
+    imu_tau_s: 0.5                  # s: accelerometer correction of the IMU lean
+    require_supervisor: false       # true: lean setpoint 0 until a supervisor status arrives
+    supervisor_timeout_s: 0.2       # s: supervisor seen and missing this long -> lean limit to 0
     # timing
     trigger: event                  # event: answer each state at once; timer: at rate_hz
     release_age_s: 0.0              # s: event trigger, hold each command until its state is this old

@@ -52,6 +52,8 @@ MATCHES = {
     topics.REFERENCE_PATH: (["path_publisher"], ["mpc_node"]),
     topics.TRACKING_CMD: (["mpc_node"], ["balance_node", "plant_node"]),
     topics.STEER_RATE_CMD: (["balance_node"], ["plant_node"]),
+    topics.SUPERVISOR_STATUS: (["supervisor"], ["balance_node", "mpc_node", "plant_node"]),
+    topics.BALANCE_STATUS: (["balance_node"], ["supervisor"]),
 }
 
 
@@ -97,6 +99,9 @@ CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
 #: a timeout made the bike fall on a straight (measured in CI rehearsals); 100 ms is still far
 #: below the ~0.5 s the bike needs to fall.
 GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
+#: mpc_node in ``bike run``: it acts only once the supervisor says TRACKING (the estimate has
+#: converged), so the ride starts without a command jump (docs/safety.md).
+GRAPH_MPC_PARAMS = {"require_supervisor": True}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
@@ -105,20 +110,24 @@ GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
 #: below them. Recorder and path publisher keep normal scheduling. On 2 shared cores the chain
 #: otherwise waits behind every other runnable process (docs/graph.md, "Real-time
 #: scheduling"; docs/decisions.md).
-RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_node": 20}
+RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "supervisor": 22,
+                 "mpc_node": 20}
 # (the CAN side: bike_can_bridge.plant.EMULATION_RT_PRIORITY 30 for server and ECU,
 # BRIDGE_RT_PRIORITY 25 for can_bridge_node)
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
-    """The graph, in start order (recorder first so it sees the latched path, plant last)."""
+    """The graph, in start order (recorder first so it sees the latched path, the supervisor
+    before the nodes that follow its status, plant last)."""
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
     specs = [
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
+        NodeSpec("supervisor", "bike_supervisor", "supervisor"),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",
-                 {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config)}),
+                 {"speed_kmh": cfg.speed_kmh, **common, **GRAPH_MPC_PARAMS,
+                  **_mpc_config_param(cfg.mpc_config)}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node",
                  {**GRAPH_BALANCE_PARAMS,

@@ -182,6 +182,11 @@ class CommandGate:
 
     def lean(self, lean_setpoint: float, now: float) -> float:
         """``lean_setpoint`` [rad] clamped to the lean limit in force now."""
+        lim = self.lean_limit_now(now)
+        return min(max(lean_setpoint, -lim), lim)
+
+    def lean_limit_now(self, now: float) -> float:
+        """The lean-setpoint limit in force now [rad] (see the module docstring)."""
         self._update(now)
         if self._ramp_t0 is not None and self.reason == "supervisor_lost":
             lim = max(0.0, self._ramp_l0 - self.cfg.lean_rate_rad_s * (now - self._ramp_t0))
@@ -190,4 +195,4 @@ class CommandGate:
         else:
             lim = self.max_lean
         self.last_lean_limit = lim
-        return min(max(lean_setpoint, -lim), lim)
+        return lim

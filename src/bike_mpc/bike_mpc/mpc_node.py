@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,6 +29,7 @@ from rclpy.parameter import Parameter
 from rclpy.time import Duration, Time
 
 from bike_common import topics
+from bike_common.command_gate import DEGRADED, MODE_NAMES, STOPPING, TRACKING
 from bike_common.node import (
     CONTROL_PUB_QOS,
     CONTROL_QOS,
@@ -50,7 +52,13 @@ from bike_common.node import (
 from bike_mpc.config import MpcConfigError, config_from_dict, load_config
 from bike_mpc.state import MpcState, pid_model_states
 from bike_mpc.tracker import STATUSES, MpcTracker
-from bike_msgs.msg import BalanceStatus, BikeState, MpcStatus, TrackingCommand
+from bike_msgs.msg import (
+    BalanceStatus,
+    BikeState,
+    MpcStatus,
+    SupervisorStatus,
+    TrackingCommand,
+)
 
 NODE_NAME = "mpc_node"
 
@@ -73,6 +81,11 @@ PARAMS = (
     ParamSpec("goal_radius", 1.0, "goal reached within this distance of the final point [m]",
               0.05, 20.0),
     ParamSpec("laps", 1, "laps of a closed path that make the run (0: endless)", 0, 1000),
+    ParamSpec("require_supervisor", False, "command nothing (STANDBY) until a supervisor "
+              "status says TRACKING; with a supervisor seen, act only in TRACKING, DEGRADED "
+              "and STOPPING (docs/safety.md)"),
+    ParamSpec("supervisor_timeout_s", 0.2, "a supervisor status older than this counts as "
+              "none (STANDBY once a supervisor has been seen or is required) [s]", 0.05, 5.0),
     ParamSpec("max_failures", 3, "consecutive solver failures before the safe command", 1, 100),
     ParamSpec("state_timeout_s", 0.5, "a state older than this is stale: NO_STATE, nothing "
               "commanded [s]", 0.02, 10.0),
@@ -192,6 +205,11 @@ class MpcNode(Node):
         self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
         self.create_subscription(BalanceStatus, topics.BALANCE_STATUS, self.on_balance,
                                  DEFAULT_QOS)
+        self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                 self.on_supervisor, DEFAULT_QOS)
+        self.sup_mode: int | None = None
+        self.sup_rx: float | None = None   # time.monotonic() of the newest status
+        self.cleared = False               # the supervisor has let the MPC act once
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(self.cfg.Ts, self.on_cycle)
         self.create_timer(1.0, self.on_diag)
@@ -283,6 +301,23 @@ class MpcNode(Node):
             self.balance = msg
             self.balance_rx = self.get_clock().now()
 
+    def on_supervisor(self, msg: SupervisorStatus) -> None:
+        if msg.mode < len(MODE_NAMES):
+            self.sup_mode = int(msg.mode)
+            self.sup_rx = time.monotonic()
+
+    def standby(self) -> str:
+        """Why the MPC must not act now ("" when it may): the supervisor's mode, a monotonic
+        age, so a ROS-clock step does not matter."""
+        if self.sup_rx is None:
+            return "no supervisor status yet" if self.p["require_supervisor"] else ""
+        if time.monotonic() - self.sup_rx > self.p["supervisor_timeout_s"]:
+            return "supervisor status lost"
+        if self.sup_mode in (TRACKING, DEGRADED) or (self.sup_mode == STOPPING and self.cleared):
+            self.cleared = True
+            return ""
+        return f"supervisor in {MODE_NAMES[self.sup_mode]}"
+
     def on_path(self, msg: Path) -> None:
         try:
             pts, stamps, closed = parse_path(msg)
@@ -353,6 +388,12 @@ class MpcNode(Node):
             why = ("no valid state yet" if age is None else f"state {age:.2f} s old")
             self._publish_status(status, "no_state", why)
             self.get_logger().warn(f"NO_STATE: {why} on {topics.STATE}; nothing commanded",
+                                   throttle_duration_sec=5.0)
+            return
+        why = self.standby()
+        if why:
+            self._publish_status(status, "standby", why)
+            self.get_logger().info(f"STANDBY: {why}; nothing commanded",
                                    throttle_duration_sec=5.0)
             return
         s = self.state
@@ -435,7 +476,7 @@ class MpcNode(Node):
 
     def on_diag(self) -> None:
         level = {"solved": OK, "goal": OK, "fallback": WARN, "no_path": WARN,
-                 "no_state": WARN, "safe_stop": ERROR}[self.last_status]
+                 "no_state": WARN, "safe_stop": ERROR, "standby": OK}[self.last_status]
         self.pub_diag.publish(diagnostic_array(self, level, self.last_status, {
             "cycles": self.cycles, "commands": self.commands, "paths": self.path_count,
             "rejected_states": self.rejected_states, "rejected_paths": self.rejected_paths,

@@ -28,7 +28,8 @@ from .state import MpcState, as_mpc_state
 __all__ = ["MpcTracker", "MpcResult", "ModelCache", "STATUSES"]
 
 #: Values of :attr:`MpcResult.status`, matching ``bike_msgs/MpcStatus`` STATUS_* constants.
-STATUSES = ("solved", "fallback", "safe_stop", "goal", "no_path", "no_state")
+#: (``standby`` is the node's: the supervisor has not cleared the MPC to act)
+STATUSES = ("solved", "fallback", "safe_stop", "goal", "no_path", "no_state", "standby")
 
 
 @dataclass

@@ -3,7 +3,8 @@ std_msgs/Header header
 
 uint8 STATE_OK = 0            # fresh state, controlling
 uint8 STATE_NO_TRACKING = 1   # tracking command stale: lean setpoint ramps to zero
-uint8 STATE_ERROR = 2         # state stale or invalid past the timeout: zero steer rate
+uint8 STATE_ERROR = 2         # state and IMU stale or invalid past the timeouts: zero steer rate
+uint8 STATE_FALLBACK = 3      # state stale or invalid: balancing on the IMU's lean, setpoint ramps to 0
 uint8 state
 
 float64 lean_setpoint         # [rad] setpoint used this cycle (after ramp)

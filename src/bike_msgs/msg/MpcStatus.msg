@@ -7,6 +7,7 @@ uint8 STATUS_SAFE_STOP = 2    # 3+ failures in a row: lean 0 at reduced speed
 uint8 STATUS_GOAL = 3         # goal reached, stopping
 uint8 STATUS_NO_PATH = 4      # no valid path: nothing commanded
 uint8 STATUS_NO_STATE = 5     # no valid state: nothing commanded
+uint8 STATUS_STANDBY = 6      # the supervisor is not in TRACKING/DEGRADED/STOPPING: nothing commanded
 uint8 status
 string solver_status          # solver's own status text (e.g. "solved", "maximum iterations reached")
 

@@ -2,11 +2,17 @@
 
 Publishes /bike/imu and /bike/joint_states at ``imu_rate_hz``, /bike/gnss at ``gnss_rate_hz``,
 /sim/ground_truth at ``imu_rate_hz``, /bike/plant/status at 10 Hz and /diagnostics at 1 Hz;
-subscribes /bike/cmd/steer_rate and the speed of /bike/tracking_cmd. Wall-time mode by default
-(plant time follows the steady clock); with ``sim_time`` true it publishes /clock and advances
-``real_time_factor`` x faster than the wall. Each command is applied at its arrival (the plant is
-integrated up to that instant first), and the node measures the actuation latency: arrival time
-minus the ``state_stamp`` the command answers (which the estimator takes from the sensor stamp).
+subscribes /bike/cmd/steer_rate, the speed of /bike/tracking_cmd and /bike/supervisor/status.
+The drive speed passes the command gate (:class:`bike_common.command_gate.CommandGate`, on
+``time.monotonic()``): at most the supervisor's ``speed_limit``; once a supervisor has been seen
+(or with ``require_supervisor``) its status missing for ``supervisor_timeout_s`` (200 ms), or
+no speed command for ``speed_timeout_s`` (300 ms) after the first, and the plant acts as
+STOPPING on its own: the drive decelerates at ``stop_decel`` (docs/safety.md).
+Wall-time mode by default (plant time follows the steady clock); with ``sim_time`` true it
+publishes /clock and advances ``real_time_factor`` x faster than the wall. Each command is
+applied at its arrival (the plant is integrated up to that instant first), and the node
+measures the actuation latency: arrival time minus the ``state_stamp`` the command answers
+(which the estimator takes from the sensor stamp).
 """
 
 from __future__ import annotations
@@ -23,10 +29,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from bike_common import msgconv, topics
+from bike_common.command_gate import MODE_NAMES, CommandGate, GateConfig
 from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_PUB_QOS,
+    DEFAULT_QOS,
     ERROR,
     OK,
     SENSOR_QOS,
@@ -42,7 +50,13 @@ from bike_model.params import load_params
 from bike_model.plant import PHI, V
 from bike_model.sim_plant import SimPlant, SimPlantConfig
 from bike_model.track import load_track
-from bike_msgs.msg import BikeState, PlantStatus, SteerRateCommand, TrackingCommand
+from bike_msgs.msg import (
+    BikeState,
+    PlantStatus,
+    SteerRateCommand,
+    SupervisorStatus,
+    TrackingCommand,
+)
 
 PARAMS = (
     ParamSpec("track", "short", "track whose start pose and heading the bike starts at "
@@ -67,6 +81,13 @@ PARAMS = (
     ParamSpec("real_time_factor", 1.0, "sim-time speed-up (sim_time only)", 0.1, 20.0),
     ParamSpec("steer_rate_envelope", 20.0, "commands beyond this |rate| are counted and clamped "
               "[rad/s]", 0.1, 100.0),
+    ParamSpec("require_supervisor", False, "act as STOPPING when no supervisor status arrives "
+              "(else only once one has been seen)"),
+    ParamSpec("supervisor_timeout_s", 0.2, "supervisor status missing this long: own STOPPING "
+              "[s]", 0.02, 5.0),
+    ParamSpec("speed_timeout_s", 0.3, "no speed command this long (after the first): the drive "
+              "decelerates [s]", 0.02, 10.0),
+    ParamSpec("stop_decel", 1.0, "deceleration of the own STOPPING [m/s^2]", 0.05, 10.0),
 )
 
 
@@ -102,6 +123,14 @@ class PlantNode(Node):
                                  CONTROL_QOS)
         self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
                                  CONTROL_QOS)
+        self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self.on_supervisor,
+                                 DEFAULT_QOS)
+        self.gate = CommandGate(GateConfig(status_timeout_s=p["supervisor_timeout_s"],
+                                           speed_timeout_s=p["speed_timeout_s"],
+                                           decel_m_s2=p["stop_decel"],
+                                           require_supervisor=p["require_supervisor"]),
+                                now=time.monotonic())
+        self._gate_reason = ""
 
         self.commands = 0
         self.rejected = 0
@@ -165,6 +194,7 @@ class PlantNode(Node):
                 self.tick_jitter.add(abs(now - self._last_tick - self.tick_period) * 1e3,
                                      self._ns(now))
             self._last_tick = now
+        self.apply_gate()
         self.advance(None if self.p["sim_time"] else now)
         if self.sim.fallen and not self.fall_reported:
             self.fall_reported = True
@@ -242,7 +272,28 @@ class PlantNode(Node):
             self.get_logger().warn("tracking command with a bad speed rejected",
                                    throttle_duration_sec=1)
             return
-        self.sim.command(speed=msg.speed)
+        self.gate.on_speed(msg.speed, time.monotonic())
+        self.apply_gate()
+
+    def on_supervisor(self, msg: SupervisorStatus) -> None:
+        if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit,
+                                   time.monotonic()):
+            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
+                                   throttle_duration_sec=1)
+
+    def apply_gate(self) -> None:
+        """The drive speed through the command gate (see the module docstring)."""
+        v = self.gate.speed(time.monotonic(), fallback=self.sim.speed_cmd)
+        if v is not None:
+            self.sim.command(speed=v)
+        if self.gate.reason != self._gate_reason:
+            self._gate_reason = self.gate.reason
+            if self.gate.reason:
+                self.get_logger().error(f"acting as STOPPING on its own ({self.gate.reason}): "
+                                        f"the drive decelerates at {self.p['stop_decel']:g} "
+                                        "m/s^2")
+            else:
+                self.get_logger().info("speed commands and supervisor status fresh again")
 
     def on_status(self) -> None:
         m = PlantStatus()
@@ -262,12 +313,17 @@ class PlantNode(Node):
         self._publish(self.pub_diag, diagnostic_array(self, level, msg, {
             "t": f"{self.sim.t:.2f}", "v": f"{s[V]:.2f}", "commands": self.commands,
             "rejected": self.rejected, "clamped": self.clamped,
+            "gate": self.gate.reason or (MODE_NAMES[self.gate.mode] if self.gate.mode
+                                         is not None else "no supervisor"),
+            "speed_cmd": f"{self.sim.speed_cmd:.3f}",
             "latency": json.dumps(self.latencies.summary())}))
 
     def on_shutdown(self) -> None:
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
-                   "clamped": self.clamped, "imu_publish_lag": self.publish_lag.summary(),
+                   "clamped": self.clamped, "own_stops": self.gate.own_stops,
+                   "gate_rejected": self.gate.rejected,
+                   "imu_publish_lag": self.publish_lag.summary(),
                    "imu_publish_done": self.publish_done.summary(),
                    "actuation_latency": self.latencies.summary(),
                    "command_arrival_jitter": self.arrival_jitter.summary(),

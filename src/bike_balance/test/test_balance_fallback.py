@@ -1,0 +1,145 @@
+"""The balance fallback (BalanceLoop + ImuLean, no rclpy) in a closed loop with the sim plant.
+
+The loop is fed what balance_node gets: the plant's IMU samples (bike_model.sim_plant, the
+plant node's own plant and sensor models with the Sec. V-A disturbance and sensor noise) and,
+until the state is "lost", the true state as /bike/state (the estimator's stand-in). After the
+loss the loop has only the IMU. What a user relies on: the bike stays up (no fall, |lean|
+small) on the IMU alone, with a lean setpoint ramping to 0, and the status says FALLBACK; with
+the IMU lost too the command is zero and disabled (and the bike then falls: the reason the
+fallback exists).
+"""
+
+import math
+
+import pytest
+
+from bike_balance.balance_loop import (
+    STATE_ERROR,
+    STATE_FALLBACK,
+    STATE_NO_TRACKING,
+    STATE_OK,
+    BalanceLoop,
+    LoopConfig,
+    StateSample,
+)
+from bike_balance.imu_lean import ImuLean
+from bike_balance.pid import BalancePid
+from bike_model.plant import DELTA, PHI, PHI_DOT, V
+from bike_model.sim_plant import SimPlant, SimPlantConfig
+
+NS = 1_000_000_000
+SPEED = 14 / 3.6   # the paper's 14 km/h: the speed of Table II's gains
+
+
+def _ride(t_loss: float, t_end: float, imu_after_loss: bool = True, seed: int = 1,
+          lean_sp: float = 0.0):
+    sim = SimPlant(config=SimPlantConfig(seed=seed), v0=SPEED)
+    loop = BalanceLoop(BalancePid(), LoopConfig(state_timeout_s=0.1))
+    modes, leans, sps = [], [], []
+    t = 0.0
+    while t < t_end - 1e-9:
+        t = round(t + 0.01, 6)
+        events = sim.advance_to(t)
+        now = int(t * NS) + 2_000_000   # states arrive 2 ms after their sample
+        cmd = None
+        for ev in events:
+            if ev.kind == "imu" and (t < t_loss or imu_after_loss):
+                loop.on_imu(tuple(ev.data.gyro), tuple(ev.data.accel), int(ev.t * NS), now)
+        if t < t_loss:
+            s = sim.plant.state
+            loop.on_tracking(lean_sp, now)
+            cmd = loop.on_state(StateSample(int(t * NS), float(s[PHI]), float(s[DELTA]),
+                                            float(s[PHI_DOT]), float(s[V])), now)
+        tick = loop.tick(now + 5_000_000)
+        cmd = tick or cmd
+        if cmd is not None:
+            sim.command(steer_rate=cmd.steer_rate if cmd.enable else 0.0)
+            modes.append((t, cmd.state))
+            sps.append(cmd.lean_setpoint)
+        leans.append((t, float(sim.plant.state[PHI])))
+    return sim, loop, modes, leans, sps
+
+
+def test_state_lost_the_bike_stays_up_on_the_imu():
+    sim, loop, modes, leans, sps = _ride(t_loss=3.0, t_end=9.0, lean_sp=math.radians(3.0))
+    assert not sim.fallen
+    after = [phi for t, phi in leans if t > 3.5]
+    # upright within a few degrees for 5.5 s on the IMU alone (Sec. V-A disturbance acting)
+    assert max(abs(p) for p in after) < math.radians(5.0)
+    assert [m for t, m in modes if t > 3.2] == [STATE_FALLBACK] * len(
+        [m for t, m in modes if t > 3.2])
+    assert loop.fallbacks_entered == 1 and loop.fallback_cycles > 500
+    # the 3 deg setpoint ramps to 0 at setpoint_ramp_rate (10 deg/s): 0 from 0.3 s on
+    assert sps[-1] == 0.0
+    assert any(m == STATE_OK for t, m in modes if t < 3.0)
+
+
+def test_state_back_after_the_fallback_is_bumpless():
+    sim2 = SimPlant(config=SimPlantConfig(seed=2), v0=SPEED)
+    loop2 = BalanceLoop(BalancePid(), LoopConfig(state_timeout_s=0.1))
+    t, max_rate_after = 0.0, 0.0
+    for _ in range(600):
+        t = round(t + 0.01, 6)
+        events = sim2.advance_to(t)
+        now = int(t * NS) + 2_000_000
+        for ev in events:
+            if ev.kind == "imu":
+                loop2.on_imu(tuple(ev.data.gyro), tuple(ev.data.accel), int(ev.t * NS), now)
+        cmd = None
+        if not 2.0 <= t < 3.0:   # 1 s without state in the middle of the ride
+            s = sim2.plant.state
+            cmd = loop2.on_state(StateSample(int(t * NS), float(s[PHI]), float(s[DELTA]),
+                                             float(s[PHI_DOT]), float(s[V])), now)
+            if 3.0 <= t < 3.2 and cmd is not None:
+                max_rate_after = max(max_rate_after, abs(cmd.steer_rate))
+        cmd = loop2.tick(now + 5_000_000) or cmd
+        if cmd is not None:
+            sim2.command(steer_rate=cmd.steer_rate)
+    assert not sim2.fallen and loop2.fallbacks_entered == 1
+    assert loop2.mode == STATE_NO_TRACKING   # on the states again (no tracking fed here)
+    # no reset kick on the way back: steer rate within what balancing needs (~1 rad/s here)
+    assert max_rate_after < 2.0, max_rate_after
+
+
+def test_imu_lost_too_gives_zero_disabled_commands():
+    sim, loop, modes, leans, _ = _ride(t_loss=2.0, t_end=6.0, imu_after_loss=False)
+    late = [m for t, m in modes if t > 2.2]
+    assert late and set(late) == {STATE_ERROR}
+    assert loop.fallbacks_entered == 0
+    assert sim.fallen   # why the fallback exists: a frozen steer at speed is a fall
+
+
+def test_imu_lean_filter_follows_the_true_lean():
+    """ImuLean alone, seeded once, against the true lean of a balanced ride."""
+    sim = SimPlant(config=SimPlantConfig(seed=3), v0=SPEED)
+    loop = BalanceLoop(BalancePid(), LoopConfig())
+    f = ImuLean()
+    seeded, err = False, []
+    t = 0.0
+    for _ in range(800):
+        t = round(t + 0.01, 6)
+        for ev in sim.advance_to(t):
+            if ev.kind == "imu" and seeded:
+                f.update(tuple(ev.data.gyro), tuple(ev.data.accel), int(ev.t * NS))
+        s = sim.plant.state
+        if not seeded and t >= 1.0:
+            f.seed(float(s[PHI]), float(s[PHI_DOT]), float(s[V]), int(t * NS))
+            seeded = True
+        elif seeded:
+            err.append(abs(f.phi - float(s[PHI])))
+        cmd = loop.on_state(StateSample(int(t * NS), float(s[PHI]), float(s[DELTA]),
+                                        float(s[PHI_DOT])), int(t * NS))
+        sim.command(steer_rate=cmd.steer_rate)
+    assert max(err) < math.radians(1.0), math.degrees(max(err))
+
+
+def test_imu_lean_rejects_bad_samples():
+    f = ImuLean()
+    assert not f.update((0.0, 0.0, 0.0), (0.0, 0.0, 9.8), 10)   # not seeded
+    f.seed(0.0, 0.0, 4.0, 0)
+    assert not f.update((math.nan, 0.0, 0.0), (0.0, 0.0, 9.8), 10)
+    assert f.rejected == 1
+    assert f.update((0.0, 0.0, 0.0), (0.0, 0.0, 9.82), 10_000_000)
+    assert f.phi == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError):
+        ImuLean(tau_s=0.0)
