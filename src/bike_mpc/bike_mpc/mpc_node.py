@@ -208,6 +208,7 @@ class MpcNode(Node):
         self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
                                  self.on_supervisor, DEFAULT_QOS)
         self.sup_mode: int | None = None
+        self.sup_lean_limit = math.inf
         self.sup_rx: float | None = None   # time.monotonic() of the newest status
         self.cleared = False               # the supervisor has let the MPC act once
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -302,8 +303,9 @@ class MpcNode(Node):
             self.balance_rx = self.get_clock().now()
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
-        if msg.mode < len(MODE_NAMES):
+        if msg.mode < len(MODE_NAMES) and msg.lean_setpoint_limit >= 0.0:
             self.sup_mode = int(msg.mode)
+            self.sup_lean_limit = float(msg.lean_setpoint_limit)
             self.sup_rx = time.monotonic()
 
     def standby(self) -> str:
@@ -396,6 +398,8 @@ class MpcNode(Node):
             self.get_logger().info(f"STANDBY: {why}; nothing commanded",
                                    throttle_duration_sec=5.0)
             return
+        # the supervisor's lean limit is a bound of the QP (MpcQp.set_lean_limit)
+        self.trk.set_lean_limit(self.sup_lean_limit if self.sup_rx is not None else math.inf)
         s = self.state
         t = now.nanoseconds * 1e-9
         if self.anchor_pending:

@@ -377,6 +377,28 @@ class MpcQp:
         self._ext = getattr(self.solver, "_solver", None)
 
     # -----------------------------------------------------------------------------------
+    def set_lean_limit(self, limit: float) -> None:
+        """Tighten the lean-setpoint bound to ``|phi*| <= limit`` (never beyond the
+        configured ``u_min``/``u_max``) for the following solves: the supervisor's command
+        gate (docs/safety.md). The plan then obeys the limit balance applies downstream, so
+        the PID states it reads back agree with the command it predicted from (a clamp
+        after the MPC made it push against it: a +-30 deg limit cycle at the start)."""
+        if not limit >= 0.0:   # NaN or negative: refuse, keep the current bound
+            raise ValueError(f"lean limit must be >= 0, got {limit!r}")
+        cfg = self.config
+        lo = max(float(cfg.u_min[1]), -float(limit))
+        hi = min(float(cfg.u_max[1]), float(limit))
+        if lo > hi:   # the configured box excludes 0 and the limit: keep the nearest edge
+            lo = hi = min(max(0.0, float(cfg.u_min[1])), float(cfg.u_max[1]))
+        if (lo, hi) == (self._ub[1], self._ub[3]):
+            return
+        nU = self.layout.nU
+        self.l[1:nU:2] = lo
+        self.u[1:nU:2] = hi
+        self._ub = (self._ub[0], lo, self._ub[2], hi)
+        self._u_min = np.array([float(cfg.u_min[0]), lo])
+        self._u_max = np.array([float(cfg.u_max[0]), hi])
+
     def clip_u_prev(self, u_prev) -> np.ndarray:
         """``u_prev`` clipped to the input bounds, so the rate rows stay feasible."""
         return np.minimum(np.maximum(u_prev, self._u_min), self._u_max)

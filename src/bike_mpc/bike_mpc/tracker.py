@@ -281,6 +281,7 @@ class MpcTracker:
         self.reference: ReferenceExtractor | None = None
         self.rejected_states = 0
         self._x0 = np.zeros(9)
+        self.lean_limit = math.inf   # the supervisor's gate (set_lean_limit)
         self._set_speed(self.config.nominal_speed)
         self.reset()
 
@@ -303,8 +304,15 @@ class MpcTracker:
             A, B, C = self.models.get(v)
             self._qps[key] = MpcQp(A, B, C, self.config, self.state_scale)
         self._qp = self._qps[key]
+        self._qp.set_lean_limit(self.lean_limit)
         self._u_ref = self.config.u_ref
         self._safe_u = np.array([self.config.fallback_speed_factor * v, 0.0])
+
+    def set_lean_limit(self, limit: float) -> None:
+        """``|phi*| <= limit`` [rad] from now on (``inf``: the configured bound only): the
+        supervisor's gate, a bound of the QP (:meth:`MpcQp.set_lean_limit`)."""
+        self._qp.set_lean_limit(limit)
+        self.lean_limit = float(limit)
 
     def set_nominal_speed(self, v: float) -> None:
         """Change the nominal speed (m/s): model Eq. 21 and QP from the per-speed cache

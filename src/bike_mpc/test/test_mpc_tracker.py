@@ -245,3 +245,30 @@ def test_config_file_errors(tmp_path):
     p.write_text("mpc: [1, 2\n")
     with pytest.raises(MpcConfigError, match="invalid YAML"):
         load_config(p)
+
+
+def test_lean_limit_bounds_the_plan_and_lifts_again():
+    """The supervisor's lean limit is a bound of the QP (MpcTracker.set_lean_limit): every
+    planned lean setpoint obeys it, and inf gives the configured pi/6 back."""
+    from bike_model.track import load_track
+
+    trk = MpcTracker()
+    traj = load_track("short")
+    trk.set_path(traj)
+    x, y, psi = float(traj.xy[0, 0]), float(traj.xy[0, 1]), float(traj.psi[0])
+    # 1 m to the side of the path: the unconstrained plan leans hard to come back
+    st = {"x": x - math.sin(psi), "y": y + math.cos(psi), "psi": psi, "phi": 0.0, "phi_dot": 0.0,
+          "delta": 0.0, "delta_dot": 0.0, "v": trk.nominal_speed}
+    free = MpcTracker()
+    free.set_path(traj)
+    r_free = free.step(st, 0.0)
+    assert abs(r_free.phi_ref) > math.radians(2.0)   # the case is one where the bound binds
+    lim = math.radians(2.0)
+    trk.set_lean_limit(lim)
+    res = trk.step(st, 0.0)
+    assert res.status == "solved"
+    assert np.all(np.abs(res.u_plan[:, 1]) <= lim + 1e-9)
+    trk.set_lean_limit(math.inf)
+    assert trk.qp._ub[3] == pytest.approx(math.pi / 6)
+    with pytest.raises(ValueError):
+        trk.set_lean_limit(math.nan)

@@ -282,7 +282,11 @@ class PlantNode(Node):
                                    throttle_duration_sec=1)
 
     def apply_gate(self) -> None:
-        """The drive speed through the command gate (see the module docstring)."""
+        """The drive speed through the command gate (see the module docstring); not while
+        the launcher holds the bike (the rig keeps its speed; a gap of the supervisor's
+        status during start-up must not slow the launch)."""
+        if self.sim.held:
+            return
         v = self.gate.speed(time.monotonic(), fallback=self.sim.speed_cmd)
         if v is not None:
             self.sim.command(speed=v)

@@ -19,7 +19,8 @@ the inputs into reasons and the reasons into a mode:
 The command gate's limits (published in the status, applied by the consumers with
 :class:`bike_common.command_gate.CommandGate`) follow the mode: the lean-setpoint limit moves
 to the mode's target at ``lean_limit_rate`` (so the MPC's first commands after STARTUP are
-bounded by a ramp from 0), the speed limit falls from the bike's speed to the mode's target at
+bounded by a ramp from 0; for ``soft_start_s`` after the first TRACKING only at
+``soft_start_lean_rate``), the speed limit falls from the bike's speed to the mode's target at
 ``decel_*`` (DEGRADED: ``degraded_speed``; STOPPING: 0), is 0 at once in STOPPED and ESTOP, and
 jumps back to "no limit" in TRACKING.
 """
@@ -83,6 +84,11 @@ class SupervisorConfig:
     max_lean: float = math.pi / 6
     degraded_lean: float = math.radians(10.0)
     lean_limit_rate: float = math.radians(10.0)
+    #: soft start: for ``soft_start_s`` after the first entry into TRACKING the lean limit
+    #: rises at only ``soft_start_lean_rate`` (the MPC gets its authority gradually; issue
+    #: 16's start goal: |lean setpoint| <= 2 deg in the first 3 s)
+    soft_start_s: float = 4.0
+    soft_start_lean_rate: float = math.radians(0.75)
     degraded_speed: float = 3.0
     decel_degraded: float = 0.5
     decel_stopping: float = 1.0
@@ -94,12 +100,12 @@ class SupervisorConfig:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
                      "converge_lean_std", "degraded_pos_std", "stop_lean_std", "recover_hold_s",
                      "degraded_max_s", "startup_timeout_s", "lean_limit_rate", "decel_degraded",
-                     "decel_stopping"):
+                     "decel_stopping", "soft_start_lean_rate"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SupervisorError(f"{name} must be finite and > 0, got {v!r}")
         for name in ("converge_hold_s", "max_lean", "degraded_lean", "degraded_speed",
-                     "stopped_speed"):
+                     "stopped_speed", "soft_start_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise SupervisorError(f"{name} must be finite and >= 0, got {v!r}")
@@ -172,6 +178,7 @@ class Supervisor:
         self._clear_since: float | None = None
         self.speed_limit = math.inf
         self.lean_limit = 0.0
+        self.t_first_tracking: float | None = None
 
     # ------------------------------------------------------------------ inputs
     def _arrive(self, name: str, now: float) -> None:
@@ -340,6 +347,8 @@ class Supervisor:
             self.speed_limit = min(self.speed_limit, max(self.v, 0.0))
         if mode == DEGRADED:
             self.degraded_entries += 1
+        if mode == TRACKING and self.t_first_tracking is None:
+            self.t_first_tracking = now
         self.mode = mode
         self.t_mode = now
         self.transitions += 1
@@ -389,14 +398,18 @@ class Supervisor:
                 ("converging",) if self.inputs["state"].seen else ("waiting_for_inputs",))
         else:
             self.reasons = tuple(fatal + stop + degrade)
-        self._move_limits(dt)
+        self._move_limits(dt, now)
         return self.snapshot(now)
 
-    def _move_limits(self, dt: float) -> None:
+    def _move_limits(self, dt: float, now: float) -> None:
         c = self.cfg
         m = self.mode
         lean_target = {STARTUP: 0.0, TRACKING: c.max_lean, DEGRADED: c.degraded_lean}.get(m, 0.0)
-        step = c.lean_limit_rate * dt
+        rate = c.lean_limit_rate
+        if (m == TRACKING and self.t_first_tracking is not None
+                and now - self.t_first_tracking < c.soft_start_s):
+            rate = min(rate, c.soft_start_lean_rate)
+        step = rate * dt
         if self.lean_limit < lean_target:
             self.lean_limit = min(lean_target, self.lean_limit + step)
         else:

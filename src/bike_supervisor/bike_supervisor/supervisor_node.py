@@ -85,6 +85,10 @@ PARAMS = (
               0.0, 1.0),
     ParamSpec("lean_limit_rate", _D.lean_limit_rate, "the lean limit moves at most this fast "
               "[rad/s]", 0.001, 10.0),
+    ParamSpec("soft_start_s", _D.soft_start_s, "after the first TRACKING the lean limit rises "
+              "only at soft_start_lean_rate this long [s]", 0.0, 60.0),
+    ParamSpec("soft_start_lean_rate", _D.soft_start_lean_rate, "lean-limit rise rate of the "
+              "soft start [rad/s]", 0.001, 10.0),
     ParamSpec("degraded_speed", _D.degraded_speed, "speed limit in DEGRADED [m/s]", 0.0, 20.0),
     ParamSpec("decel_degraded", _D.decel_degraded, "deceleration to degraded_speed [m/s^2]",
               0.01, 10.0),
@@ -101,7 +105,8 @@ def _config(p: dict) -> SupervisorConfig:
                                                  "balance", "plant")}
     names = ("converge_pos_std", "converge_lean_std", "converge_hold_s", "degraded_pos_std",
              "stop_lean_std", "recover_hold_s", "degraded_max_s", "startup_timeout_s",
-             "max_lean", "degraded_lean", "lean_limit_rate", "degraded_speed",
+             "max_lean", "degraded_lean", "lean_limit_rate", "soft_start_s",
+             "soft_start_lean_rate", "degraded_speed",
              "decel_degraded", "decel_stopping", "stopped_speed")
     return SupervisorConfig(timeouts=timeouts, **{k: p[k] for k in names})
 

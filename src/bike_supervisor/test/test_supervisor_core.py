@@ -104,15 +104,19 @@ def test_startup_nothing_seen_stays_in_startup_until_its_timeout():
 
 
 def test_lean_limit_ramps_up_after_startup():
-    """The MPC's first commands are bounded by a lean limit rising from 0 at lean_limit_rate
-    (10 deg/s): 0.5 s into TRACKING it is at most 5 deg."""
+    """The MPC's first commands are bounded by a lean limit rising from 0: at
+    soft_start_lean_rate (0.75 deg/s) for soft_start_s (4 s), then at lean_limit_rate
+    (10 deg/s) to max_lean (pi/6)."""
     g = Graph()
     g.run(0.7)   # converged hold 0.5 s, TRACKING shortly after
     assert g.sup.mode == TRACKING
     t_enter = g.sup.t_mode
-    snap = g.run(0.5)
+    snap = g.run(2.4)
     # (+ one 50 ms tick: the limit moves in the tick that enters TRACKING)
-    assert snap.lean_limit <= math.radians(10.0) * (g.t - t_enter + 0.05) + 1e-9
+    assert snap.lean_limit <= math.radians(0.75) * (g.t - t_enter + 0.05) + 1e-9
+    assert snap.lean_limit <= math.radians(2.0)
+    snap = g.run(1.5)   # 3.9 s into TRACKING: 0.75 deg/s x 3.9 s
+    assert snap.lean_limit == pytest.approx(math.radians(2.925), abs=math.radians(0.05))
     snap = g.run(3.0)
     assert snap.lean_limit == pytest.approx(math.pi / 6)
 
