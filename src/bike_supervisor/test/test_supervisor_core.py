@@ -115,8 +115,9 @@ def test_lean_limit_ramps_up_after_startup():
     # (+ one 50 ms tick: the limit moves in the tick that enters TRACKING)
     assert snap.lean_limit <= math.radians(0.75) * (g.t - t_enter + 0.05) + 1e-9
     assert snap.lean_limit <= math.radians(2.0)
-    snap = g.run(1.5)   # 3.9 s into TRACKING: 0.75 deg/s x 3.9 s
-    assert snap.lean_limit == pytest.approx(math.radians(2.925), abs=math.radians(0.05))
+    snap = g.run(1.5)   # 3.9 s into TRACKING, still the soft start's rate
+    assert snap.lean_limit == pytest.approx(math.radians(0.75) * (g.t - t_enter + 0.05),
+                                            abs=math.radians(0.01))
     snap = g.run(3.0)
     assert snap.lean_limit == pytest.approx(math.pi / 6)
 
