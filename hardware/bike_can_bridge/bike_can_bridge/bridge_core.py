@@ -19,6 +19,15 @@ e-stop put the bridge in SAFE_STOP: it sends ``STEER_CMD`` rate 0 / DISABLED eve
 drive stop frame ``DRIVE_CMD`` STOP every 20 ms (both at once on entry) and reports ERROR. Steer
 timeout and heartbeat loss clear by themselves when commands / heartbeats return; the e-stop
 latches until :meth:`reset_estop`.
+
+Drive tied to control health (docs/safety.md): the drive speed passes the supervisor's command
+gate (:class:`bike_common.command_gate.CommandGate`, on the core's monotonic clock): at most the
+``speed_limit`` of ``/bike/supervisor/status`` (:meth:`on_supervisor`); a speed command older
+than ``speed_timeout_s`` (300 ms), or a supervisor seen once (or ``require_supervisor``) and
+silent for ``supervisor_timeout_s`` (200 ms), ramps the DRIVE_CMD speed down at
+``stop_decel`` (the bridge acts as STOPPING on its own). Steer commands that keep arriving
+DISABLED for longer than ``steer_timeout_s`` are a SAFE_STOP reason (``steer_disabled``): they
+no longer keep the drive running.
 """
 
 from __future__ import annotations
@@ -30,6 +39,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
+
+from bike_common.command_gate import CommandGate, GateConfig
 
 from .protocol import RX_REJECT_REASONS, Codec, RxValidator, interpret_error_frame, safe_send
 
@@ -45,13 +56,14 @@ COUNTER_KEYS = (
     "tx_frames", "tx_buffer_full", "tx_error",
     "commands_steer", "commands_speed", "commands_rejected", "clamped_steer", "clamped_speed",
     "commands_blocked", "watchdog_trips", "heartbeat_losses", "estops", "estop_resets",
+    "steer_disabled_trips", "own_stops", "supervisor_rejected",
     "bus_off_events", "error_passive_events", "error_warning_events", "listener_errors",
     "sink_errors",
 )
 
 #: Reasons for SAFE_STOP that are errors (they also stop the drive); the others are waits.
 ERROR_REASONS = ("estop", "bus_off", "driver_heartbeat_lost", "driver_fault", "tilt",
-                 "steer_timeout")
+                 "steer_timeout", "steer_disabled")
 WAIT_REASONS = ("driver_not_seen", "no_command")
 
 _HARD_FAULTS = ("FaultOvercurrent", "FaultOvertemp", "FaultUndervoltage", "FaultEncoder")
@@ -123,6 +135,10 @@ class BridgeConfig:
     bus_off_holdoff_s: float = 0.5
     estop_reset_quiet_s: float = 0.3
     wheel_radius_m: float = 0.35
+    speed_timeout_s: float = 0.3
+    supervisor_timeout_s: float = 0.2
+    require_supervisor: bool = False
+    stop_decel: float = 1.0
 
 
 @dataclass
@@ -189,6 +205,14 @@ class BridgeCore(can.Listener):
         self.driver_faults: tuple[str, ...] = ()
         self.tilt = False
         self.speed_cmd: float | None = None
+        self.gate = CommandGate(GateConfig(status_timeout_s=self.cfg.supervisor_timeout_s,
+                                           speed_timeout_s=self.cfg.speed_timeout_s,
+                                           decel_m_s2=self.cfg.stop_decel,
+                                           require_supervisor=self.cfg.require_supervisor),
+                                now=self.clock())
+        self.last_enabled_steer_t: float | None = None
+        self.last_steer_enabled = False
+        self.drive_speed: float | None = None   # last DRIVE_CMD RUN speed sent
         self.estop_latched = False
         self.estop_last_active_t: float | None = None
         self.bus_off = False
@@ -299,6 +323,9 @@ class BridgeCore(can.Listener):
                 self.counters["clamped_steer"] += 1
                 result = "clamped"
             self.last_steer_t = now
+            self.last_steer_enabled = bool(enable)
+            if enable:
+                self.last_enabled_steer_t = now
             self._evaluate(now)
             if not self.active or self._safe:
                 self.counters["commands_blocked"] += 1
@@ -322,9 +349,34 @@ class BridgeCore(can.Listener):
                 result = "clamped"
             first = self.speed_cmd is None
             self.speed_cmd = clamped
+            self.gate.on_speed(clamped, self.clock())
             if first:
                 self._last_drive_t = -math.inf  # send the first one at the next tick
             return result
+
+    def on_supervisor(self, mode: int, speed_limit: float, lean_limit: float,
+                      now: float | None = None) -> bool:
+        """A ``/bike/supervisor/status``: its speed limit gates the drive; False (counted)
+        for a bad mode or limit."""
+        with self.lock:
+            ok = self.gate.on_status(mode, speed_limit, lean_limit,
+                                     self.clock() if now is None else now)
+            if not ok:
+                self.counters["supervisor_rejected"] += 1
+            return ok
+
+    def drive_command(self, now: float) -> float | None:
+        """The speed the periodic DRIVE_CMD carries now (through the gate), None before the
+        first speed command while no stop is due."""
+        before = self.gate.own_stops
+        v = self.gate.speed(now)
+        if self.gate.own_stops != before:
+            self.counters["own_stops"] += 1
+            self._event(ERROR, f"acting as STOPPING on its own ({self.gate.reason}): drive "
+                               f"ramps down at {self.cfg.stop_decel:g} m/s^2")
+        if v is None:
+            return self.speed_cmd
+        return min(max(v, self.cfg.speed_min), self.cfg.speed_max)
 
     def reset_estop(self, now: float | None = None) -> tuple[bool, str]:
         """Clear the e-stop latch, refused while ACTIVE frames still arrive (the button is
@@ -362,11 +414,17 @@ class BridgeCore(can.Listener):
             r.append("no_command")
         elif now - self.last_steer_t > self.cfg.steer_timeout_s:
             r.append("steer_timeout")
+        elif not self.last_steer_enabled and (
+                self.last_enabled_steer_t is None
+                or now - self.last_enabled_steer_t > self.cfg.steer_timeout_s):
+            r.append("steer_disabled")
         reasons = tuple(r)
         if reasons != self.reasons:
             new = set(reasons) - set(self.reasons)
             if "steer_timeout" in new:
                 self.counters["watchdog_trips"] += 1
+            if "steer_disabled" in new:
+                self.counters["steer_disabled_trips"] += 1
             if "driver_heartbeat_lost" in new:
                 self.counters["heartbeat_losses"] += 1
             errs = [x for x in reasons if x in ERROR_REASONS]
@@ -414,9 +472,12 @@ class BridgeCore(can.Listener):
                 if drive_stop:
                     self._last_drive_t = now
                     self._send("DRIVE_CMD", {"SpeedCmd": 0.0, "DriveMode": "STOP"})
-                elif self.speed_cmd is not None:
-                    self._last_drive_t = now
-                    self._send("DRIVE_CMD", {"SpeedCmd": self.speed_cmd, "DriveMode": "RUN"})
+                else:
+                    v = self.drive_command(now)
+                    if v is not None:
+                        self._last_drive_t = now
+                        self.drive_speed = v
+                        self._send("DRIVE_CMD", {"SpeedCmd": v, "DriveMode": "RUN"})
             if now - self._last_hb_t >= self.cfg.heartbeat_period_s - 1e-6:
                 self._last_hb_t = now
                 self._send("BRIDGE_HEARTBEAT", {"BridgeState": self.bridge_state()})
@@ -586,7 +647,8 @@ class BridgeCore(can.Listener):
                    "bus_off": self.bus_off, "error_passive": self.error_passive,
                    "driver_faults": ",".join(self.driver_faults) or "none",
                    "tilt": self.tilt, "last_error": self.last_error,
-                   "distance_m": round(self.distance, 3)}
+                   "distance_m": round(self.distance, 3),
+                   "gate": self.gate.reason or "ok", "drive_speed": self.drive_speed}
             out.update(self.counters)
             return out
 

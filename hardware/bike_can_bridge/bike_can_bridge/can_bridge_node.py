@@ -10,8 +10,10 @@ bus. With ``autostart`` the node configures and activates itself once spinning (
 Publishes /bike/imu, /bike/joint_states, /bike/gnss exactly as the sim plant does (the same
 ``bike_common.msgconv`` builders; stamps are the frames' receive times), /bike/plant/status at
 10 Hz and /diagnostics at 1 Hz and on every safety event; subscribes /bike/cmd/steer_rate and
-the speed of /bike/tracking_cmd. Service ``~/reset_estop`` (std_srvs/Trigger) clears a latched
-e-stop.
+the speed of /bike/tracking_cmd and /bike/supervisor/status (the command gate of the drive,
+:class:`BridgeCore`; docs/safety.md). Service ``~/reset_estop`` (std_srvs/Trigger) clears a
+latched e-stop; it exists only with ``operator_estop_reset: true`` (an explicit operator
+choice, never a call any node can make by default).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from bike_common import msgconv, topics
 from bike_common.node import (
     CONTROL_QOS,
     DEFAULT_PUB_QOS,
+    DEFAULT_QOS,
     SENSOR_QOS,
     ParamSpec,
     declare_parameters,
@@ -41,7 +44,7 @@ from bike_common.node import (
     run_node,
     stamp_to_ns,
 )
-from bike_msgs.msg import PlantStatus, SteerRateCommand, TrackingCommand
+from bike_msgs.msg import PlantStatus, SteerRateCommand, SupervisorStatus, TrackingCommand
 
 PARAMS = (
     ParamSpec("autostart", False, "configure and activate at start (bike run --plant can)"),
@@ -68,6 +71,15 @@ PARAMS = (
     ParamSpec("accel_noise_std", 0.02, "accelerometer noise std for the Imu covariance "
               "[m/s^2]", 0.0, 10.0),
     ParamSpec("log_file", "", "record every received frame (.log candump, .asc, .blf)"),
+    ParamSpec("speed_timeout_s", 0.3, "no speed command this long (after the first): the "
+              "drive ramps down [s]", 0.02, 10.0),
+    ParamSpec("supervisor_timeout_s", 0.2, "supervisor status missing this long (once seen, "
+              "or with require_supervisor): the drive ramps down [s]", 0.02, 5.0),
+    ParamSpec("require_supervisor", False, "ramp the drive down while no supervisor status "
+              "arrives (else only once one has been seen)"),
+    ParamSpec("stop_decel", 1.0, "deceleration of the own STOPPING [m/s^2]", 0.05, 10.0),
+    ParamSpec("operator_estop_reset", False, "offer ~/reset_estop (the operator's e-stop "
+              "release); false: a latched e-stop needs a restart of the bridge"),
 )
 
 
@@ -80,7 +92,11 @@ class CanBridgeNode(LifecycleNode):
                                 driver_timeout_s=p["driver_timeout_s"],
                                 require_driver=p["require_driver"],
                                 steer_rate_max=p["steer_rate_max"], speed_min=p["speed_min"],
-                                speed_max=p["speed_max"], wheel_radius_m=p["wheel_radius"])
+                                speed_max=p["speed_max"], wheel_radius_m=p["wheel_radius"],
+                                speed_timeout_s=p["speed_timeout_s"],
+                                supervisor_timeout_s=p["supervisor_timeout_s"],
+                                require_supervisor=p["require_supervisor"],
+                                stop_decel=p["stop_decel"])
         self.codec = Codec(load_dbc(p["dbc_file"] or None))
         # validates the envelope against the DBC now (a refused parameter exits with 2)
         BridgeCore(self.codec, self.cfg)
@@ -103,7 +119,10 @@ class CanBridgeNode(LifecycleNode):
                                  CONTROL_QOS)
         self.create_subscription(TrackingCommand, topics.TRACKING_CMD, self.on_tracking,
                                  CONTROL_QOS)
-        self.create_service(Trigger, "~/reset_estop", self.on_reset_estop)
+        self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self.on_supervisor,
+                                 DEFAULT_QOS)
+        if p["operator_estop_reset"]:
+            self.create_service(Trigger, "~/reset_estop", self.on_reset_estop)
         self.create_timer(0.1, self.on_status)
         self.create_timer(1.0, self.on_diag)
         self._autostart_timer = None
@@ -228,6 +247,12 @@ class CanBridgeNode(LifecycleNode):
     def on_tracking(self, msg: TrackingCommand) -> None:
         if self.core is not None:
             self.core.command_speed(msg.speed)
+
+    def on_supervisor(self, msg: SupervisorStatus) -> None:
+        if self.core is not None and not self.core.on_supervisor(
+                msg.mode, msg.speed_limit, msg.lean_setpoint_limit):
+            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
+                                   throttle_duration_sec=1.0)
 
     def on_reset_estop(self, request, response):
         if self.core is None:
