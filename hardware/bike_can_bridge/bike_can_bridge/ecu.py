@@ -12,8 +12,10 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
   (100 Hz), ``GNSS_LAT``/``GNSS_LON``/``GNSS_ACC`` per fix (10 Hz) and ``DRIVER_STATUS`` (the
   heartbeat, 50 Hz);
 * its own protections: no ``STEER_CMD`` for ``steer_cmd_timeout_s`` (100 ms) -> steer rate 0;
-  no bridge heartbeat for ``bridge_timeout_s`` (200 ms) -> steer 0 and drive stop; fall ->
-  ``FaultTilt``.
+  no bridge heartbeat for ``bridge_timeout_s`` (200 ms) -> steer 0 and drive stop; no
+  ``DRIVE_CMD`` RUN for ``drive_cmd_timeout_s`` (300 ms) after the first -> the drive ramps
+  down at ``drive_stop_decel`` (1 m/s^2: the drive never keeps its last speed on its own,
+  docs/safety.md); fall -> ``FaultTilt``.
 
 Use it in-process (``VirtualEcu(bus, ...)``, :meth:`VirtualEcu.start_thread`) or as the console
 script ``virtual_ecu`` / ``bike can ecu``.
@@ -45,6 +47,8 @@ class EcuConfig:
     bridge_timeout_s: float = 0.2
     status_period_s: float = 0.02
     loop_period_s: float = 0.005   # longest sleep of the loop (it wakes when a frame is due)
+    drive_cmd_timeout_s: float = 0.3
+    drive_stop_decel: float = 1.0
 
 
 def _clip(codec: Codec, name: str, signal_name: str, value: float) -> float:
@@ -83,13 +87,16 @@ class VirtualEcu:
         self.counters = dict.fromkeys((
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
             "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
-            "saturated", "cmd_timeouts", "bridge_timeouts"), 0)
+            "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts"), 0)
         self.rejects: dict[str, int] = {}
         self.estop = False
         self.last_steer_t: float | None = None
         self.last_steer: tuple[float, bool] = (0.0, False)
         self.first_steer: tuple[float, float] | None = None
         self.last_drive_stop_t: float | None = None
+        self.last_drive_run_t: float | None = None
+        self.drive_timeout = False
+        self._ramp: tuple[float, float] | None = None   # (start time, start speed)
         self.last_hb_t: float | None = None
         self.cmd_timeout = False
         self.bridge_timeout = False
@@ -165,6 +172,11 @@ class VirtualEcu:
             elif res.name == "DRIVE_CMD":
                 if v["DriveMode"] == "RUN" and not self.estop and not self.bridge_timeout:
                     self.counters["drive_run"] += 1
+                    self.last_drive_run_t = now
+                    if self.drive_timeout:
+                        self._say("drive commands back")
+                    self.drive_timeout = False
+                    self._ramp = None
                     self.sim.command(speed=float(v["SpeedCmd"]))
                 else:
                     if v["DriveMode"] != "RUN":
@@ -300,6 +312,17 @@ class VirtualEcu:
                 self.counters["bridge_timeouts"] += 1
                 self._say("bridge heartbeat lost: steer 0, drive stop")
                 self._safe_outputs()
+            if self.last_drive_run_t is not None and not self.drive_timeout \
+                    and now - self.last_drive_run_t > self.cfg.drive_cmd_timeout_s:
+                self.drive_timeout = True
+                self.counters["drive_timeouts"] += 1
+                self._ramp = (self.last_drive_run_t + self.cfg.drive_cmd_timeout_s,
+                              self.sim.speed_cmd)
+                self._say("no drive command: the drive ramps down")
+            if self._ramp is not None:
+                t_r, v_r = self._ramp
+                v = max(0.0, v_r - self.cfg.drive_stop_decel * max(0.0, now - t_r))
+                self.sim.command(speed=min(v, self.sim.speed_cmd))
             self._advance(now)
             if self.heartbeat_enabled and now - self.t0 >= self._next_status - 1e-6:
                 nxt = self._next_status + self.cfg.status_period_s

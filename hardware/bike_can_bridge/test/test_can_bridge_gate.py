@@ -1,0 +1,139 @@
+"""The bridge's drive tied to control health (BridgeCore, injected clock, a recording bus).
+
+What the bike relies on (docs/safety.md): the DRIVE_CMD speed never exceeds the supervisor's
+speed limit; it ramps down at ``stop_decel`` (1 m/s^2) when speed commands stop for 300 ms or
+a supervisor seen once is silent for 200 ms; steer commands that keep arriving DISABLED stop
+the drive like a steer timeout does. Expected values come from the BridgeConfig defaults.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bike_can_bridge.bridge_core import ERROR, OK, BridgeConfig, BridgeCore
+from bike_can_bridge.protocol import Codec
+from bike_common.command_gate import STOPPING, TRACKING
+
+CODEC = Codec()
+
+
+class Clock:
+    def __init__(self, t: float = 100.0):
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class Bus:
+    def __init__(self):
+        self.sent: list = []
+
+    def send(self, msg, timeout=None):
+        assert timeout == 0
+        self.sent.append((CODEC.by_id[msg.arbitration_id].name, CODEC.decode(msg)))
+
+    def drive(self):
+        """DRIVE_CMD frames as {SpeedCmd, DriveMode} (without counter and checksum)."""
+        return [{"SpeedCmd": v["SpeedCmd"], "DriveMode": v["DriveMode"]}
+                for n, v in self.sent if n == "DRIVE_CMD"]
+
+
+def _core(**cfg):
+    clk = Clock()
+    core = BridgeCore(Codec(), BridgeConfig(require_driver=False, **cfg), clock=clk)
+    bus = Bus()
+    core.start_streaming(bus, notifier=False, thread=False)
+    return core, bus, clk
+
+
+def _ride(core, clk, seconds, steer=True, speed=None, status=None, enable=True):
+    """Advance in 5 ms ticks with steer commands at 100 Hz, speed commands and supervisor
+    statuses at 10 Hz / 20 Hz where given."""
+    n = int(round(seconds / 0.005))
+    for k in range(n):
+        clk.t = round(clk.t + 0.005, 6)
+        if steer and k % 2 == 0:
+            core.command_steer(0.0, enable=enable)
+        if speed is not None and k % 20 == 0:
+            core.command_speed(speed)
+        if status is not None and k % 10 == 0:
+            core.on_supervisor(*status)
+        core.tick()
+
+
+def test_speed_commands_timing_out_ramp_the_drive_down():
+    core, bus, clk = _core()
+    _ride(core, clk, 1.0, speed=4.0)
+    assert bus.drive()[-1] == {"SpeedCmd": pytest.approx(4.0, abs=0.01), "DriveMode": "RUN"}
+    _ride(core, clk, 1.3)   # steer keeps coming, speed commands stopped (the MPC died)
+    last = bus.drive()[-1]
+    # 300 ms timeout, then 1 m/s^2: 4.0 - 1.0 * (1.3 - 0.3 - ~0.1 since the last command)
+    assert last["DriveMode"] == "RUN" and 2.9 <= last["SpeedCmd"] <= 3.2, last
+    assert core.counters["own_stops"] == 1
+    _ride(core, clk, 4.0)
+    assert bus.drive()[-1]["SpeedCmd"] == pytest.approx(0.0, abs=0.01)
+    assert core.status()["gate"] == "speed_timeout"
+
+
+def test_supervisor_limit_and_loss():
+    core, bus, clk = _core()
+    _ride(core, clk, 0.5, speed=4.0, status=(TRACKING, math.inf, 0.5))
+    assert bus.drive()[-1]["SpeedCmd"] == pytest.approx(4.0, abs=0.01)
+    _ride(core, clk, 0.5, speed=4.0, status=(STOPPING, 2.0, 0.0))
+    assert bus.drive()[-1]["SpeedCmd"] == pytest.approx(2.0, abs=0.01)
+    # the supervisor dies: 200 ms later the bridge ramps down on its own from 2 m/s
+    _ride(core, clk, 1.2, speed=4.0)
+    assert bus.drive()[-1]["SpeedCmd"] == pytest.approx(1.0, abs=0.06)
+    assert core.status()["gate"] == "supervisor_lost"
+    assert not core.on_supervisor(17, 1.0, 0.1) and core.counters["supervisor_rejected"] == 1
+
+
+def test_disabled_steer_frames_do_not_keep_the_drive_running():
+    core, bus, clk = _core()
+    _ride(core, clk, 0.5, speed=4.0)
+    assert core.level() == OK
+    bus.sent.clear()
+    _ride(core, clk, 0.2, speed=4.0, enable=False)   # balance's zero, disabled commands
+    assert core.level() == ERROR and "steer_disabled" in core.status()["reasons"]
+    assert core.counters["steer_disabled_trips"] == 1
+    drive = bus.drive()
+    assert drive[-1] == {"SpeedCmd": 0.0, "DriveMode": "STOP"}
+    # within steer_timeout_s (50 ms) of the last enabled command the drive still ran
+    assert drive[0]["DriveMode"] == "RUN"
+    _ride(core, clk, 0.1, speed=4.0)   # enabled commands again: the stop clears
+    assert core.level() == OK and bus.drive()[-1]["DriveMode"] == "RUN"
+
+
+def test_virtual_ecu_ramps_the_drive_down_without_drive_commands():
+    """The ECU's own line of defence: no DRIVE_CMD RUN for 300 ms (drive_cmd_timeout_s) and
+    its drive decelerates at 1 m/s^2 instead of keeping the last speed."""
+    import can
+
+    from bike_can_bridge.ecu import VirtualEcu
+
+    clk = Clock(50.0)
+    bus = can.Bus(interface="virtual", channel="gate-test-ecu")
+    try:
+        ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False),
+                         clock=clk)
+        for _ in range(10):   # 200 ms of drive commands at 50 Hz (a new counter each)
+            clk.t = round(clk.t + 0.02, 6)
+            ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 4.0, "DriveMode": "RUN"}),
+                       now=clk.t)
+            ecu.step(clk.t)
+        t_last = clk.t
+        assert ecu.sim.speed_cmd == pytest.approx(4.0)
+        while clk.t < t_last + 1.3:
+            clk.t = round(clk.t + 0.01, 6)
+            ecu.step(clk.t)
+        assert ecu.counters["drive_timeouts"] == 1
+        assert ecu.sim.speed_cmd == pytest.approx(3.0, abs=0.02)   # 4 - 1 m/s^2 x 1.0 s
+        ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 2.0, "DriveMode": "RUN"}),
+                   now=clk.t)
+        ecu.step(clk.t)
+        assert ecu.sim.speed_cmd == pytest.approx(2.0) and not ecu.drive_timeout
+    finally:
+        bus.shutdown()
