@@ -48,3 +48,20 @@ def test_node_refuses_a_bad_priority_with_exit_2(ros_env):
                          text=True, timeout=60)
     assert out.returncode == 2
     assert RT_PRIORITY_ENV in out.stderr and "1..99" in out.stderr
+
+
+def test_the_supervisor_is_in_the_graph_and_the_mpc_waits_for_it():
+    """docs/safety.md: bike run starts the supervisor before the nodes that follow its status,
+    above the MPC's priority (its silence for 200 ms stops plant, bridge and balance), and the
+    MPC acts only once it says TRACKING."""
+    from bike_bringup.graph import MATCHES, RT_PRIORITIES
+    from bike_common import topics
+
+    specs = _specs(True)
+    names = list(specs)
+    assert names.index("supervisor") < names.index("mpc_node") < names.index("plant")
+    assert RT_PRIORITIES["mpc_node"] < specs["supervisor"].rt_priority \
+        < RT_PRIORITIES["balance_node"]
+    assert specs["mpc_node"].params["require_supervisor"] is True
+    pubs, subs = MATCHES[topics.SUPERVISOR_STATUS]
+    assert pubs == ["supervisor"] and {"balance_node", "mpc_node", "plant_node"} <= set(subs)

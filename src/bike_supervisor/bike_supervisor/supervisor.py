@@ -7,10 +7,10 @@ the inputs into reasons and the reasons into a mode:
 
 * ``fatal`` reasons (a fall, an operator e-stop) -> ESTOP, latched until
   :meth:`Supervisor.release_estop` (an explicit operator action);
-* ``stop`` reasons (state, IMU, encoders or balance lost, lean estimate uncertain, DEGRADED for
-  too long, start-up not finished in time, goal reached) -> STOPPING, then STOPPED once the
+* ``stop`` reasons (state, IMU, encoders, balance or MPC lost, lean estimate uncertain,
+  DEGRADED for too long, start-up not finished in time, goal reached) -> STOPPING, then STOPPED once the
   speed limit has reached 0 and the bike is slower than ``stopped_speed``;
-* ``degrade`` reasons (GNSS lost, MPC lost or in its safe stop, position estimate uncertain, a
+* ``degrade`` reasons (GNSS lost, MPC in its safe stop, position estimate uncertain, a
   sensor rate too low, a node's diagnostics at ERROR) -> DEGRADED, back to TRACKING once none
   has been present for ``recover_hold_s``;
 * STARTUP -> TRACKING once every input is present, no reason is active and the estimate has
@@ -317,7 +317,7 @@ class Supervisor:
         if self.inputs["gnss"].seen and not fresh["gnss"]:
             degrade.append("gnss_lost")
         if self.inputs["mpc"].seen and not fresh["mpc"]:
-            degrade.append("mpc_lost")
+            stop.append("mpc_lost")   # nothing tracks the path any more: end the ride
         elif fresh["mpc"] and self.mpc_status == MPC_SAFE_STOP:
             degrade.append("mpc_safe_stop")
         elif fresh["mpc"] and self.mpc_status == MPC_NO_STATE and self.mode != STARTUP:

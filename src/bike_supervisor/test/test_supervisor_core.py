@@ -22,6 +22,7 @@ from bike_supervisor.supervisor import (
     BAL_ERROR,
     BAL_OK,
     MPC_GOAL,
+    MPC_SAFE_STOP,
     MPC_SOLVED,
     MPC_STANDBY,
     Supervisor,
@@ -170,8 +171,8 @@ def test_stopping_decelerates_to_stopped():
     STOPPED once it is 0 and the bike is slower than stopped_speed (0.3 m/s)."""
     g = Graph()
     g.tracking()
-    g.on["mpc"] = False   # first DEGRADED (mpc_lost) ...
-    g.run(0.6)
+    g.pos_std = 3.0   # first DEGRADED (position_uncertain) ...
+    g.run(0.1)
     assert g.sup.mode == DEGRADED
     g.on["balance"] = False   # ... then a stop reason
     snap = g.run(0.2)
@@ -189,12 +190,16 @@ def test_stopping_decelerates_to_stopped():
     assert g.run(3.0).mode == STOPPED   # no way back from STOPPED
 
 
-def test_mpc_lost_degrades_and_mpc_goal_stops():
+def test_mpc_lost_stops_mpc_safe_stop_degrades_and_mpc_goal_stops():
     g = Graph()
     g.tracking()
-    g.on["mpc"] = False
-    assert g.run(0.6).mode == DEGRADED
-    g.on["mpc"] = True
+    g.on["mpc"] = False   # nothing tracks the path any more (mpc timeout 0.5 s)
+    snap = g.run(0.6)
+    assert snap.mode == STOPPING and "mpc_lost" in snap.reasons
+    g = Graph()
+    g.tracking()
+    g.mpc = MPC_SAFE_STOP   # solver failures: the MPC itself rides upright and slower
+    assert g.run(0.2).mode == DEGRADED
     g.mpc = MPC_GOAL
     snap = g.run(0.2)
     assert snap.mode == STOPPING and "goal" in snap.reasons
