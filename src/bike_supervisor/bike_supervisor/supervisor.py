@@ -8,8 +8,8 @@ the inputs into reasons and the reasons into a mode:
 * ``fatal`` reasons (a fall, an operator e-stop) -> ESTOP, latched until
   :meth:`Supervisor.release_estop` (an explicit operator action);
 * ``stop`` reasons (state, IMU, encoders, balance or MPC lost, lean estimate uncertain,
-  DEGRADED for too long, start-up not finished in time, goal reached) -> STOPPING, then STOPPED once the
-  speed limit has reached 0 and the bike is slower than ``stopped_speed``;
+  DEGRADED for too long, start-up not finished in time, goal reached) -> STOPPING, then
+  STOPPED once the speed limit has reached 0 and the bike is slower than ``stopped_speed``;
 * ``degrade`` reasons (GNSS lost, MPC in its safe stop, position estimate uncertain, a
   sensor rate too low, a node's diagnostics at ERROR) -> DEGRADED, back to TRACKING once none
   has been present for ``recover_hold_s``;
