@@ -1,10 +1,12 @@
 """``bike run``: the node graph as separate processes (:mod:`bike_bringup.graph`);
+``bike faults run``: the graph with one fault injected (:mod:`bike_bringup.faults`);
 ``bike bench graph``: the graph benchmark (:mod:`bike_bringup.bench`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -44,6 +46,63 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _cmd_faults_run(args: argparse.Namespace) -> int:
+    from bike_bringup.faults import FaultError, parse_fault, run_fault
+    from bike_model.track import TrackError, load_track
+
+    try:
+        fault = parse_fault(args.fault)
+        load_track(args.track)
+        if not (math.isfinite(args.at) and args.at >= 0.0):
+            raise FaultError(f"--at {args.at}: a ride time >= 0 [s]")
+        if not (math.isfinite(args.window) and args.window > 0.0):
+            raise FaultError(f"--window {args.window}: > 0 [s]")
+    except (FaultError, TrackError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    progress = None if args.json else (lambda line: print(line, file=sys.stderr))
+    try:
+        rep = run_fault(fault, args.at, track=args.track, speed_kmh=args.speed_kmh,
+                        seed=args.seed, out_dir=args.out, plant=args.plant,
+                        window_s=args.window, progress=progress)
+    except FaultError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(rep, indent=None if args.json else 2))
+    return 0 if rep["recording_ok"] else 1
+
+
+def _register_faults(subparsers) -> None:
+    p = subparsers.add_parser("faults", help="fault injection over the running graph",
+                              description="Fault injection over the whole graph "
+                              "(docs/safety.md).")
+    sub = p.add_subparsers(dest="faults", metavar="ACTION")
+    r = sub.add_parser(
+        "run", help="ride with one fault injected at a ride time and report the outcome",
+        description="Run the whole graph, inject FAULT at ride time T (plant time since the "
+        "launcher released the bike), keep the plant running until the bike has stopped or "
+        "fallen (or 20 s after the fault) and print, from the MCAP and the ground truth: "
+        "fault, completed, fell, fell_at_speed_mps, stop_distance_m, max_lean_deg, modes, "
+        "recording_ok. Faults: kill:NODE (mpc_node, estimator_node, balance_node, "
+        "supervisor), gnss-loss:SECONDS (0 = for good), imu-dropout:SECONDS.")
+    r.add_argument("--fault", required=True, help="e.g. kill:mpc_node, gnss-loss:10")
+    r.add_argument("--at", type=float, required=True, help="ride time of the fault [s]")
+    r.add_argument("--track", default="short", help="built-in track name or a track file")
+    r.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
+    r.add_argument("--plant", choices=("sim", "can"), default="sim",
+                   help="sim plant node, or CAN bridge + virtual ECU (kill faults only)")
+    r.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
+    r.add_argument("--out", default=None, help="output directory (default runs/<time>)")
+    r.add_argument("--window", type=float, default=20.0,
+                   help="end the ride this long after the fault at the latest [s]")
+    r.add_argument("--json", action="store_true", help="one JSON line, no progress")
+    r.set_defaults(func=_cmd_faults_run)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the node graph (each node its own process) and record it to MCAP",
@@ -66,6 +125,7 @@ def register(subparsers) -> None:
                    help="run the control chain with normal scheduling (default: plant, "
                    "estimator, balance and MPC at SCHED_FIFO where permitted)")
     p.set_defaults(func=_cmd_run)
+    _register_faults(subparsers)
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:

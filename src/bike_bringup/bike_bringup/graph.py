@@ -72,6 +72,13 @@ class RunConfig:
     node_params: dict = field(default_factory=dict)   # name -> extra params
     realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
     executor: str | None = None   # $BIKE_EXECUTOR of every node (None: inherited, default lean)
+    # fault injection (bike faults run, bike_bringup.faults): at ride time fault_at_s (plant
+    # time since the launcher's release) SIGKILL fault_kill (a process name) if given; from
+    # then on the ride ends when the bike has stopped or fallen, at the goal, or
+    # fault_window_s later, and the killed process's exit does not end it
+    fault_at_s: float | None = None
+    fault_kill: str | None = None
+    fault_window_s: float = 20.0
 
 
 @dataclass
@@ -86,6 +93,7 @@ class RunResult:
     figures: dict = field(default_factory=dict)   # bench_figures.bench_figures (evaluate)
     rates: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
+    fault_at_plant_s: float | None = None   # plant time the fault was injected at
 
 
 #: balance_node on the CAN path. The sensor leg (ECU -> server -> bridge) is inside the state
@@ -227,6 +235,7 @@ class _Monitor:
         self.truth: BikeState | None = None
         self.goal = False
         self.fallen = False
+        self.release_t: float | None = None   # plant time of the launcher's release
         self.node.create_subscription(MpcStatus, topics.MPC_STATUS, self._on_mpc, DEFAULT_QOS)
         self.node.create_subscription(PlantStatus, topics.PLANT_STATUS, self._on_plant,
                                       DEFAULT_QOS)
@@ -241,6 +250,14 @@ class _Monitor:
     def _on_plant(self, m):
         self.plant = m
         self.fallen = self.fallen or m.fallen
+        if self.release_t is None and not m.held and m.commands_received > 0:
+            self.release_t = m.sim_time
+
+    def ride_time(self) -> float | None:
+        """Plant time since the launcher released the bike (None before)."""
+        if self.release_t is None or self.plant is None:
+            return None
+        return self.plant.sim_time - self.release_t
 
     def _on_truth(self, m):
         self.truth = m
@@ -298,6 +315,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     monitor = None
     reason = "interrupted"
     matched_after = math.nan
+    result_fault_t = None
     try:
         monitor = _start_monitor(env)
         for spec in node_specs(cfg, mcap_path):
@@ -331,9 +349,21 @@ def run_graph(cfg: RunConfig) -> RunResult:
         t_end = time.monotonic() + timeout
         next_print = 0.0
         reason = "timeout"
+        fault_ride_t = None
         while time.monotonic() < t_end:
             monitor.spin(0.1)
-            dead = [p.name for p in group.procs if not p.alive()]
+            if cfg.fault_at_s is not None and fault_ride_t is None:
+                rt = monitor.ride_time()
+                if rt is not None and rt >= cfg.fault_at_s:
+                    fault_ride_t = rt
+                    result_fault_t = monitor.plant.sim_time
+                    t_end = time.monotonic() + cfg.fault_window_s + 5.0
+                    if cfg.fault_kill:
+                        victim = next(p for p in group.procs if p.name == cfg.fault_kill)
+                        victim.popen.kill()   # SIGKILL, by pid; reaped by stop_all
+                    _say(cfg, f"FAULT at ride time {rt:.2f} s"
+                              + (f": SIGKILL {cfg.fault_kill}" if cfg.fault_kill else ""))
+            dead = [p.name for p in group.procs if not p.alive() and p.name != cfg.fault_kill]
             if dead:
                 reason = "process-exit"
                 _say(cfg, f"process(es) exited early: {dead}")
@@ -341,11 +371,21 @@ def run_graph(cfg: RunConfig) -> RunResult:
             if monitor.fallen:
                 reason = "fall"
                 _say(cfg, "the bike fell")
+                monitor.spin(0.5 if fault_ride_t is not None else 0.0)
                 break
             if monitor.goal:
                 reason = "goal"
                 monitor.spin(0.5)
                 break
+            if fault_ride_t is not None:
+                if monitor.truth is not None and abs(monitor.truth.v) < 0.05:
+                    reason = "stopped"
+                    _say(cfg, "the bike has stopped")
+                    monitor.spin(0.5)
+                    break
+                if monitor.ride_time() - fault_ride_t > cfg.fault_window_s:
+                    reason = "fault-window"
+                    break
             if time.monotonic() >= next_print:
                 next_print = time.monotonic() + 1.0
                 _say(cfg, _progress_line(monitor, traj))
@@ -356,7 +396,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
         if monitor is not None:
             monitor.close()
         codes = group.stop_all(timeout=10.0)
-    result = RunResult(out, mcap_path, codes, reason, matched_after)
+    result = RunResult(out, mcap_path, codes, reason, matched_after,
+                       fault_at_plant_s=result_fault_t)
     _say(cfg, f"stopped ({reason}); exit codes {codes}")
     return result
 

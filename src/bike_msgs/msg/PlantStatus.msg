@@ -2,6 +2,7 @@
 std_msgs/Header header
 
 bool fallen                   # |phi| passed the fall angle; the plant stopped
+bool held                     # the launcher still holds the bike (sim plant; false on the bridge)
 float64 sim_time              # [s] plant time since start
 float64 distance              # [m] distance travelled
 float64 actuation_latency     # [s] last sensor stamp -> steer command answering it

@@ -88,7 +88,21 @@ PARAMS = (
     ParamSpec("speed_timeout_s", 0.3, "no speed command this long (after the first): the drive "
               "decelerates [s]", 0.02, 10.0),
     ParamSpec("stop_decel", 1.0, "deceleration of the own STOPPING [m/s^2]", 0.05, 10.0),
+    # fault injection (bike faults run, docs/safety.md): ride time [s] = plant time since the
+    # launcher released the bike, -1 = none; a duration of 0 = for good. The physics and the
+    # ground truth go on.
+    ParamSpec("fault_gnss_loss_at_s", -1.0, "fault injection: no /bike/gnss from this ride "
+              "time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_gnss_loss_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_imu_dropout_at_s", -1.0, "fault injection: no /bike/imu from this ride "
+              "time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_imu_dropout_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
 )
+
+
+def in_fault_window(at: float, duration: float, t: float) -> bool:
+    """A fault window starting at ``at`` (< 0: none) lasting ``duration`` (0: for good)."""
+    return 0.0 <= at <= t and (duration == 0.0 or t < at + duration)
 
 
 class PlantNode(Node):
@@ -131,6 +145,8 @@ class PlantNode(Node):
                                            require_supervisor=p["require_supervisor"]),
                                 now=time.monotonic())
         self._gate_reason = ""
+        self.fault_dropped = {"imu": 0, "gnss": 0}
+        self.t_release: float | None = None   # plant time of the launcher's release
 
         self.commands = 0
         self.rejected = 0
@@ -222,6 +238,11 @@ class PlantNode(Node):
         for ev in events:
             ns = self._ns(ev.t)
             st = Time(nanoseconds=ns).to_msg()
+            if ev.kind in self.fault_dropped and self._faulted(ev.kind, ev.t):
+                if ev.kind == "imu":   # the truth goes on: the physics is not the fault
+                    self._publish(self.pub_truth, msgconv.state_msg(
+                        st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
+                continue
             if ev.kind == "imu":
                 ride = not self.sim.held  # the ride: after the launcher's release
                 if ride:
@@ -239,6 +260,24 @@ class PlantNode(Node):
             elif ev.kind == "gnss":
                 self._publish(self.pub_gnss, msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
                                                               ev.data.alt, ev.data.cov_enu))
+
+    def _faulted(self, kind: str, t: float) -> bool:
+        """``t`` (plant time) in the fault window of ``kind`` (ride time: since release)."""
+        if self.t_release is None:
+            if self.sim.held:
+                return False
+            self.t_release = t
+        t = t - self.t_release
+        p = self.p
+        at, dur = ((p["fault_imu_dropout_at_s"], p["fault_imu_dropout_s"]) if kind == "imu"
+                   else (p["fault_gnss_loss_at_s"], p["fault_gnss_loss_s"]))
+        if not in_fault_window(at, dur, t):
+            return False
+        if self.fault_dropped[kind] == 0:
+            self.get_logger().warn(f"FAULT injected at t = {t:.2f} s: no /bike/{kind} "
+                                   + (f"for {dur:g} s" if dur else "from now on"))
+        self.fault_dropped[kind] += 1
+        return True
 
     def on_steer(self, msg: SteerRateCommand) -> None:
         self.commands += 1
@@ -303,6 +342,7 @@ class PlantNode(Node):
         m = PlantStatus()
         m.header.stamp = self.stamp(self.sim.t)
         m.fallen = self.sim.fallen
+        m.held = self.sim.held
         m.sim_time = self.sim.t
         m.distance = self.sim.plant.distance
         m.actuation_latency = self.last_latency
@@ -326,6 +366,7 @@ class PlantNode(Node):
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "own_stops": self.gate.own_stops,
+                   "fault_dropped": self.fault_dropped,
                    "gate_rejected": self.gate.rejected,
                    "imu_publish_lag": self.publish_lag.summary(),
                    "imu_publish_done": self.publish_done.summary(),
