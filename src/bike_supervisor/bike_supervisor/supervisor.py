@@ -9,7 +9,8 @@ the inputs into reasons and the reasons into a mode:
   :meth:`Supervisor.release_estop` (an explicit operator action);
 * ``stop`` reasons (state, IMU, encoders, balance or MPC lost, lean estimate uncertain,
   DEGRADED for too long, start-up not finished in time, goal reached) -> STOPPING, then
-  STOPPED once the speed limit has reached 0 and the bike is slower than ``stopped_speed``;
+  STOPPED once the bike is slower than ``stopped_speed`` (without a fresh state: once the
+  speed limit has reached 0);
 * ``degrade`` reasons (GNSS lost, MPC in its safe stop, position estimate uncertain, a
   sensor rate too low, a node's diagnostics at ERROR) -> DEGRADED, back to TRACKING once none
   has been present for ``recover_hold_s``;
@@ -390,8 +391,11 @@ class Supervisor:
                 if now - self._clear_since >= self.cfg.recover_hold_s:
                     self._enter(TRACKING, "recovered", now)
         elif m == STOPPING:
-            slow = self.v <= self.cfg.stopped_speed or not self._fresh("state", now)
-            if self.speed_limit <= 0.0 and slow:
+            # the bike is known to be slow, or (no state) the speed limit has reached 0
+            if self._fresh("state", now):
+                if self.v <= self.cfg.stopped_speed:
+                    self._enter(STOPPED, "stopped", now)
+            elif self.speed_limit <= 0.0:
                 self._enter(STOPPED, "stopped", now)
         if self.mode == STARTUP:
             self.reasons = tuple(stop + degrade) or (

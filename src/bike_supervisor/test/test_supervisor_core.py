@@ -168,7 +168,7 @@ def test_losing_a_chain_input_stops(lost, reason):
 
 def test_stopping_decelerates_to_stopped():
     """STOPPING: the speed limit falls from the bike's speed at decel_stopping (1 m/s^2);
-    STOPPED once it is 0 and the bike is slower than stopped_speed (0.3 m/s)."""
+    STOPPED once the bike is slower than stopped_speed (0.3 m/s)."""
     g = Graph()
     g.tracking()
     g.pos_std = 3.0   # first DEGRADED (position_uncertain) ...
@@ -188,6 +188,16 @@ def test_stopping_decelerates_to_stopped():
     assert snap.mode == STOPPED and snap.speed_limit == 0.0
     g.on["balance"] = True
     assert g.run(3.0).mode == STOPPED   # no way back from STOPPED
+
+
+def test_stopping_without_a_state_ends_when_the_limit_reaches_0():
+    g = Graph()
+    g.tracking()
+    g.on["state"] = False   # the estimator died at 4 m/s: the speed is not known any more
+    snap = g.run(2.0)
+    assert snap.mode == STOPPING and snap.speed_limit == pytest.approx(2.15, abs=0.06)
+    snap = g.run(2.3)   # 4 m/s at 1 m/s^2 from 0.15 s on: 0 at ~4.15 s
+    assert snap.mode == STOPPED and g.sup.history[-1][2] == "stopped"
 
 
 def test_mpc_lost_stops_mpc_safe_stop_degrades_and_mpc_goal_stops():

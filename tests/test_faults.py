@@ -1,0 +1,93 @@
+"""``bike faults run`` (bike_bringup.faults): the fault specs, and one graph ride per
+docs/safety.md fault row implemented so far (marker ``ride``).
+
+The rides are short (an early fault on the short track, the ride ends once the bike has
+stopped or fallen, or a few seconds after a sensor fault): about 20 s each. Expected outcomes
+(docs/safety.md, issue 16): MPC or estimator killed: a controlled stop within 25 m, no fall
+while faster than 1.0 m/s; GNSS lost for a while: DEGRADED, then TRACKING again, no fall; IMU
+dropout of 100 ms: the ride goes on in TRACKING, no fall.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from bike_bringup.faults import Fault, FaultError, parse_fault, plant_params
+
+
+def test_fault_specs():
+    assert parse_fault("kill:mpc_node") == Fault("kill", "mpc_node")
+    assert parse_fault("gnss-loss:0").seconds == 0.0
+    assert plant_params(parse_fault("imu-dropout:0.1"), 2.0) == {
+        "fault_imu_dropout_at_s": 2.0, "fault_imu_dropout_s": 0.1}
+    assert plant_params(parse_fault("kill:supervisor"), 2.0) == {}
+    for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full", "gnss-loss:-1"):
+        with pytest.raises(FaultError):
+            parse_fault(bad)
+
+
+def test_cli_refuses_a_bad_fault_with_exit_2():
+    out = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run", "--fault",
+                          "kill:plant", "--at", "1"], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2 and "kill:NODE" in out.stderr
+
+
+def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run",
+                           "--fault", fault, "--at", str(at), "--out", str(tmp_path / "run"),
+                           "--json", *extra], capture_output=True, text=True, timeout=240,
+                          env=ros_env)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    rep = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert rep["recording_ok"], rep
+    return rep
+
+
+def _modes(rep) -> list[str]:
+    return [m[1] for m in rep["modes"] if m[0] >= 0.0]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.parametrize("node, reason", [("mpc_node", "mpc_lost"),
+                                          ("estimator_node", "state_lost")])
+def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason):
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--speed-kmh", "20")
+    assert rep["exit_codes"][node] == -9
+    modes = _modes(rep)
+    # STOPPED, or the fall at the end of the stop (< 1 m/s, below) first
+    assert modes[0] == "STOPPING" and modes[1] in ("STOPPED", "ESTOP"), rep["modes"]
+    assert next(m[2] for m in rep["modes"] if m[1] == "STOPPING") == reason
+    assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
+    if rep["fell"]:   # a riderless bike falls once it has stopped: not while riding
+        assert rep["fell_at_speed_mps"] < 1.0, rep
+    assert rep["max_lean_deg"] < 10.0, rep
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
+    rep = _ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6")
+    modes = _modes(rep)
+    assert modes[:2] == ["DEGRADED", "TRACKING"], rep["modes"]
+    assert next(m[2] for m in rep["modes"] if m[1] == "DEGRADED") == "gnss_lost"
+    assert not rep["fell"] and rep["reason"] == "fault-window", rep
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env):
+    rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4")
+    assert "STOPPING" not in _modes(rep) and "ESTOP" not in _modes(rep), rep["modes"]
+    assert not rep["fell"] and rep["reason"] == "fault-window", rep
