@@ -12,7 +12,8 @@ from bike_common.rosenv import executable, install_dir, shared_file
 SCRIPT = Path(__file__).with_name("integration_graph.py")
 NODES = [("bike_sim", "plant_node"), ("bike_sim", "path_publisher"),
          ("bike_estimation", "estimator_node"), ("bike_balance", "balance_node"),
-         ("bike_mpc", "mpc_node"), ("bike_bag", "recorder"), ("bike_bag", "replayer")]
+         ("bike_mpc", "mpc_node"), ("bike_bag", "recorder"), ("bike_bag", "replayer"),
+         ("bike_supervisor", "supervisor")]
 
 
 @pytest.mark.ros
