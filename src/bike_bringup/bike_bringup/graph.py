@@ -222,7 +222,7 @@ class _Monitor:
         from rclpy.node import Node
 
         from bike_common.node import DEFAULT_QOS
-        from bike_msgs.msg import BikeState, MpcStatus, PlantStatus
+        from bike_msgs.msg import BikeState, MpcStatus, PlantStatus, SupervisorStatus
 
         self.rclpy = rclpy
         self.context = rclpy.context.Context()
@@ -241,6 +241,9 @@ class _Monitor:
                                       DEFAULT_QOS)
         self.node.create_subscription(BikeState, topics.GROUND_TRUTH, self._on_truth,
                                       DEFAULT_QOS)
+        self.supervisor: SupervisorStatus | None = None
+        self.node.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                      self._on_supervisor, DEFAULT_QOS)
 
     def _on_mpc(self, m):
         self.mpc = m
@@ -258,6 +261,9 @@ class _Monitor:
         if self.release_t is None or self.plant is None:
             return None
         return self.plant.sim_time - self.release_t
+
+    def _on_supervisor(self, m):
+        self.supervisor = m
 
     def _on_truth(self, m):
         self.truth = m
@@ -431,6 +437,9 @@ def _progress_line(monitor: _Monitor, traj) -> str:
     if monitor.truth is not None:
         parts.append(f"v {monitor.truth.v * 3.6:4.1f} km/h lean "
                      f"{math.degrees(monitor.truth.phi):+5.1f} deg")
+    if monitor.supervisor is not None:
+        s = monitor.supervisor
+        parts.append(s.mode_name + (f" ({','.join(s.reasons)})" if s.reasons else ""))
     return "  ".join(parts) or "waiting for the first status"
 
 
@@ -441,6 +450,7 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     from bike_bringup.bench_figures import bench_figures
     from bike_bringup.recording import read_run
     from bike_bringup.run_metrics import metrics, rates, timing, write_metrics
+    from bike_bringup.start_metrics import start_figures
     from bike_model.track import load_track
 
     traj = load_track(track)
@@ -453,7 +463,8 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     result.metrics = write_metrics(
         result.out_dir / "metrics.json", m,
         {"reason": result.reason, "exit_codes": result.exit_codes,
-         "cross_track_max_m": m.cross_track_max_m, "timing": result.timing})
+         "cross_track_max_m": m.cross_track_max_m, "timing": result.timing,
+         "start": start_figures(result.mcap)})
     if plot:
         run_plot.plot(run, traj, result.out_dir / "trajectory.png",
                       f"{traj.name} at {json.dumps(round(m.sim_time_s, 1))} s")
