@@ -63,8 +63,8 @@ class SupervisorConfig:
 
     #: an input is lost when its newest message is older than this [s]
     timeouts: dict = field(default_factory=lambda: {
-        "imu": 0.15, "joints": 0.15, "gnss": 0.5, "state": 0.15, "mpc": 0.5,
-        "balance": 0.15, "plant": 0.5})
+        "imu": 0.25, "joints": 0.25, "gnss": 0.5, "state": 0.25, "mpc": 0.5,
+        "balance": 0.25, "plant": 0.5})
     #: nominal rates [Hz]; a rate below ``min_rate_fraction`` of it over ``rate_window_s`` is
     #: a degrade reason
     rates_hz: dict = field(default_factory=lambda: {
@@ -81,6 +81,10 @@ class SupervisorConfig:
     recover_hold_s: float = 1.0
     degraded_max_s: float = 15.0
     startup_timeout_s: float = 60.0
+    #: in STARTUP a stop reason must hold this long before STOPPING [s]: the MPC does not act
+    #: yet and balance rides out a host stall on its fallback (a 290 ms state gap at start-up
+    #: on the CAN path was measured); a node that is gone stays gone
+    startup_stop_hold_s: float = 1.0
     #: gate profile
     max_lean: float = math.pi / 6
     degraded_lean: float = math.radians(10.0)
@@ -101,7 +105,7 @@ class SupervisorConfig:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
                      "converge_lean_std", "degraded_pos_std", "stop_lean_std", "recover_hold_s",
                      "degraded_max_s", "startup_timeout_s", "lean_limit_rate", "decel_degraded",
-                     "decel_stopping", "soft_start_lean_rate"):
+                     "decel_stopping", "soft_start_lean_rate", "startup_stop_hold_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SupervisorError(f"{name} must be finite and > 0, got {v!r}")
@@ -176,6 +180,7 @@ class Supervisor:
         self.diag_errors: dict[str, bool] = {}
         self.estop_requested = False
         self._converged_since: float | None = None
+        self._startup_stop_since: float | None = None
         self._clear_since: float | None = None
         self.speed_limit = math.inf
         self.lean_limit = 0.0
@@ -366,7 +371,13 @@ class Supervisor:
             self._enter(ESTOP, fatal[0], now)
         elif m == STARTUP:
             started = all(self.inputs[k].seen for k in ("imu", "joints", "state", "balance"))
-            if stop and (started or "startup_timeout" in stop):
+            if stop and started and self._startup_stop_since is None:
+                self._startup_stop_since = now
+            elif not stop:
+                self._startup_stop_since = None
+            if "startup_timeout" in stop or (
+                    stop and self._startup_stop_since is not None
+                    and now - self._startup_stop_since >= self.cfg.startup_stop_hold_s):
                 self._enter(STOPPING, stop[0], now)
             elif not stop and not degrade and self._ready(now):
                 if self._converged_since is None:

@@ -80,6 +80,8 @@ PARAMS = (
               0.5, 600.0),
     ParamSpec("startup_timeout_s", _D.startup_timeout_s, "STARTUP longer: STOPPING [s]",
               1.0, 600.0),
+    ParamSpec("startup_stop_hold_s", _D.startup_stop_hold_s, "in STARTUP a stop reason must "
+              "hold this long before STOPPING [s]", 0.05, 60.0),
     ParamSpec("max_lean", _D.max_lean, "lean-setpoint limit in TRACKING [rad]", 0.0, 1.0),
     ParamSpec("degraded_lean", _D.degraded_lean, "lean-setpoint limit in DEGRADED [rad]",
               0.0, 1.0),
@@ -105,6 +107,7 @@ def _config(p: dict) -> SupervisorConfig:
                                                  "balance", "plant")}
     names = ("converge_pos_std", "converge_lean_std", "converge_hold_s", "degraded_pos_std",
              "stop_lean_std", "recover_hold_s", "degraded_max_s", "startup_timeout_s",
+             "startup_stop_hold_s",
              "max_lean", "degraded_lean", "lean_limit_rate", "soft_start_s",
              "soft_start_lean_rate", "degraded_speed",
              "decel_degraded", "decel_stopping", "stopped_speed")
