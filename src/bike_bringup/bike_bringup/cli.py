@@ -72,7 +72,8 @@ def _cmd_faults_run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(json.dumps(rep, indent=None if args.json else 2))
-    return 0 if rep["recording_ok"] else 1
+    # 0: the outcome could be read (from the recording, or what was salvaged of it)
+    return 0 if rep["recording_ok"] or rep.get("salvaged") else 1
 
 
 def _register_faults(subparsers) -> None:

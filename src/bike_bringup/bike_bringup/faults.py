@@ -11,9 +11,11 @@ A fault is ``KIND[:ARG]``; this module implements
 Ride time is plant time since the launcher released the bike. The plant keeps running (a
 fault never stops the physics) until the bike has stopped or fallen, the goal, or 20 s after
 the fault. :func:`fault_report` then reads the MCAP and the ground truth into the issue's
-JSON: ``fault``, ``completed``, ``fell``, ``fell_at_speed_mps``, ``stop_distance_m``,
-``max_lean_deg`` (after the fault, while faster than 1 m/s), ``modes`` ([t since the fault,
-mode, first reason] at every change of the supervisor's mode) and ``recording_ok``.
+JSON (from the salvaged complete records, ``salvaged``, when the file is unfinished; then
+``recording_ok`` is false): ``fault``, ``completed``, ``fell``, ``fell_at_speed_mps``,
+``stop_distance_m``, ``max_lean_deg`` (after the fault, while faster than 1 m/s), ``modes``
+([t since the fault, mode, first reason] at every change of the supervisor's mode) and
+``recording_ok``.
 """
 
 from __future__ import annotations
@@ -113,7 +115,17 @@ def fault_report(mcap_path: str | Path, fault: Fault, at: float) -> dict:
         out["recording_ok"] = True
     except Exception as exc:  # noqa: BLE001 - an unreadable recording is a result here
         out["recording_error"] = repr(exc)
-        return out
+        # what was written is still readable: the complete records (bike_bag.salvage)
+        try:
+            from bike_bag.salvage import salvage
+
+            fixed = Path(mcap_path).with_suffix(".salvaged.mcap")
+            salvage(mcap_path, fixed, overwrite=True)
+            data = _read(fixed)
+            out["salvaged"] = str(fixed)
+        except Exception as exc2:  # noqa: BLE001
+            out["salvage_error"] = repr(exc2)
+            return out
     out["completed"] = data["goal"]
     # plant time -> stamp offset, and the release: from /bike/plant/status
     if data["release"] is None:

@@ -95,6 +95,22 @@ def test_fault_report_of_an_unreadable_recording(tmp_path):
     bad.write_bytes(b"not an mcap at all")
     rep = fault_report(bad, parse_fault("gnss-loss:0"), 1.0)
     assert rep["recording_ok"] is False and "recording_error" in rep
+    assert "salvage_error" in rep and rep["fell"] is False
+
+
+def test_fault_report_of_an_unfinished_recording_uses_what_was_written(tmp_path):
+    """A recorder that did not finish its file (killed, or stopped by SIGKILL): the figures
+    come from the complete records (bike_bag.salvage); recording_ok says it was unfinished."""
+    from bike_bringup.faults import fault_report, parse_fault
+
+    path = tmp_path / "run.mcap"
+    _write(path)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.95)])   # the footer and summary are gone
+    rep = fault_report(cut, parse_fault("kill:mpc_node"), 2.0)
+    assert rep["recording_ok"] is False and rep["salvaged"]
+    assert rep["stop_distance_m"] == pytest.approx(14.0, abs=0.1)
 
 
 def test_start_figures_from_the_recording(tmp_path):
