@@ -154,6 +154,7 @@ class CanBridgeNode(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         ret = super().on_activate(state)  # enables the lifecycle publishers
+        self.t_streaming = time.monotonic()
         listeners = ()
         if self.p["log_file"]:
             self.log_writer = open_writer(self.p["log_file"])
@@ -230,6 +231,13 @@ class CanBridgeNode(LifecycleNode):
         self.pub_gnss.publish(m)
 
     def on_event(self, level: int, text: str) -> None:
+        """A safety event from the core (any thread). Not once the context is shutting down:
+        the safety thread runs until on_shutdown stops it, and rcl calls on an invalid
+        context from it can crash the process (a SIGSEGV at exit was seen when the
+        supervisor's status stopped during the graph's shutdown)."""
+        if not self.context.ok():
+            print(f"can_bridge_node event during shutdown: {text}", flush=True)
+            return
         log = self.get_logger()
         (log.error if level == ERROR else log.info)(text)
         self._diag(level, text)
@@ -268,6 +276,10 @@ class CanBridgeNode(LifecycleNode):
         m = PlantStatus()
         m.header.stamp = self.get_clock().now().to_msg()
         m.fallen = bool(self.core.tilt)
+        # bridge time since streaming started; "held" until the first enabled steer command
+        # went out (the ECU's launcher releases the bike on it)
+        m.sim_time = float(self.core.clock() - self.t_streaming)
+        m.held = self.core.last_enabled_steer_t is None
         m.distance = float(self.core.distance)
         m.actuation_latency = float(self.last_latency)
         m.commands_received = int(c["commands_steer"])

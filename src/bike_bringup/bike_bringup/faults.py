@@ -127,6 +127,7 @@ def fault_report(mcap_path: str | Path, fault: Fault, at: float) -> dict:
             out["salvage_error"] = repr(exc2)
             return out
     out["completed"] = data["goal"]
+    out["truth_from"] = data.get("truth_from", topics.GROUND_TRUTH)
     # plant time -> stamp offset, and the release: from /bike/plant/status
     if data["release"] is None:
         return out
@@ -159,7 +160,7 @@ def _read(mcap_path) -> dict:
     def st(stamp):
         return stamp.sec + stamp.nanosec * 1e-9
 
-    d = {"truth": [], "modes": [], "goal": False, "release": None}
+    d = {"truth": [], "estimate": [], "modes": [], "goal": False, "release": None}
     last_mode = None
     with open(mcap_path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -167,6 +168,8 @@ def _read(mcap_path) -> dict:
             topic = channel.topic
             if topic == topics.GROUND_TRUTH:
                 d["truth"].append((st(m.header.stamp), m.x, m.y, m.v, m.phi, m.fallen))
+            elif topic == topics.STATE and m.valid:
+                d["estimate"].append((st(m.header.stamp), m.x, m.y, m.v, m.phi, m.fallen))
             elif topic == topics.SUPERVISOR_STATUS and m.mode_name != last_mode:
                 last_mode = m.mode_name
                 d["modes"].append((st(m.header.stamp), m.mode_name,
@@ -177,6 +180,8 @@ def _read(mcap_path) -> dict:
                   and m.commands_received > 0):
                 # (plant time, stamp) of the release; the stamp is the plant clock
                 d["release"] = (m.sim_time, st(m.header.stamp) - m.sim_time)
+    if not d["truth"]:   # the CAN path: the ground truth is inside the ECU
+        d["truth"], d["truth_from"] = d["estimate"], topics.STATE
     d["truth"].sort()
     d["modes"].sort()
     if d["release"] is not None:

@@ -2,8 +2,8 @@
 std_msgs/Header header
 
 bool fallen                   # |phi| passed the fall angle; the plant stopped
-bool held                     # the launcher still holds the bike (sim plant; false on the bridge)
-float64 sim_time              # [s] plant time since start
+bool held                     # the launcher still holds the bike (bridge: no enabled steer command sent yet)
+float64 sim_time              # [s] plant time since start (bridge: since streaming started)
 float64 distance              # [m] distance travelled
 float64 actuation_latency     # [s] last sensor stamp -> steer command answering it
 uint32 commands_received      # [-]
