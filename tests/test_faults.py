@@ -92,3 +92,42 @@ def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env):
     rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4")
     assert "STOPPING" not in _modes(rep) and "ESTOP" not in _modes(rep), rep["modes"]
     assert not rep["fell"] and rep["reason"] == "fault-window", rep
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+def test_killed_supervisor_plant_and_balance_stop_on_their_own(tmp_path, ros_env):
+    """Supervisor silent for 200 ms: the plant ramps its drive down, balance's lean limit goes
+    to 0, the MPC stands by: a controlled stop without any supervisor mode after the fault."""
+    rep = _ride(tmp_path, ros_env, "kill:supervisor", 2.0, "--speed-kmh", "20")
+    assert rep["exit_codes"]["supervisor"] == -9 and _modes(rep) == []
+    assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
+    if rep["fell"]:
+        assert rep["fell_at_speed_mps"] < 1.0, rep
+    log = (tmp_path / "run" / "logs" / "plant.log").read_text()
+    assert "acting as STOPPING on its own (supervisor_lost)" in log
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+def test_killed_balance_on_the_can_path_stops_steer_and_drive(tmp_path, ros_env):
+    """Balance killed (CAN path): the bridge's steer watchdog (50 ms) goes to SAFE_STOP and
+    sends drive STOP frames, the supervisor STOPPING (balance_lost); the bike falls (expected:
+    nothing balances it any more, issue 16). The 60 ms bound from the last enabled steer
+    frame to the drive stop frame is measured by test_can_bridge_core.py on a virtual bus."""
+    rep = _ride(tmp_path, ros_env, "kill:balance_node", 2.0, "--plant", "can")
+    assert rep["exit_codes"]["balance_node"] == -9
+    assert rep["exit_codes"]["can_bridge_node"] == 0, rep
+    assert _modes(rep)[0] == "STOPPING", rep["modes"]
+    assert next(m[2] for m in rep["modes"] if m[1] == "STOPPING") == "balance_lost"
+    assert rep["fell"] and rep["truth_from"] == "/bike/state"
+    logs = tmp_path / "run" / "logs"
+    line = next(ln for ln in (logs / "can_bridge_node.log").read_text().splitlines()
+                if ln.startswith("can_bridge_node summary "))
+    bridge = json.loads(line.split(" ", 2)[2])
+    assert bridge["watchdog_trips"] >= 1 and "steer_timeout" in bridge["reasons"], bridge
+    assert "drive stop frame" in (logs / "can_server.log").read_text()

@@ -61,10 +61,13 @@ class SupervisorError(ValueError):
 class SupervisorConfig:
     """Thresholds of the supervisor (SI units; parameters of ``supervisor``)."""
 
-    #: an input is lost when its newest message is older than this [s]
+    #: an input is lost when its newest message is older than this [s]. These decide that
+    #: the ride is over; the fast reactions are the consumers' own (balance's IMU fallback
+    #: after 100 ms, the bridge's steer watchdog 50 ms, the drive's speed timeout 300 ms).
+    #: Measured on the CAN path: state gaps of 150-290 ms in a ride's first seconds.
     timeouts: dict = field(default_factory=lambda: {
-        "imu": 0.25, "joints": 0.25, "gnss": 0.5, "state": 0.25, "mpc": 0.5,
-        "balance": 0.25, "plant": 0.5})
+        "imu": 0.5, "joints": 0.5, "gnss": 0.5, "state": 0.5, "mpc": 0.5,
+        "balance": 0.5, "plant": 0.5})
     #: nominal rates [Hz]; a rate below ``min_rate_fraction`` of it over ``rate_window_s`` is
     #: a degrade reason
     rates_hz: dict = field(default_factory=lambda: {

@@ -4,8 +4,8 @@
 supervisor:
   ros__parameters:
     rate_hz: 20.0
-    state_timeout_s: 0.25
-    imu_timeout_s: 0.25
+    state_timeout_s: 0.5
+    imu_timeout_s: 0.5
     gnss_timeout_s: 0.5
     mpc_timeout_s: 0.5
     degraded_max_s: 15.0

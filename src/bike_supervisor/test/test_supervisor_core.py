@@ -161,7 +161,7 @@ def test_losing_a_chain_input_stops(lost, reason):
     g = Graph()
     g.tracking()
     g.on[lost] = False
-    snap = g.run(0.3)   # those timeouts are 0.25 s
+    snap = g.run(0.55)   # those timeouts are 0.5 s
     assert snap.mode == STOPPING and reason in snap.reasons
     assert g.sup.history[-1][2] == reason
 
@@ -174,8 +174,8 @@ def test_stopping_decelerates_to_stopped():
     g.pos_std = 3.0   # first DEGRADED (position_uncertain) ...
     g.run(0.1)
     assert g.sup.mode == DEGRADED
-    g.on["balance"] = False   # ... then a stop reason
-    snap = g.run(0.3)
+    g.on["balance"] = False   # ... then a stop reason (balance timeout 0.5 s)
+    snap = g.run(0.55)
     assert snap.mode == STOPPING
     limit0 = snap.speed_limit
     snap = g.run(1.0)
@@ -195,9 +195,9 @@ def test_stopping_without_a_state_ends_when_the_limit_reaches_0():
     g.tracking()
     g.on["state"] = False   # the estimator died at 4 m/s: the speed is not known any more
     snap = g.run(2.0)
-    # (STOPPING at the first 20 Hz tick after the 0.25 s timeout: 0.3 s)
-    assert snap.mode == STOPPING and snap.speed_limit == pytest.approx(2.3, abs=0.06)
-    snap = g.run(2.4)   # 4 m/s at 1 m/s^2 from 0.3 s on: 0 at ~4.3 s, STOPPED a tick later
+    # (STOPPING at the first 20 Hz tick after the 0.5 s timeout: 0.55 s)
+    assert snap.mode == STOPPING and snap.speed_limit == pytest.approx(2.55, abs=0.06)
+    snap = g.run(2.65)   # 4 m/s at 1 m/s^2 from 0.55 s on: 0 at ~4.55 s, STOPPED a tick later
     assert snap.mode == STOPPED and g.sup.history[-1][2] == "stopped"
 
 
@@ -282,28 +282,28 @@ def test_clock_steps_of_the_ros_clock_do_not_matter():
     sees is arrival times; a monotonic gap, however, is a real gap."""
     g = Graph()
     g.tracking()
-    # a host stall of 200 ms (every input late, below every timeout: 0.25 s)
-    g.t += 0.2
+    # a host stall of 400 ms (every input late, below every timeout: 0.5 s)
+    g.t += 0.4
     assert g.run(0.5).mode == TRACKING
-    # a 300 ms stall of every input: a real loss of the chain
-    g.t += 0.3
+    # a 600 ms stall of every input: a real loss of the chain
+    g.t += 0.6
     g.sup.tick(g.t)
     assert g.sup.mode == STOPPING
 
 
 def test_startup_rides_out_a_stall_but_not_a_lost_node():
-    """In STARTUP a stop reason must hold startup_stop_hold_s (1 s): a 400 ms state gap at
+    """In STARTUP a stop reason must hold startup_stop_hold_s (1 s): a 0.9 s state gap at
     start-up (balance on its fallback) is no stop; a state gone for good is."""
     g = Graph()
     g.pos_std = 1.5   # not converged: stays in STARTUP
     g.run(1.0)
     g.on["state"] = False
-    snap = g.run(0.4)
+    snap = g.run(0.9)
     assert snap.mode == STARTUP and "state_lost" in snap.reasons
     g.on["state"] = True
     assert g.run(0.5).mode == STARTUP
     g.on["state"] = False
-    snap = g.run(1.4)   # 0.25 s timeout + 1 s hold
+    snap = g.run(1.6)   # 0.5 s timeout + 1 s hold
     assert snap.mode == STOPPING and g.sup.history[-1][2] == "state_lost"
 
 
