@@ -137,9 +137,12 @@ class SupervisorNode(Node):
                                               DEFAULT_PUB_QOS)
         c = self.core
         now = time.monotonic
-        self.create_subscription(Imu, topics.IMU, lambda m: c.on_imu(now()), SENSOR_QOS)
+        # IMU and encoders: only their arrival matters here, so they are taken raw (no
+        # deserialisation: it was most of this node's CPU at 100 Hz each)
+        self.create_subscription(Imu, topics.IMU, lambda m: c.on_imu(now()), SENSOR_QOS,
+                                 raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, lambda m: c.on_joints(now()),
-                                 SENSOR_QOS)
+                                 SENSOR_QOS, raw=True)
         self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
         self.create_subscription(MpcStatus, topics.MPC_STATUS,
