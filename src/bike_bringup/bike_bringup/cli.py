@@ -107,8 +107,8 @@ def _register_faults(subparsers) -> None:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the node graph (each node its own process) and record it to MCAP",
-        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC and "
-        "recorder as separate processes, ride the track, stop cleanly, and write "
+        description="Start plant (sim or CAN), path publisher, estimator, balance, MPC, "
+        "supervisor and recorder as separate processes, ride the track, stop cleanly, and write "
         "run.mcap, metrics.json and trajectory.png to the output directory.")
     p.add_argument("--track", default="short", help="built-in track name or a track file")
     p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
