@@ -435,11 +435,10 @@ class Supervisor:
         if m in (STARTUP, TRACKING):
             self.speed_limit = math.inf
         elif m == DEGRADED:
-            target = c.degraded_speed
-            if self.speed_limit > target:
-                self.speed_limit = max(target, self.speed_limit - c.decel_degraded * dt)
-            else:
-                self.speed_limit = target if math.isinf(self.speed_limit) else self.speed_limit
+            # from the bike's speed at entry (_enter) down to degraded_speed, never up
+            if self.speed_limit > c.degraded_speed:
+                self.speed_limit = max(c.degraded_speed,
+                                       self.speed_limit - c.decel_degraded * dt)
         elif m == STOPPING:
             self.speed_limit = max(0.0, self.speed_limit - c.decel_stopping * dt)
         else:  # STOPPED, ESTOP
