@@ -20,7 +20,7 @@ COPY src/ src/
 COPY hardware/ hardware/
 
 # Every package of the workspace (tests/test_docker.py checks this list against src/ and hardware/).
-ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_sim bike_bag bike_can_bridge"
+ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_supervisor bike_sim bike_bag bike_can_bridge bike_bringup"
 RUN source /opt/ros/jazzy/setup.bash \
  && cd ros2_ws \
  && COLCON_DEFAULTS_FILE=/opt/bike/ros2_ws/colcon_defaults.yaml colcon build --packages-select ${BIKE_PACKAGES}
