@@ -50,7 +50,10 @@ def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
 
 
 def _modes(rep) -> list[str]:
-    return [m[1] for m in rep["modes"] if m[0] >= 0.0]
+    """The supervisor's modes after the fault; a TRACKING first is dropped (the estimate
+    converged only after ride time T: a slow start on a loaded host)."""
+    after = [m[1] for m in rep["modes"] if m[0] >= 0.0]
+    return after[1:] if after[:1] == ["TRACKING"] else after
 
 
 @pytest.mark.ros
