@@ -22,6 +22,15 @@ pytest:
   period (``STATE_ERROR``, ``rejected_stale`` counts those periods) and the next used state
   restarts the PID from a clean state (:meth:`BalancePid.reset`). Before the first used state
   it returns nothing to publish: the plant's launcher holds the bike until the first command;
+* clock steps (``mono_ns``, the node's monotonic clock, given): the watchdog and the IMU's
+  freshness age on the monotonic arrival time, never on stamps; a state whose stamp lies more
+  than ``state_timeout_s`` *behind* the newest used one while it agrees with the node clock
+  is a new time base (sim time stepped back: a replay, a restarted sim), used at once; states
+  that keep arriving off the node clock by the same amount of more than
+  ``REBASE_MIN_STEP_S`` (1 s; ``REBASE_STATES`` of them in a row) are a node-clock step (a
+  wall-clock step): the loop re-bases its ages on them (``clock_steps`` counts both). In
+  between, the IMU fallback keeps the bike up: no zero command, no silent watchdog
+  (``test_balance_clock_steps.py``). Without ``mono_ns`` the old stamp-based behaviour holds;
 * ``lean_limit`` (set by the node from the supervisor's status through
   :class:`bike_common.command_gate.CommandGate`) clamps the lean setpoint further;
 * the lean setpoint is the newest tracking command's ``lean_setpoint`` (clamped to
@@ -65,6 +74,10 @@ __all__ = [
 
 #: Same values as ``bike_msgs/BalanceStatus``.
 STATE_OK, STATE_NO_TRACKING, STATE_ERROR, STATE_FALLBACK = 0, 1, 2, 3
+#: a node-clock step: this many consecutive states off the node clock by the same amount ...
+REBASE_STATES = 5
+#: ... of more than this [s] (a real delay that large is not a stream to balance on anyway)
+REBASE_MIN_STEP_S = 1.0
 TRIGGERS = ("event", "timer")
 
 
@@ -218,6 +231,12 @@ class BalanceLoop:
         self.fallbacks_entered = 0
         self.rejected_imu = 0
         self.lean_limit = math.inf                  # the supervisor's gate (node sets it)
+        # clock steps (see the module docstring)
+        self._offset_ns = 0                         # node clock - sensor time base
+        self._last_mono: int | None = None          # monotonic arrival of the newest used
+        self._step_votes = 0
+        self._step_d: int | None = None
+        self.clock_steps = 0
 
     # ------------------------------------------------------------------ configuration
     def configure(self, pid: BalancePid | None = None, config: LoopConfig | None = None) -> None:
@@ -246,21 +265,44 @@ class BalanceLoop:
         self._track_stamp = stamp_ns
         return True
 
-    def on_imu(self, gyro, accel, stamp_ns: int, now_ns: int) -> bool:
+    def on_imu(self, gyro, accel, stamp_ns: int, now_ns: int, mono_ns: int | None = None) -> bool:
         """An IMU sample for the fallback's lean filter; False (counted) if not finite."""
         if not all(math.isfinite(x) for x in (*gyro, *accel)):
             self.rejected_imu += 1
             return False
-        self._imu_rx_ns = now_ns
+        self._imu_rx_ns = now_ns if mono_ns is None else mono_ns
         self.imu.update(gyro, accel, stamp_ns)
         return True
 
-    def imu_fresh(self, now_ns: int) -> bool:
+    def imu_fresh(self, now_ns: int, mono_ns: int | None = None) -> bool:
+        t = now_ns if mono_ns is None else mono_ns
         return (self._imu_rx_ns is not None
-                and now_ns - self._imu_rx_ns <= self.cfg.imu_timeout_s * 1e9)
+                and t - self._imu_rx_ns <= self.cfg.imu_timeout_s * 1e9)
+
+    def _node_step(self, d_ns: int) -> bool:
+        """Vote for a node-clock step: ``d_ns`` = node clock - stamp of a state found stale;
+        True once REBASE_STATES in a row agree (within the state timeout) on a step larger
+        than REBASE_MIN_STEP_S."""
+        tol = self.cfg.state_timeout_s * 1e9
+        if abs(d_ns - self._offset_ns) < REBASE_MIN_STEP_S * 1e9:
+            self._step_votes, self._step_d = 0, None
+            return False
+        if self._step_d is not None and abs(d_ns - self._step_d) <= tol:
+            self._step_votes += 1
+        else:
+            self._step_votes, self._step_d = 1, d_ns
+        return self._step_votes >= REBASE_STATES
+
+    def _rebase(self, offset_ns: int) -> None:
+        self._offset_ns = offset_ns
+        self._step_votes, self._step_d = 0, None
+        self._last = None            # the ordering starts again on the new time base
+        self._prev_ctrl_stamp = None
+        self.clock_steps += 1
 
     def accept_state(self, sample: StateSample, now_ns: int, finite: bool = True,
-                     valid: bool = True, fallen: bool = False) -> bool:
+                     valid: bool = True, fallen: bool = False,
+                     mono_ns: int | None = None) -> bool:
         """Gate a state; True if it is used (then it is the newest state)."""
         if not finite or not (math.isfinite(sample.phi) and math.isfinite(sample.delta)):
             self.rejected_nan += 1
@@ -268,16 +310,28 @@ class BalanceLoop:
         if not valid or fallen:
             self.rejected_invalid += 1
             return False
-        if abs(now_ns - sample.stamp_ns) > self.cfg.state_timeout_s * 1e9:
-            self.rejected_stale += 1
-            return False
+        tol = self.cfg.state_timeout_s * 1e9
+        if abs(now_ns - self._offset_ns - sample.stamp_ns) > tol:
+            d = now_ns - sample.stamp_ns
+            if mono_ns is not None and self._node_step(d):
+                # keep the ages the stream had: the offset leaves the smoothed age in place
+                self._rebase(d - int(round((self.age_s or 0.0) * 1e9)))
+            else:
+                self.rejected_stale += 1
+                return False
+        self._step_votes, self._step_d = 0, None
         if self._last is not None and sample.stamp_ns <= self._last.stamp_ns:
-            self.rejected_order += 1
-            return False
+            if mono_ns is not None and self._last.stamp_ns - sample.stamp_ns > tol:
+                self._rebase(self._offset_ns)   # the time base stepped back: a new one
+            else:
+                self.rejected_order += 1
+                return False
         if not math.isfinite(sample.phi_dot):
             self.rejected_nan += 1
             return False
-        age = max(0.0, (now_ns - sample.stamp_ns) * 1e-9)
+        if mono_ns is not None:
+            self._last_mono = mono_ns
+        age = max(0.0, (now_ns - self._offset_ns - sample.stamp_ns) * 1e-9)
         a = self.cfg.age_smoothing
         self.age_s = age if self.age_s is None else (1.0 - a) * self.age_s + a * age
         self._last = sample
@@ -288,12 +342,13 @@ class BalanceLoop:
         return True
 
     def on_state(self, sample: StateSample, now_ns: int, finite: bool = True,
-                 valid: bool = True, fallen: bool = False) -> Command | None:
+                 valid: bool = True, fallen: bool = False,
+                 mono_ns: int | None = None) -> Command | None:
         """Gate a state and, with the event trigger, return the command answering it.
 
         With ``release_age_s`` > 0 the command is computed for its release time
         :meth:`release_ns` (the caller publishes it then, not before)."""
-        if not self.accept_state(sample, now_ns, finite, valid, fallen):
+        if not self.accept_state(sample, now_ns, finite, valid, fallen, mono_ns):
             return None
         if self.cfg.trigger != "event":
             return None
@@ -305,13 +360,23 @@ class BalanceLoop:
         return state_stamp_ns + int(round(self.cfg.release_age_s * 1e9))
 
     # ------------------------------------------------------------------ periodic
-    def tick(self, now_ns: int) -> Command | None:
-        """The periodic cycle: watchdog (zero command after the state timeout) and, with the
-        timer trigger, the PID sample on the newest unused state."""
+    def tick(self, now_ns: int, mono_ns: int | None = None) -> Command | None:
+        """The periodic cycle: watchdog (fallback, or a zero command, after the state
+        timeout; on the monotonic arrival time with ``mono_ns``) and, with the timer trigger,
+        the PID sample on the newest unused state."""
         if self._last is None:
-            return None  # nothing used yet: publish nothing, the launcher keeps holding
-        if now_ns - self._last.stamp_ns > self.cfg.state_timeout_s * 1e9:
-            if self.cfg.fallback and self.imu.seeded and self.imu_fresh(now_ns):
+            if self.started and mono_ns is not None and self._last_mono is not None \
+                    and mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9:
+                stale = True   # re-based, and no state on the new base yet
+            else:
+                return None  # nothing used yet: publish nothing, the launcher keeps holding
+        elif mono_ns is not None and self._last_mono is not None:
+            stale = mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9
+        else:
+            stale = now_ns - self._offset_ns - self._last.stamp_ns > \
+                self.cfg.state_timeout_s * 1e9
+        if stale:
+            if self.cfg.fallback and self.imu.seeded and self.imu_fresh(now_ns, mono_ns):
                 return self._fallback(now_ns)
             return self._zero(now_ns)
         if self.cfg.trigger == "timer" and self._pending is not None:

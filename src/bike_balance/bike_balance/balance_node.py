@@ -262,8 +262,9 @@ class BalanceNode(Node):
         now_ns = self._clock.now().nanoseconds
         self.age_entry.add((now_ns - sample.stamp_ns) * 1e-6, sample.stamp_ns)
         sample.v = msg.v
-        self.loop.lean_limit = self.gate.lean_limit_now(time.monotonic())
-        cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen)
+        mono = time.monotonic_ns()
+        self.loop.lean_limit = self.gate.lean_limit_now(mono * 1e-9)
+        cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen, mono)
         if cmd is not None:
             if self.loop.cfg.release_age_s > 0.0:
                 self._hold(sample.stamp_ns)
@@ -294,7 +295,7 @@ class BalanceNode(Node):
         st = msg.header.stamp
         if not self.loop.on_imu((w.x, w.y, w.z), (a.x, a.y, a.z),
                                 st.sec * 1_000_000_000 + st.nanosec,
-                                self._clock.now().nanoseconds):
+                                self._clock.now().nanoseconds, time.monotonic_ns()):
             self.get_logger().warn("IMU sample with NaN/Inf rejected", throttle_duration_sec=1.0)
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
@@ -305,8 +306,9 @@ class BalanceNode(Node):
 
     def on_tick(self) -> None:
         t0 = time.perf_counter()
-        self.loop.lean_limit = self.gate.lean_limit_now(time.monotonic())
-        cmd = self.loop.tick(self._clock.now().nanoseconds)
+        mono = time.monotonic_ns()
+        self.loop.lean_limit = self.gate.lean_limit_now(mono * 1e-9)
+        cmd = self.loop.tick(self._clock.now().nanoseconds, mono)
         if cmd is not None:
             self.publish_command(cmd, t0)
 
@@ -383,6 +385,7 @@ class BalanceNode(Node):
             "rejected_invalid": lp.rejected_invalid, "rejected_order": lp.rejected_order,
             "stale_tracking": lp.stale_tracking, "rejected_tracking": lp.rejected_tracking,
             "errors_entered": lp.errors_entered, "fallbacks_entered": lp.fallbacks_entered,
+            "clock_steps": lp.clock_steps,
             "fallback_cycles": lp.fallback_cycles, "rejected_imu": lp.rejected_imu,
             "lean_limit_rad": f"{lp.lean_limit:.4f}",
             "lean_setpoint_rad": f"{lp.setpoint:.5f}", "speed_cmd_m_s": f"{self.speed_cmd:.3f}",

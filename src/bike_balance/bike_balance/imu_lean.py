@@ -60,6 +60,8 @@ class ImuLean:
         if not self.seeded or self.stamp_ns is None:
             return False
         if stamp_ns <= self.stamp_ns:
+            if self.stamp_ns - stamp_ns > self.max_gap_s * 1e9:
+                self.stamp_ns = int(stamp_ns)   # the time base stepped back: go on from here
             return False   # older than the seed (a state carries the newest sensor stamp)
         dt = min((stamp_ns - self.stamp_ns) * 1e-9, self.max_gap_s)
         self.stamp_ns = int(stamp_ns)

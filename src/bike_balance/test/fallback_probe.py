@@ -3,6 +3,7 @@
 Phases (states and IMU at 100 Hz, stamped with the node clock; tracking 0.05 rad at 10 Hz;
 a supervisor status in TRACKING with lean limit 0.01 rad at 20 Hz):
 
+  warmup   <=10 s  as good, until 10 BalanceStatus messages came back (everything matched)
   good      1.0 s  valid states + IMU (upright: no rates, gravity on z)
   nostate   0.6 s  IMU only (the estimator is gone)
   noimu     0.4 s  nothing
@@ -28,7 +29,7 @@ from bike_msgs.msg import (
     TrackingCommand,
 )
 
-PHASES = [("good", 1.0), ("nostate", 0.6), ("noimu", 0.4)]
+PHASES = [("warmup", 10.0), ("good", 1.0), ("nostate", 0.6), ("noimu", 0.4)]
 
 
 def main():
@@ -41,6 +42,8 @@ def main():
     pub_sup = node.create_publisher(SupervisorStatus, topics.SUPERVISOR_STATUS, DEFAULT_QOS)
     phase = {"name": None}
     rec = {n: {"states": {}, "max_sp": 0.0, "enabled": 0, "disabled": 0} for n, _ in PHASES}
+    # warmup (not a result): states and IMU until balance's status reaches this probe, so the
+    # phases below start with every subscription matched (at most 10 s)
 
     def on_status(m):
         if phase["name"]:
@@ -63,13 +66,15 @@ def main():
         t_end = time.monotonic() + dur
         nxt = time.monotonic()
         while time.monotonic() < t_end:
+            if name == "warmup" and sum(rec["warmup"]["states"].values()) >= 10:
+                break
             now = clock.now().to_msg()
             if name != "noimu":
                 imu = Imu()
                 imu.header.stamp = now
                 imu.linear_acceleration.z = 9.82
                 pub_imu.publish(imu)
-            if name == "good":
+            if name in ("warmup", "good"):
                 s = BikeState(valid=True, v=4.0)
                 s.header.stamp = now
                 pub_state.publish(s)
