@@ -20,7 +20,7 @@ COPY src/ src/
 COPY hardware/ hardware/
 
 # Every package of the workspace (tests/test_docker.py checks this list against src/ and hardware/).
-ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_sim bike_bag bike_viz bike_can_bridge bike_bringup"
+ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_supervisor bike_sim bike_bag bike_viz bike_can_bridge bike_bringup"
 # colcon under the venv's interpreter: every entry point's shebang is /opt/bike/.venv/bin/python,
 # which sees /opt/ros/jazzy and the venv (scripts/venv_colcon.py).
 RUN source /opt/ros/jazzy/setup.bash \

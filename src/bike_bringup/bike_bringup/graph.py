@@ -52,6 +52,8 @@ MATCHES = {
     topics.REFERENCE_PATH: (["path_publisher"], ["mpc_node"]),
     topics.TRACKING_CMD: (["mpc_node"], ["balance_node", "plant_node"]),
     topics.STEER_RATE_CMD: (["balance_node"], ["plant_node"]),
+    topics.SUPERVISOR_STATUS: (["supervisor"], ["balance_node", "mpc_node", "plant_node"]),
+    topics.BALANCE_STATUS: (["balance_node"], ["supervisor"]),
 }
 
 
@@ -78,6 +80,13 @@ class RunConfig:
     view_host: str = "127.0.0.1"
     view_port: int = 8765         # 0: a free port picked at start
     view_client: bool = False     # a headless viewer subscribed to every channel (benchmarks)
+    # fault injection (bike faults run, bike_bringup.faults): at ride time fault_at_s (plant
+    # time since the launcher's release) SIGKILL fault_kill (a process name) if given; from
+    # then on the ride ends when the bike has stopped or fallen, at the goal, or
+    # fault_window_s later, and the killed process's exit does not end it
+    fault_at_s: float | None = None
+    fault_kill: str | None = None
+    fault_window_s: float = 20.0
 
 
 @dataclass
@@ -92,6 +101,7 @@ class RunResult:
     figures: dict = field(default_factory=dict)   # bench_figures.bench_figures (evaluate)
     rates: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
+    fault_at_plant_s: float | None = None   # plant time the fault was injected at
 
 
 #: balance_node on the CAN path. The sensor leg (ECU -> server -> bridge) is inside the state
@@ -113,6 +123,9 @@ IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 0.8
 #: ``dphi_ref_max`` parameter sets ``du`` over the core file's) matching that slew: an MPC
 #: that plans setpoint jumps the PID then ramps drives the lean into a limit cycle
 IMPROVED_MPC_PARAMS = {"dphi_ref_max": 0.08}
+#: mpc_node in ``bike run``: it acts only once the supervisor says TRACKING (the estimate has
+#: converged), so the ride starts without a command jump (docs/safety.md).
+GRAPH_MPC_PARAMS = {"require_supervisor": True}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
@@ -121,7 +134,8 @@ IMPROVED_MPC_PARAMS = {"dphi_ref_max": 0.08}
 #: below them. Recorder and path publisher keep normal scheduling. On 2 shared cores the chain
 #: otherwise waits behind every other runnable process (docs/graph.md, "Real-time
 #: scheduling"; docs/decisions.md).
-RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "mpc_node": 20}
+RT_PRIORITIES = {"plant": 30, "estimator_node": 25, "balance_node": 25, "supervisor": 22,
+                 "mpc_node": 20}
 # (the CAN side: bike_can_bridge.plant.EMULATION_RT_PRIORITY 30 for server and ECU,
 # BRIDGE_RT_PRIORITY 25 for can_bridge_node)
 
@@ -136,8 +150,9 @@ def _plant_model_params(cfg: RunConfig) -> dict:
 
 
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
-    """The graph, in start order (recorder first so it sees the latched path, plant last;
-    viz_node, outside the control chain, at normal scheduling)."""
+    """The graph, in start order (recorder first so it sees the latched path, the supervisor
+    before the nodes that follow its status, plant last; viz_node, outside the control chain,
+    at normal scheduling)."""
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
     specs = [
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
@@ -146,8 +161,10 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                     {"host": cfg.view_host, "port": cfg.view_port})] if cfg.view else []),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh}),
+        NodeSpec("supervisor", "bike_supervisor", "supervisor"),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",
-                 {"speed_kmh": cfg.speed_kmh, **common, **_mpc_config_param(cfg.mpc_config),
+                 {"speed_kmh": cfg.speed_kmh, **common, **GRAPH_MPC_PARAMS,
+                  **_mpc_config_param(cfg.mpc_config),
                   **(IMPROVED_MPC_PARAMS if cfg.mpc_config == "improved" else {})}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
         NodeSpec("balance_node", "bike_balance", "balance_node",
@@ -236,7 +253,7 @@ class _Monitor:
         from rclpy.node import Node
 
         from bike_common.node import DEFAULT_QOS
-        from bike_msgs.msg import BikeState, MpcStatus, PlantStatus
+        from bike_msgs.msg import BikeState, MpcStatus, PlantStatus, SupervisorStatus
 
         self.rclpy = rclpy
         self.context = rclpy.context.Context()
@@ -249,11 +266,15 @@ class _Monitor:
         self.truth: BikeState | None = None
         self.goal = False
         self.fallen = False
+        self.release_t: float | None = None   # plant time of the launcher's release
         self.node.create_subscription(MpcStatus, topics.MPC_STATUS, self._on_mpc, DEFAULT_QOS)
         self.node.create_subscription(PlantStatus, topics.PLANT_STATUS, self._on_plant,
                                       DEFAULT_QOS)
         self.node.create_subscription(BikeState, topics.GROUND_TRUTH, self._on_truth,
                                       DEFAULT_QOS)
+        self.supervisor: SupervisorStatus | None = None
+        self.node.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                      self._on_supervisor, DEFAULT_QOS)
 
     def _on_mpc(self, m):
         self.mpc = m
@@ -263,6 +284,17 @@ class _Monitor:
     def _on_plant(self, m):
         self.plant = m
         self.fallen = self.fallen or m.fallen
+        if self.release_t is None and not m.held and m.commands_received > 0:
+            self.release_t = m.sim_time
+
+    def ride_time(self) -> float | None:
+        """Plant time since the launcher released the bike (None before)."""
+        if self.release_t is None or self.plant is None:
+            return None
+        return self.plant.sim_time - self.release_t
+
+    def _on_supervisor(self, m):
+        self.supervisor = m
 
     def _on_truth(self, m):
         self.truth = m
@@ -322,6 +354,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     monitor = None
     reason = "interrupted"
     matched_after = math.nan
+    result_fault_t = None
     try:
         monitor = _start_monitor(env)
         for spec in node_specs(cfg, mcap_path):
@@ -361,9 +394,21 @@ def run_graph(cfg: RunConfig) -> RunResult:
         t_end = time.monotonic() + timeout
         next_print = 0.0
         reason = "timeout"
+        fault_ride_t = None
         while time.monotonic() < t_end:
             monitor.spin(0.1)
-            dead = [p.name for p in group.procs if not p.alive()]
+            if cfg.fault_at_s is not None and fault_ride_t is None:
+                rt = monitor.ride_time()
+                if rt is not None and rt >= cfg.fault_at_s:
+                    fault_ride_t = rt
+                    result_fault_t = monitor.plant.sim_time
+                    t_end = time.monotonic() + cfg.fault_window_s + 5.0
+                    if cfg.fault_kill:
+                        victim = next(p for p in group.procs if p.name == cfg.fault_kill)
+                        victim.popen.kill()   # SIGKILL, by pid; reaped by stop_all
+                    _say(cfg, f"FAULT at ride time {rt:.2f} s"
+                              + (f": SIGKILL {cfg.fault_kill}" if cfg.fault_kill else ""))
+            dead = [p.name for p in group.procs if not p.alive() and p.name != cfg.fault_kill]
             if dead:
                 reason = "process-exit"
                 _say(cfg, f"process(es) exited early: {dead}")
@@ -371,11 +416,21 @@ def run_graph(cfg: RunConfig) -> RunResult:
             if monitor.fallen:
                 reason = "fall"
                 _say(cfg, "the bike fell")
+                monitor.spin(0.5 if fault_ride_t is not None else 0.0)
                 break
             if monitor.goal:
                 reason = "goal"
                 monitor.spin(0.5)
                 break
+            if fault_ride_t is not None:
+                if monitor.truth is not None and abs(monitor.truth.v) < 0.05:
+                    reason = "stopped"
+                    _say(cfg, "the bike has stopped")
+                    monitor.spin(0.5)
+                    break
+                if monitor.ride_time() - fault_ride_t > cfg.fault_window_s:
+                    reason = "fault-window"
+                    break
             if time.monotonic() >= next_print:
                 next_print = time.monotonic() + 1.0
                 _say(cfg, _progress_line(monitor, traj))
@@ -386,7 +441,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
         if monitor is not None:
             monitor.close()
         codes = group.stop_all(timeout=10.0)
-    result = RunResult(out, mcap_path, codes, reason, matched_after)
+    result = RunResult(out, mcap_path, codes, reason, matched_after,
+                       fault_at_plant_s=result_fault_t)
     _say(cfg, f"stopped ({reason}); exit codes {codes}")
     return result
 
@@ -429,6 +485,9 @@ def _progress_line(monitor: _Monitor, traj) -> str:
     if monitor.truth is not None:
         parts.append(f"v {monitor.truth.v * 3.6:4.1f} km/h lean "
                      f"{math.degrees(monitor.truth.phi):+5.1f} deg")
+    if monitor.supervisor is not None:
+        s = monitor.supervisor
+        parts.append(s.mode_name + (f" ({','.join(s.reasons)})" if s.reasons else ""))
     return "  ".join(parts) or "waiting for the first status"
 
 
@@ -439,6 +498,7 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     from bike_bringup.bench_figures import bench_figures
     from bike_bringup.recording import read_run
     from bike_bringup.run_metrics import metrics, rates, timing, write_metrics
+    from bike_bringup.start_metrics import start_figures
     from bike_model.track import load_track
 
     traj = load_track(track)
@@ -451,7 +511,8 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     result.metrics = write_metrics(
         result.out_dir / "metrics.json", m,
         {"reason": result.reason, "exit_codes": result.exit_codes,
-         "cross_track_max_m": m.cross_track_max_m, "timing": result.timing})
+         "cross_track_max_m": m.cross_track_max_m, "timing": result.timing,
+         "start": start_figures(result.mcap)})
     if plot:
         run_plot.plot(run, traj, result.out_dir / "trajectory.png",
                       f"{traj.name} at {json.dumps(round(m.sim_time_s, 1))} s")

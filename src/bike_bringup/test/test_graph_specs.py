@@ -66,3 +66,20 @@ def test_view_adds_the_live_view_on_loopback_by_default():
     view = specs["live_view"]
     assert (view.package, view.executable) == ("bike_bag", "live_view")
     assert view.params == {"host": "127.0.0.1", "port": 8765} and view.rt_priority is None
+
+
+def test_the_supervisor_is_in_the_graph_and_the_mpc_waits_for_it():
+    """docs/safety.md: bike run starts the supervisor before the nodes that follow its status,
+    above the MPC's priority (its silence for 200 ms stops plant, bridge and balance), and the
+    MPC acts only once it says TRACKING."""
+    from bike_bringup.graph import MATCHES, RT_PRIORITIES
+    from bike_common import topics
+
+    specs = _specs(True)
+    names = list(specs)
+    assert names.index("supervisor") < names.index("mpc_node") < names.index("plant")
+    assert RT_PRIORITIES["mpc_node"] < specs["supervisor"].rt_priority \
+        < RT_PRIORITIES["balance_node"]
+    assert specs["mpc_node"].params["require_supervisor"] is True
+    pubs, subs = MATCHES[topics.SUPERVISOR_STATUS]
+    assert pubs == ["supervisor"] and {"balance_node", "mpc_node", "plant_node"} <= set(subs)

@@ -28,7 +28,8 @@ from .state import MpcState, as_mpc_state
 __all__ = ["MpcTracker", "MpcResult", "ModelCache", "STATUSES"]
 
 #: Values of :attr:`MpcResult.status`, matching ``bike_msgs/MpcStatus`` STATUS_* constants.
-STATUSES = ("solved", "fallback", "safe_stop", "goal", "no_path", "no_state")
+#: (``standby`` is the node's: the supervisor has not cleared the MPC to act)
+STATUSES = ("solved", "fallback", "safe_stop", "goal", "no_path", "no_state", "standby")
 
 
 @dataclass
@@ -294,6 +295,7 @@ class MpcTracker:
         self.reference: ReferenceExtractor | None = None
         self.rejected_states = 0
         self._x0 = np.zeros(9)
+        self.lean_limit = math.inf   # the supervisor's gate (set_lean_limit)
         self._set_speed(self.config.nominal_speed)
         self.reset()
 
@@ -316,8 +318,15 @@ class MpcTracker:
             A, B, C = self.models.get(v)
             self._qps[key] = MpcQp(A, B, C, self.config, self.state_scale)
         self._qp = self._qps[key]
+        self._qp.set_lean_limit(self.lean_limit)
         self._u_ref = self.config.u_ref
         self._safe_u = np.array([self.config.fallback_speed_factor * v, 0.0])
+
+    def set_lean_limit(self, limit: float) -> None:
+        """``|phi*| <= limit`` [rad] from now on (``inf``: the configured bound only): the
+        supervisor's gate, a bound of the QP (:meth:`MpcQp.set_lean_limit`)."""
+        self._qp.set_lean_limit(limit)
+        self.lean_limit = float(limit)
 
     def set_nominal_speed(self, v: float) -> None:
         """Change the nominal speed (m/s): model Eq. 21 and QP from the per-speed cache
