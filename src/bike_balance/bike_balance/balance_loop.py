@@ -422,7 +422,10 @@ class BalanceLoop:
         if cfg.latency_compensation:
             phi += self.imu.phi_dot * min(cfg.max_compensation_s, cfg.actuation_delay_s)
         try:
-            u = self.pid.update(sp, phi, self._delta_est if cfg.steer_protection else None, dt)
+            rate = (self.imu.phi_dot if self.pid.options.derivative_input == "lean_rate"
+                    else None)
+            u = self.pid.update(sp, phi, self._delta_est if cfg.steer_protection else None, dt,
+                                phi_rate_meas=rate)
         except BalanceInputError:
             self.rejected_nan += 1
             return self._zero(now_ns)

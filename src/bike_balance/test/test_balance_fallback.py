@@ -32,9 +32,10 @@ SPEED = 14 / 3.6   # the paper's 14 km/h: the speed of Table II's gains
 
 
 def _ride(t_loss: float, t_end: float, imu_after_loss: bool = True, seed: int = 1,
-          lean_sp: float = 0.0):
+          lean_sp: float = 0.0, derivative_input: str = "lean"):
     sim = SimPlant(config=SimPlantConfig(seed=seed), v0=SPEED)
-    loop = BalanceLoop(BalancePid(), LoopConfig(state_timeout_s=0.1))
+    pid = BalancePid.from_dict({"options": {"derivative_input": derivative_input}})
+    loop = BalanceLoop(pid, LoopConfig(state_timeout_s=0.1))
     modes, leans, sps = [], [], []
     t = 0.0
     while t < t_end - 1e-9:
@@ -60,8 +61,11 @@ def _ride(t_loss: float, t_end: float, imu_after_loss: bool = True, seed: int = 
     return sim, loop, modes, leans, sps
 
 
-def test_state_lost_the_bike_stays_up_on_the_imu():
-    sim, loop, modes, leans, sps = _ride(t_loss=3.0, t_end=9.0, lean_sp=math.radians(3.0))
+@pytest.mark.parametrize("derivative_input", ["lean", "lean_rate"])
+def test_state_lost_the_bike_stays_up_on_the_imu(derivative_input):
+    """Both D inputs (lean_rate: the IMU filter's lean rate feeds the D term)."""
+    sim, loop, modes, leans, sps = _ride(t_loss=3.0, t_end=9.0, lean_sp=math.radians(3.0),
+                                         derivative_input=derivative_input)
     assert not sim.fallen
     after = [phi for t, phi in leans if t > 3.5]
     # upright within a few degrees for 5.5 s on the IMU alone (Sec. V-A disturbance acting)
