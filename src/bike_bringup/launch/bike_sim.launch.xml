@@ -23,9 +23,14 @@
     <param name="track" value="$(var track)"/>
     <param name="speed_kmh" value="$(var speed_kmh)"/>
   </node>
+  <node pkg="bike_supervisor" exec="supervisor">
+    <env name="BIKE_RT_PRIORITY" value="22"/>
+  </node>
   <node pkg="bike_mpc" exec="mpc_node">
     <param name="speed_kmh" value="$(var speed_kmh)"/>
     <param name="params_file" value="$(var params_file)"/>
+    <!-- STANDBY until the supervisor says TRACKING (docs/safety.md) -->
+    <param name="require_supervisor" value="true"/>
     <param name="mpc_config" value="$(var mpc_config)"/>
     <!-- improved's lean-setpoint step (the node parameter sets du over the file's) -->
     <param name="dphi_ref_max" value="0.08"/>

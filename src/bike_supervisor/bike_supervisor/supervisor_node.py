@@ -124,7 +124,8 @@ class SupervisorNode(Node):
         super().__init__(NODE_NAME)
         p = declare_parameters(self, PARAMS, yaml_defaults(package_config("bike_supervisor",
                                                                           "supervisor.yaml"),
-                                                           NODE_NAME))
+                                                           NODE_NAME),
+                               read_only=True)   # the core is configured once, at start
         try:
             cfg = _config(p)
         except SupervisorError as exc:
