@@ -64,8 +64,9 @@ def main():
     def on_status(msg):
         # only the first one (t0): 100 Hz callbacks would load the machine for nothing
         nonlocal t0, status_sub
-        if t0 is None:
-            t0 = stamp_to_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
+        if t0 is None and stamp > 0:   # a status stamped before the node had a clock is no t0
+            t0 = stamp
             node.destroy_subscription(status_sub)
 
     def on_diag(msg):
