@@ -26,6 +26,10 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-threadpoolctl-pip:
+  ubuntu:
+    pip:
+      packages: [threadpoolctl]
 python3-pyarrow-pip:
   ubuntu:
     pip:

@@ -68,6 +68,7 @@ ROSDEP_KEYS = {
     "dask": "python3-dask-pip",
     "distributed": "python3-distributed-pip",
     "pyarrow": "python3-pyarrow-pip",
+    "threadpoolctl": "python3-threadpoolctl-pip",
     "tqdm": "python3-tqdm",
     "psutil": "python3-psutil",
     "foxglove": "python3-foxglove-sdk-pip",

@@ -27,6 +27,20 @@ class BackendError(RuntimeError):
     """The backend cannot run the cases (cluster unreachable, too many lost workers)."""
 
 
+_LIMITS = None
+
+
+def _single_threaded_worker() -> None:
+    """Initializer of the pool's workers when there are several: one BLAS/OpenMP thread each
+    (as Dask's workers have). Forked workers inherit the parent's multi-threaded BLAS, whose
+    threads then compete for the cores the other workers need (measured, 200 cases on 2 cores:
+    2 forked workers 15.2 s against 18.0 s for 1; single-threaded workers 9.9 s)."""
+    global _LIMITS
+    from threadpoolctl import threadpool_limits
+
+    _LIMITS = threadpool_limits(limits=1)   # kept for the worker's life
+
+
 class LocalPool:
     name = "process-pool"
 
@@ -53,7 +67,9 @@ class LocalPool:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         todo = {c["case_id"]: c for c in cases}
         while todo:
-            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=ctx,
+                initializer=_single_threaded_worker if self.workers > 1 else None)
             try:
                 futs = {pool.submit(run_case, c): cid for cid, c in todo.items()}
                 broken = False
