@@ -44,6 +44,12 @@ class BagError(RuntimeError):
     """A recording cannot be read or written; the message is one line for the user."""
 
 
+class StorageError(BagError):
+    """Writing the file failed (disk full, file size limit, I/O error): the writer stops.
+
+    What was written before stays readable: its complete records (``bike bag salvage``)."""
+
+
 def mcap_version() -> str:
     try:
         from importlib.metadata import version
@@ -176,6 +182,20 @@ class BagWriter:
         self.written = 0
         self.chunks = 0
         self.finished = False
+        #: the OSError that stopped the writer (disk full ...), or None
+        self.failed: OSError | None = None
+
+    def _storage_failed(self, exc: OSError) -> StorageError:
+        """Stop writing after ``exc``: nothing more goes to the file (a half-written record
+        would follow), the handle is closed without a summary."""
+        self.failed = exc
+        self.finished = True
+        try:
+            self._file.close()
+        except OSError:
+            pass   # the buffered bytes that did not fit are lost with the close
+        return StorageError(f"writing {self.path} failed ({exc.strerror or exc}); the "
+                            "recording stopped, `bike bag salvage` reads what was written")
 
     def add_topic(self, topic: str, type_name: str, definition: str,
                   metadata: dict[str, str] | None = None) -> int:
@@ -193,10 +213,19 @@ class BagWriter:
 
     def write(self, channel_id: int, log_time: int, data: bytes,
               publish_time: int | None = None, sequence: int = 0) -> None:
-        """Add one serialized message; closes the chunk when the timer says so."""
-        self._writer.add_message(channel_id=channel_id, log_time=log_time, data=data,
-                                 publish_time=log_time if publish_time is None else publish_time,
-                                 sequence=sequence)
+        """Add one serialized message; closes the chunk when the timer says so.
+
+        Raises :class:`StorageError` once writing has failed (and on the failing write)."""
+        if self.failed is not None:
+            raise StorageError(f"{self.path}: not recording since a write failed "
+                               f"({self.failed.strerror or self.failed})")
+        try:   # a chunk over chunk_bytes is written here
+            self._writer.add_message(
+                channel_id=channel_id, log_time=log_time, data=data,
+                publish_time=log_time if publish_time is None else publish_time,
+                sequence=sequence)
+        except OSError as exc:
+            raise self._storage_failed(exc) from exc
         self.written += 1
         st = self.stats[channel_id]
         if st.count == 0:
@@ -217,7 +246,12 @@ class BagWriter:
 
     def close_chunk(self, now: float | None = None) -> None:
         """Write the chunk in progress (if it has messages) and flush the file object."""
-        self._close_chunk()
+        if self.failed is not None:
+            return
+        try:
+            self._close_chunk()
+        except OSError as exc:
+            raise self._storage_failed(exc) from exc
         self.chunks += 1
         self.timer.closed(self._clock() if now is None else now)
 
@@ -225,6 +259,9 @@ class BagWriter:
         """The ``rosbag2`` metadata record (as rosbag2 writes it on closing a bag), last chunk,
         summary (schemas, channels, statistics, indexes), footer; close."""
         if self.finished:
+            if self.failed is not None:
+                raise StorageError(f"{self.path} is unfinished: a write failed "
+                                   f"({self.failed.strerror or self.failed})")
             return
         self.finished = True
         try:

@@ -27,13 +27,14 @@ from rclpy.qos import (
 )
 
 from bike_bag import qos as bagqos
-from bike_bag.bagfile import TYPE_HASH_KEY, BagError, BagWriter
+from bike_bag.bagfile import TYPE_HASH_KEY, BagError, BagWriter, StorageError
 from bike_bag.schema import SchemaError, definition_text, full_type_name
 from bike_bag.selection import TopicFilter
 from bike_common import topics
 from bike_common.msgfill import message_class as _message_class
 from bike_common.node import (
     DEFAULT_PUB_QOS,
+    ERROR,
     OK,
     WARN,
     ParameterError,
@@ -138,6 +139,7 @@ class Recorder(Node):
         self._skipped: dict[str, str] = {}
         self.received = 0
         self.write_errors = 0
+        self.storage_error: str | None = None   # why the recording stopped (disk full ...)
         self._started = time.monotonic()
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                DEFAULT_PUB_QOS)
@@ -213,6 +215,8 @@ class Recorder(Node):
             src = info.get("source_timestamp", 0) if isinstance(info, dict) else 0
             try:
                 writer.write(cid, now, data, publish_time=src or now)
+            except StorageError as exc:
+                self._storage_failed(exc)
             except Exception as exc:  # noqa: BLE001 - count, report, keep recording
                 self.write_errors += 1
                 if self.write_errors <= 3:
@@ -247,7 +251,20 @@ class Recorder(Node):
     # ------------------------------------------------------------------ chunks, status
     def _chunk_tick(self) -> None:
         if not self.writer.finished:
-            self.writer.poll()
+            try:
+                self.writer.poll()
+            except StorageError as exc:
+                self._storage_failed(exc)
+
+    def _storage_failed(self, exc: StorageError) -> None:
+        """Disk full (or any write failure of the file): the node stays up, says so once,
+        and counts what it can no longer record (``dropped``); the file holds what was
+        written (``bike bag salvage``)."""
+        self.write_errors += 1
+        if self.storage_error is None:
+            self.storage_error = str(exc)
+            self.get_logger().error(str(exc))
+            self._status()
 
     def counters(self) -> dict:
         return {
@@ -255,6 +272,7 @@ class Recorder(Node):
             "written": self.writer.written,
             "dropped": self.received - self.writer.written,
             "write_errors": self.write_errors,
+            "storage_error": self.storage_error or "",
             "topics": len(self.topics),
             "chunks": self.writer.chunks,
             "max_chunk_age_s": round(self.writer.timer.max_age, 3),
@@ -267,6 +285,8 @@ class Recorder(Node):
         level = OK if c["dropped"] == 0 and c["write_errors"] == 0 else WARN
         msg = (f"recording {c['topics']} topics: {c['written']} written of "
                f"{c['received']} received")
+        if self.storage_error is not None:
+            level, msg = ERROR, f"recording stopped: {self.storage_error}"
         self._diag_pub.publish(diagnostic_array(self, level, msg, c, name="bike_bag/recorder"))
 
     def drain(self, budget_s: float = 2.0) -> int:
@@ -293,6 +313,12 @@ class Recorder(Node):
         return n
 
     def on_shutdown(self) -> None:
+        if self.storage_error is not None:
+            c = self.counters()
+            line = (f"recorder: {c['output']} is unfinished ({self.storage_error}): received "
+                    f"{c['received']}, written {c['written']} before the failure")
+            print(f"[ERROR] [{self.get_name()}]: {line}", file=sys.stderr, flush=True)
+            return
         if self.writer.finished:
             return
         drained = 0

@@ -3,13 +3,17 @@
 One scenario for the module (it is the slow part): the publisher (bag_test_publisher.py)
 latches a nav_msgs/Path, then three recorders start; the publisher waits for all three, then
 publishes ~530 msg/s on 8 topics for 5 s, one of them appearing late. Recorder A is stopped
-with SIGINT, B with SIGTERM, C is SIGKILLed 3 s into the run and its file salvaged.
+with SIGINT, B with SIGTERM, C is SIGKILLed 3 s into the run and its file salvaged. D's file
+system is full (its file size limit, RLIMIT_FSIZE, is set to 48 KiB as the run starts, so a
+chunk write fails with EFBIG as it would with ENOSPC): it must stay up, say so on /diagnostics,
+stop on SIGINT with code 0, and leave a file whose complete records are readable.
 """
 
 from __future__ import annotations
 
 import json
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -33,6 +37,7 @@ HERE = Path(__file__).resolve().parent
 PUBLISHER = HERE / "bag_test_publisher.py"
 DURATION = 5.0
 KILL_AFTER = 3.0
+DISK_FULL_BYTES = 48 * 1024
 PUBLISHED_TOPICS = {topics.REFERENCE_PATH, topics.IMU, topics.JOINT_STATES, topics.STATE,
                     topics.STEER_RATE_CMD, topics.TRACKING_CMD, topics.GNSS, topics.MPC_STATUS,
                     topics.BALANCE_STATUS}
@@ -58,16 +63,20 @@ def scenario(tmp_path_factory):
     with ProcessGroup(log_dir=tmp / "logs") as group:
         pub = group.start("publisher", [sys.executable, str(PUBLISHER), "--out",
                                         tmp / "published.json", "--ready", tmp / "ready",
-                                        "--duration", DURATION, "--subscribers", 3,
+                                        "--duration", DURATION, "--subscribers", 4,
                                         "--late-after", 1.0,
                                         "--path-published", tmp / "path_published"], env=env)
         # the latched path is published before the recorders exist
         _wait_file(tmp / "path_published", 60.0, [pub])
         recs = {}
-        for name in ("A", "B", "C"):
+        for name in ("A", "B", "C", "D"):
             recs[name] = group.start(f"recorder_{name}", [
                 rec, "--ros-args", "-p", f"output:={tmp / (name + '.mcap')}",
                 "-p", "poll_period:=0.1", "-r", f"__node:=recorder_{name}"], env=env)
+        # D's "disk" fills up: the kernel refuses writes past DISK_FULL_BYTES (by pid)
+        _wait_file(tmp / "D.mcap", 60.0, [recs["D"]])
+        resource.prlimit(recs["D"].popen.pid, resource.RLIMIT_FSIZE,
+                         (DISK_FULL_BYTES, DISK_FULL_BYTES))
         _wait_file(tmp / "ready", 60.0, [pub, *recs.values()])
         # C is killed KILL_AFTER s into the publication (a point of the scenario's timeline,
         # not a wait for the code under test)
@@ -78,9 +87,11 @@ def scenario(tmp_path_factory):
         pub.popen.wait(timeout=DURATION + 30)
         assert pub.popen.returncode == 0, pub.log_text()
         # the publisher exits once the recorders acknowledged every reliable sample
+        out["d_alive_at_end"] = recs["D"].alive()
         recs["A"].popen.send_signal(signal.SIGINT)
         recs["B"].popen.send_signal(signal.SIGTERM)
-        for name in ("A", "B"):
+        recs["D"].popen.send_signal(signal.SIGINT)
+        for name in ("A", "B", "D"):
             try:
                 recs[name].popen.wait(timeout=20)
             except subprocess.TimeoutExpired:
@@ -202,7 +213,38 @@ def test_recorder_status_on_diagnostics(scenario):
                     seen.append({kv.key: kv.value for kv in st.values})
     assert seen, "no recorder status recorded"
     assert {"received", "written", "dropped", "chunks"} <= set(seen[-1])
-    assert all(v["dropped"] == "0" for v in seen)
+    healthy = [v for v in seen if not v["output"].endswith("D.mcap")]
+    assert healthy and all(v["dropped"] == "0" for v in healthy)
+
+
+def test_disk_full_keeps_the_recorder_up_and_what_was_written_readable(scenario):
+    """Recorder D: the write fails at DISK_FULL_BYTES; the node goes on (counting what it
+    cannot record), reports ERROR, exits 0 on SIGINT; salvage reads the complete records."""
+    log = scenario["logs"]["D"]
+    assert scenario["d_alive_at_end"], log[-3000:]
+    assert scenario["codes"]["D"] == 0, log[-3000:]
+    assert "the recording stopped" in log and "is unfinished" in log, log[-3000:]
+    full = scenario["tmp"] / "D.mcap"
+    assert full.stat().st_size <= DISK_FULL_BYTES
+    # its status, as recorder A recorded it: ERROR with the reason, messages dropped
+    status = []
+    with open(scenario["tmp"] / "A.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, _c, _m, msg in reader.iter_decoded_messages(topics=[topics.DIAGNOSTICS]):
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if st.name == "bike_bag/recorder" and values.get("output", "").endswith("D.mcap"):
+                    status.append((st.level, st.message, values))
+    errors = [s for s in status if s[0] == 2]
+    assert errors and "recording stopped" in errors[-1][1], status[-3:]
+    assert int(errors[-1][2]["dropped"]) > 0
+    out = scenario["tmp"] / "D_salvaged.mcap"
+    bike = install_dir() / "bike_common" / "lib" / "bike_common" / "bike"
+    res = subprocess.run([str(bike), "bag", "salvage", str(full), str(out)],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
+    _h, _summary, counts = _read(out)
+    assert sum(counts.values()) > 0
 
 
 def test_messages_still_queued_at_a_stop_are_recorded(tmp_path, ros_env, monkeypatch):
