@@ -16,18 +16,55 @@ import sys
 
 import pytest
 
-from bike_bringup.faults import Fault, FaultError, parse_fault, plant_params
+from bike_bringup.faults import (
+    Fault,
+    FaultError,
+    ecu_faults,
+    needed_plant,
+    parse_fault,
+    plant_params,
+    run_fault,
+    unjump,
+)
 
 
 def test_fault_specs():
     assert parse_fault("kill:mpc_node") == Fault("kill", "mpc_node")
+    assert parse_fault("kill:recorder") == Fault("kill", "recorder")
     assert parse_fault("gnss-loss:0").seconds == 0.0
+    assert parse_fault("steer-encoder-loss") == Fault("steer-encoder-loss", "0")  # for good
+    assert parse_fault("clock-jump:-5").seconds == -5.0
+    assert parse_fault("disk-full") == Fault("disk-full")
     assert plant_params(parse_fault("imu-dropout:0.1"), 2.0) == {
         "fault_imu_dropout_at_s": 2.0, "fault_imu_dropout_s": 0.1}
+    assert plant_params(parse_fault("wheel-encoder-loss"), 2.0) == {
+        "fault_wheel_loss_at_s": 2.0, "fault_wheel_loss_s": 0.0}
+    assert plant_params(parse_fault("clock-jump:10"), 3.0) == {
+        "fault_clock_jump_at_s": 3.0, "fault_clock_jump_s": 10.0}
     assert plant_params(parse_fault("kill:supervisor"), 2.0) == {}
-    for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full", "gnss-loss:-1"):
+    assert ecu_faults(parse_fault("can-bus-off:0.5"), 2.0) == ["bus-off:2:0.5"]
+    assert ecu_faults(parse_fault("ecu-silent"), 2.5) == ["silent:2.5"]
+    assert needed_plant(parse_fault("kill:can_bridge_node")) == "can"
+    assert needed_plant(parse_fault("gnss-loss:1")) == "sim"
+    assert needed_plant(parse_fault("disk-full")) is None
+    for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full:3", "gnss-loss:-1",
+                "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus"):
         with pytest.raises(FaultError):
             parse_fault(bad)
+
+
+def test_a_fault_on_the_wrong_plant_is_refused_before_any_process_starts():
+    with pytest.raises(FaultError, match="--plant can"):
+        run_fault(parse_fault("ecu-silent"), 1.0, plant="sim")
+    with pytest.raises(FaultError, match="--plant sim"):
+        run_fault(parse_fault("steer-encoder-loss"), 1.0, plant="can")
+
+
+def test_unjump_puts_stepped_stamps_back_on_one_time_line():
+    samples = [(0.01 * k, k) for k in range(5)] + [(0.01 * k - 5.0, k) for k in range(5, 9)]
+    fixed = unjump(samples, -5.0)
+    assert [round(t, 6) for t, _ in fixed] == [round(0.01 * k, 6) for k in range(9)]
+    assert unjump(samples[:5], -5.0) == samples[:5]     # no step: unchanged
 
 
 def test_cli_refuses_a_bad_fault_with_exit_2():

@@ -31,6 +31,33 @@ def ecu_arguments(p: argparse.ArgumentParser) -> None:
                    help="Whipple parameter set (default paper)")
     p.add_argument("--mu", type=float, default=0.7,
                    help="tyre-road friction coefficient of the Whipple plant (default 0.7)")
+    p.add_argument("--fault", type=ecu_fault, action="append", default=[],
+                   metavar="NAME:AT[:SECONDS]",
+                   help="inject a fault at ride time AT [s] (since the launch rig's "
+                   f"release) for SECONDS (default: for good); NAME one of {ECU_FAULTS}; "
+                   "repeatable (bike faults run)")
+
+
+#: fault names of the virtual ECU (VirtualEcu, docs/safety.md)
+ECU_FAULTS = ("bus-off", "silent")
+
+
+def ecu_fault(text: str):
+    """``NAME:AT[:SECONDS]`` -> (name, FaultWindow); argparse.ArgumentTypeError otherwise."""
+    from bike_common.fault_windows import FaultWindow
+
+    name, _, rest = text.partition(":")
+    at, _, dur = rest.partition(":")
+    try:
+        if name not in ECU_FAULTS:
+            raise ValueError(f"NAME one of {ECU_FAULTS}")
+        w = FaultWindow(float(at), float(dur) if dur else 0.0)
+        if w.at < 0.0:
+            raise ValueError("AT >= 0")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--fault {text!r}: NAME:AT[:SECONDS], {exc}") \
+            from None
+    return name, w
 
 
 def sim_options(a: argparse.Namespace) -> dict:

@@ -15,7 +15,11 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
   no bridge heartbeat for ``bridge_timeout_s`` (200 ms) -> steer 0 and drive stop; no
   ``DRIVE_CMD`` RUN for ``drive_cmd_timeout_s`` (300 ms) after the first -> the drive ramps
   down at ``drive_stop_decel`` (1 m/s^2: the drive never keeps its last speed on its own,
-  docs/safety.md); fall -> ``FaultTilt``.
+  docs/safety.md); fall -> ``FaultTilt``;
+* fault injection for ``bike faults run`` (``--fault NAME:AT[:SECONDS]``, ride time since the
+  launch rig's release, :mod:`bike_common.fault_windows`): ``bus-off`` (no frame in or out
+  for SECONDS, as a driver whose CAN controller went bus-off) and ``silent`` (nothing sent
+  from AT on, for SECONDS or for good); the physics goes on.
 
 Use it in-process (``VirtualEcu(bus, ...)``, :meth:`VirtualEcu.start_thread`) or as the console
 script ``virtual_ecu`` / ``bike can ecu``.
@@ -33,6 +37,8 @@ import time
 from dataclasses import dataclass
 
 import can
+
+from bike_common.fault_windows import FaultSchedule
 
 from .args import sim_options
 from .protocol import TX_NAMES, Codec, RxValidator, close_bus, delay_summary, open_bus, safe_send
@@ -72,7 +78,8 @@ class VirtualEcu:
     """
 
     def __init__(self, bus: can.BusABC, sim=None, codec: Codec | None = None,
-                 config: EcuConfig | None = None, clock=time.monotonic, verbose: bool = False):
+                 config: EcuConfig | None = None, clock=time.monotonic, verbose: bool = False,
+                 faults: dict | None = None):
         self.bus = bus
         self.sim = sim if sim is not None else self.make_sim()
         self.codec = codec if codec is not None else Codec()
@@ -88,8 +95,15 @@ class VirtualEcu:
         self.counters = dict.fromkeys((
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
             "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
-            "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts"), 0)
+            "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts",
+            "rx_fault_dropped", "tx_fault_dropped"), 0)
         self.rejects: dict[str, int] = {}
+        #: injected faults (``bus-off``, ``silent``: FaultWindow by name)
+        self.faults_injected = FaultSchedule(
+            dict(faults or {}),
+            on_start=lambda name, t, w: self._say(
+                f"FAULT injected at ride time {t:.2f} s: {name}"
+                + (f" for {w.duration:g} s" if w.duration else " from now on")))
         self.estop = False
         self.last_steer_t: float | None = None
         self.last_steer: tuple[float, bool] = (0.0, False)
@@ -143,6 +157,9 @@ class VirtualEcu:
         with self.lock:
             now = self.clock() if now is None else now
             self.counters["rx_total"] += 1
+            if self._fault("bus-off"):
+                self.counters["rx_fault_dropped"] += 1
+                return
             res = self.rx.check(msg)
             if res.status != "ok":
                 if res.status != "not_for_us" and res.status != "unknown_id":
@@ -213,12 +230,19 @@ class VirtualEcu:
     # ------------------------------------------------------------------ transmit
     def _send(self, name: str, signals: dict, counter: int | None = None,
               timestamp: float | None = None) -> None:
+        if self._fault("bus-off") or self._fault("silent"):
+            self.counters["tx_fault_dropped"] += 1
+            return
         msg = self.codec.encode(name, signals, counter=counter,
                                 timestamp=time.time() if timestamp is None else timestamp)
         if safe_send(self.bus, msg) is None:
             self.counters["tx_frames"] += 1
         else:
             self.counters["tx_failed"] += 1
+
+    def _fault(self, name: str) -> bool:
+        """An injected fault window of ``name`` holds now (plant time)."""
+        return self.faults_injected.active(name, self.sim.t, self.sim.held)
 
     def _sat(self, name: str, sig: str, value: float) -> float:
         c = _clip(self.codec, name, sig, value)
@@ -406,7 +430,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
                               seed=args.seed, disturbance=not args.no_disturbance,
                               min_hold_s=args.min_hold, **sim_options(args))
-    ecu = VirtualEcu(bus, sim, verbose=True)
+    ecu = VirtualEcu(bus, sim, verbose=True, faults=dict(args.fault))
     stop = ecu._stop
 
     def _on_signal(signum, frame):  # noqa: ARG001

@@ -193,7 +193,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
                     mu: float | None = None,
                     bridge_params: dict | None = None, port: int | None = None,
                     channel: str = "bike", prefix: str = "",
-                    ecu_in_server: bool | None = None, realtime: bool = True) -> CanPlant:
+                    ecu_in_server: bool | None = None, realtime: bool = True,
+                    ecu_faults: list[str] | None = None) -> CanPlant:
     """Start the CAN plant side in ``procs``: the python-can-remote server (127.0.0.1), the
     virtual ECU (plant + sensors + motor driver, started at ``track``'s start pose rolling at
     ``speed_kmh``, ``seed`` for disturbance and sensor noise) and ``can_bridge_node``
@@ -208,6 +209,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     :data:`BRIDGE_RT_PRIORITY` (where permitted); False: normal scheduling for all three.
     ``plant_model``, ``whipple_params``, ``mu``: the bike the ECU simulates
     (:func:`plant_model_options`).
+
+    ``ecu_faults``: the ECU's ``--fault NAME:AT[:SECONDS]`` values (fault injection).
 
     ``ecu_in_server`` (None: ``$BIKE_CAN_ECU`` = ``server`` / ``process``, default
     :data:`ECU_IN_SERVER_DEFAULT`): the ECU runs as a thread of the server process on the
@@ -224,6 +227,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
             raise ValueError(f"BIKE_CAN_ECU={mode!r}: want 'server' or 'process'")
         ecu_in_server = ECU_IN_SERVER_DEFAULT if not mode else mode == "server"
     extra = plant_model_options(plant_model, whipple_params, mu)
+    for f in ecu_faults or ():
+        extra += ["--fault", str(f)]
     opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s, extra)
     server, port = start_server(procs, env, port=port, channel=channel,
                                 name=prefix + "can_server",

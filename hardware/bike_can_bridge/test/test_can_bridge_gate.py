@@ -137,3 +137,46 @@ def test_virtual_ecu_ramps_the_drive_down_without_drive_commands():
         assert ecu.sim.speed_cmd == pytest.approx(2.0) and not ecu.drive_timeout
     finally:
         bus.shutdown()
+
+
+@pytest.mark.parametrize("name", ["bus-off", "silent"])
+def test_virtual_ecu_fault_windows_cut_its_frames_while_the_physics_goes_on(name):
+    """``bike faults run``'s CAN faults (ecu --fault): from ride time 0.2 s for 0.3 s the ECU
+    sends nothing (bus-off and silent) and, bus-off only, takes no frame; before and after it
+    sends its 100 Hz sensor frames; the plant integrates throughout."""
+    from bike_can_bridge.ecu import VirtualEcu
+    from bike_common.fault_windows import FaultWindow
+
+    clk = Clock(50.0)
+    bus = Bus()
+    ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False,
+                                              min_hold_s=0.0),
+                     clock=clk, faults={name: FaultWindow(0.2, 0.3)})
+    # the first enabled steer command releases the rig (ride time 0 there)
+    ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+               now=clk.t)
+    t_rel = None
+    sent_in, sent_out, applied_in = 0, 0, 0
+    for k in range(1, 81):   # 0.8 s at 100 Hz
+        clk.t = round(50.0 + 0.01 * k, 6)
+        n0 = len(bus.sent)
+        cmds0 = ecu.counters["steer_cmds"]
+        ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+                   now=clk.t)
+        ecu.step(clk.t)
+        if t_rel is None and not ecu.sim.held:
+            t_rel = ecu.faults_injected.t_release
+        ride = ecu.sim.t - (t_rel if t_rel is not None else ecu.sim.t)
+        if 0.22 <= ride < 0.48:   # (a frame is taken before the step to its time)
+            sent_in += len(bus.sent) - n0
+            applied_in += ecu.counters["steer_cmds"] - cmds0
+        elif ride >= 0.52:
+            sent_out += len(bus.sent) - n0
+    assert t_rel is not None
+    assert sent_in == 0 and ecu.counters["tx_fault_dropped"] > 0
+    assert sent_out > 0                       # the window ended: frames again
+    if name == "bus-off":
+        assert applied_in == 0 and ecu.counters["rx_fault_dropped"] > 0
+    else:
+        assert applied_in > 0                 # silent: it still listens
+    assert ecu.sim.t == pytest.approx(0.8, abs=0.02)   # the physics never paused

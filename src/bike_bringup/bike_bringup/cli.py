@@ -101,12 +101,17 @@ def _register_faults(subparsers) -> None:
         "fault, completed, fell, fell_at_speed_mps, stop_distance_m, max_lean_deg, modes, "
         "recording_ok. Faults: kill:NODE (mpc_node, estimator_node, balance_node, "
         "supervisor), gnss-loss:SECONDS (0 = for good), imu-dropout:SECONDS.")
-    r.add_argument("--fault", required=True, help="e.g. kill:mpc_node, gnss-loss:10")
+    r.add_argument("--fault", required=True,
+                   help="kill:NODE (mpc_node, estimator_node, balance_node, supervisor, "
+                   "recorder, can_bridge_node), gnss-loss:S (0: for good), imu-dropout:S, "
+                   "steer-encoder-loss[:S], wheel-encoder-loss[:S], clock-jump:S, "
+                   "can-bus-off:S, ecu-silent, disk-full (docs/safety.md)")
     r.add_argument("--at", type=float, required=True, help="ride time of the fault [s]")
     r.add_argument("--track", default="short", help="built-in track name or a track file")
     r.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
     r.add_argument("--plant", choices=("sim", "can"), default="sim",
-                   help="sim plant node, or CAN bridge + virtual ECU (kill faults only)")
+                   help="sim plant node, or CAN bridge + virtual ECU (the sensor and clock "
+                   "faults need sim, can-bus-off, ecu-silent and kill:can_bridge_node can)")
     r.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
     r.add_argument("--out", default=None, help="output directory (default runs/<time>)")
     r.add_argument("--window", type=float, default=20.0,

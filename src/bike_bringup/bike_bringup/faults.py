@@ -1,12 +1,21 @@
 """``bike faults run``: the whole graph with one fault injected at a ride time (docs/safety.md).
 
-A fault is ``KIND[:ARG]``; this module implements
+A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
 
-* ``kill:NODE``: SIGKILL of one process of the graph (``mpc_node``, ``estimator_node``,
-  ``balance_node``, ``supervisor``) at ride time T, by the orchestrator (by pid);
-* ``gnss-loss:SECONDS`` (0 = for good) and ``imu-dropout:SECONDS``: the sim plant stops
-  publishing that sensor for that long from ride time T (``plant_node`` parameters
-  ``fault_*``; the physics and the ground truth go on).
+* ``kill:NODE``: SIGKILL of one process of the graph at ride time T, by the orchestrator (by
+  pid): ``mpc_node``, ``estimator_node``, ``balance_node``, ``supervisor``, ``recorder``, and
+  on the CAN path ``can_bridge_node``;
+* ``gnss-loss:SECONDS`` (0 = for good), ``imu-dropout:SECONDS``: the sim plant stops publishing
+  that sensor; ``steer-encoder-loss[:SECONDS]``, ``wheel-encoder-loss[:SECONDS]`` (default for
+  good): that encoder reads NaN; ``clock-jump:SECONDS`` (either sign): the plant clock, every
+  stamp it publishes, steps once (``plant_node`` parameters ``fault_*``; the physics and the
+  ground truth go on);
+* ``can-bus-off:SECONDS`` and ``ecu-silent`` (CAN path): the virtual ECU neither sends nor
+  takes a frame for that long / sends nothing from T on (its ``--fault``; the physics goes on
+  inside it);
+* ``disk-full``: the recorder's file system fills up at T (the orchestrator sets the recorder's
+  file size limit, RLIMIT_FSIZE, to the file's size then: every later write fails as on a
+  full disk).
 
 Ride time is plant time since the launcher released the bike. The plant keeps running (a
 fault never stops the physics) until the bike has stopped or fallen, the goal, or 20 s after
@@ -20,20 +29,31 @@ JSON (from the salvaged complete records, ``salvaged``, when the file is unfinis
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from bike_common import topics
 
-#: Faults implemented here, and the process names a ``kill`` may name.
-KINDS = ("kill", "gnss-loss", "imu-dropout")
-KILLABLE = ("mpc_node", "estimator_node", "balance_node", "supervisor")
+#: Fault kinds, and the plant (``--plant``) each needs (None: either).
+KINDS = {"kill": None, "gnss-loss": "sim", "imu-dropout": "sim",
+         "steer-encoder-loss": "sim", "wheel-encoder-loss": "sim", "clock-jump": "sim",
+         "can-bus-off": "can", "ecu-silent": "can", "disk-full": None}
+#: The process names a ``kill`` may name, and the plant a kill needs.
+KILLABLE = {"mpc_node": None, "estimator_node": None, "balance_node": None,
+            "supervisor": None, "recorder": None, "can_bridge_node": "can"}
+#: Faults of the recording itself: the ride's outcome comes from the orchestrator's own
+#: subscriptions (the recording ends at the fault), the recording is checked up to the fault.
+RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: Below this speed [m/s] the bike counts as stopped.
 STOPPED_SPEED = 0.1
 #: ``max_lean_deg`` is taken while the bike is at least this fast [m/s] (issue 16: "does not
 #: fall while faster than 1.0 m/s"; slower, a riderless bike falls when it stops).
 RIDING_SPEED = 1.0
+#: A recording cut by a fault of its own is complete enough when its last sample is at most
+#: this much [s] before the fault: one chunk period (1 s) plus the chunk timer's slack.
+RECORDED_UNTIL_S = 1.5
 
 
 class FaultError(ValueError):
@@ -55,33 +75,63 @@ class Fault:
 
 
 def parse_fault(text: str) -> Fault:
-    """``kill:mpc_node``, ``gnss-loss:10``, ``imu-dropout:0.1`` -> :class:`Fault`."""
+    """``kill:mpc_node``, ``gnss-loss:10``, ``clock-jump:-5``, ``disk-full`` -> :class:`Fault`."""
     kind, _, arg = str(text).strip().partition(":")
     if kind not in KINDS:
-        raise FaultError(f"fault {text!r}: kind must be one of {KINDS} (others of issue 16 "
-                         "are not implemented)")
+        raise FaultError(f"fault {text!r}: kind must be one of {', '.join(KINDS)}")
     if kind == "kill":
         if arg not in KILLABLE:
-            raise FaultError(f"fault {text!r}: kill:NODE with NODE one of {KILLABLE}")
+            raise FaultError(f"fault {text!r}: kill:NODE with NODE one of "
+                             f"{', '.join(KILLABLE)}")
         return Fault(kind, arg)
+    if kind in ("ecu-silent", "disk-full"):
+        if arg:
+            raise FaultError(f"fault {text!r}: {kind} takes no argument")
+        return Fault(kind)
+    if kind in ("steer-encoder-loss", "wheel-encoder-loss") and not arg:
+        return Fault(kind, "0")
     try:
         secs = float(arg)
     except ValueError:
         raise FaultError(f"fault {text!r}: {kind}:SECONDS with a number") from None
+    if kind == "clock-jump":
+        if not (math.isfinite(secs) and secs != 0.0 and abs(secs) <= 1e5):
+            raise FaultError(f"fault {text!r}: clock-jump:SECONDS, non-zero (either sign, "
+                             "|SECONDS| <= 1e5)")
+        return Fault(kind, arg)
     if not (math.isfinite(secs) and secs >= 0.0):
         raise FaultError(f"fault {text!r}: SECONDS must be >= 0 (0: for good)")
-    if kind == "imu-dropout" and secs == 0.0:
-        raise FaultError(f"fault {text!r}: an IMU dropout needs a duration > 0")
+    if kind in ("imu-dropout", "can-bus-off") and secs == 0.0:
+        raise FaultError(f"fault {text!r}: {kind} needs a duration > 0")
     return Fault(kind, arg)
 
 
+def needed_plant(fault: Fault) -> str | None:
+    """``sim`` or ``can`` where the fault is injected by that plant only (None: either)."""
+    return KILLABLE[fault.arg] if fault.kind == "kill" else KINDS[fault.kind]
+
+
+#: plant_node parameter prefix of each sensor fault
+_PLANT_FAULT = {"gnss-loss": "fault_gnss_loss", "imu-dropout": "fault_imu_dropout",
+                "steer-encoder-loss": "fault_steer_loss",
+                "wheel-encoder-loss": "fault_wheel_loss", "clock-jump": "fault_clock_jump"}
+
+
 def plant_params(fault: Fault, at: float) -> dict:
-    """The ``plant_node`` parameters that inject a sensor fault (empty for a kill)."""
-    if fault.kind == "gnss-loss":
-        return {"fault_gnss_loss_at_s": float(at), "fault_gnss_loss_s": fault.seconds}
-    if fault.kind == "imu-dropout":
-        return {"fault_imu_dropout_at_s": float(at), "fault_imu_dropout_s": fault.seconds}
-    return {}
+    """The ``plant_node`` parameters that inject a sensor fault (empty for the others)."""
+    prefix = _PLANT_FAULT.get(fault.kind)
+    if prefix is None:
+        return {}
+    return {f"{prefix}_at_s": float(at), f"{prefix}_s": fault.seconds}
+
+
+def ecu_faults(fault: Fault, at: float) -> list[str]:
+    """The virtual ECU's ``--fault NAME:AT[:SECONDS]`` values (empty for the others)."""
+    if fault.kind == "can-bus-off":
+        return [f"bus-off:{at:g}:{fault.seconds:g}"]
+    if fault.kind == "ecu-silent":
+        return [f"silent:{at:g}"]
+    return []
 
 
 def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 14.0,
@@ -90,49 +140,74 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
     """Run the graph with ``fault`` at ride time ``at`` and return :func:`fault_report`."""
     from bike_bringup.graph import RunConfig, run_graph
 
-    if plant != "sim" and fault.kind != "kill":
-        raise FaultError(f"{fault.name} is injected by the sim plant: use --plant sim")
+    need = needed_plant(fault)
+    if need is not None and plant != need:
+        raise FaultError(f"{fault.name} is injected on the {need} path: use --plant {need}")
     cfg = RunConfig(track=track, speed_kmh=speed_kmh, seed=seed, out_dir=out_dir, plant=plant,
                     progress=progress, fault_at_s=float(at),
                     fault_kill=fault.arg if fault.kind == "kill" else None,
-                    fault_window_s=window_s,
+                    fault_disk_full=fault.kind == "disk-full",
+                    fault_window_s=window_s, ecu_faults=ecu_faults(fault, at),
                     node_params={"plant": plant_params(fault, at)} if plant == "sim" else {})
     result = run_graph(cfg)
-    rep = fault_report(result.mcap, fault, at)
+    rep = fault_report(result.mcap, fault, at, live=result.live)
     rep["reason"] = result.reason
     rep["exit_codes"] = result.exit_codes
     rep["out_dir"] = str(result.out_dir)
+    if plant == "can":   # the bike is inside the virtual ECU: its own account of the ride
+        rep["ecu"] = ecu_summary(Path(result.out_dir) / "logs")
+        if rep["ecu"] and rep["ecu"].get("fallen"):
+            rep["fell"] = True
     return rep
 
 
-def fault_report(mcap_path: str | Path, fault: Fault, at: float) -> dict:
-    """The issue's figures from the MCAP alone (see the module docstring)."""
+def ecu_summary(log_dir: Path) -> dict | None:
+    """The virtual ECU's exit summary (``virtual_ecu summary {...}``, in the CAN server's log
+    when the ECU runs in the server, else in its own): plant time, ``fallen``, its counters."""
+    for name in ("can_server.log", "virtual_ecu.log"):
+        path = Path(log_dir) / name
+        if not path.exists():
+            continue
+        for line in path.read_text(errors="replace").splitlines():
+            if line.startswith("virtual_ecu summary "):
+                return json.loads(line.split(" ", 2)[2])
+    return None
+
+
+def fault_report(mcap_path: str | Path, fault: Fault, at: float,
+                 live: dict | None = None) -> dict:
+    """The issue's figures from the MCAP (see the module docstring).
+
+    For a fault of the recording itself (:data:`RECORDING_FAULTS`) the ride's outcome comes
+    from ``live`` (the orchestrator's own subscriptions, :class:`bike_bringup.graph.RunResult`)
+    and ``recording_ok`` says that what was written is readable (directly or salvaged) and
+    reaches to within :data:`RECORDED_UNTIL_S` of the fault (``recorded_until_s``: its last
+    ground-truth sample, ride time relative to the fault)."""
     out = {"fault": fault.name, "at_s": at, "completed": False, "fell": False,
            "fell_at_speed_mps": None, "stop_distance_m": None, "max_lean_deg": None,
            "modes": [], "recording_ok": False}
-    try:
-        data = _read(mcap_path)
-        out["recording_ok"] = True
-    except Exception as exc:  # noqa: BLE001 - an unreadable recording is a result here
-        out["recording_error"] = repr(exc)
-        # what was written is still readable: the complete records (bike_bag.salvage)
-        try:
-            from bike_bag.salvage import salvage
-
-            fixed = Path(mcap_path).with_suffix(".salvaged.mcap")
-            salvage(mcap_path, fixed, overwrite=True)
-            data = _read(fixed)
-            out["salvaged"] = str(fixed)
-        except Exception as exc2:  # noqa: BLE001
-            out["salvage_error"] = repr(exc2)
-            return out
+    data = _recording(mcap_path, out)
+    if fault.name in RECORDING_FAULTS:
+        rec = data
+        data = ride_trace(dict(live)) if live else None
+        out["outcome_from"] = "orchestrator"
+        out["recording_ok"] = False
+        if rec is not None and rec["release"] is not None and rec["truth"]:
+            until = rec["truth"][-1][0] - (rec["release"][1] + at)
+            out["recorded_until_s"] = round(until, 2)
+            out["recording_ok"] = until >= -RECORDED_UNTIL_S
+    if data is None:
+        return out
     out["completed"] = data["goal"]
     out["truth_from"] = data.get("truth_from", topics.GROUND_TRUTH)
     # plant time -> stamp offset, and the release: from /bike/plant/status
     if data["release"] is None:
         return out
     stamp_of_fault = data["release"][1] + at
-    truth = [r for r in data["truth"] if r[0] >= stamp_of_fault]
+    truth = data["truth"]
+    if fault.kind == "clock-jump":   # the plant's stamps stepped: back onto one time line
+        truth = unjump(truth, fault.seconds)
+    truth = [r for r in truth if r[0] >= stamp_of_fault]
     dist, prev, max_lean = 0.0, None, None
     for _t, x, y, v, phi, fallen in truth:
         if prev is not None:
@@ -150,6 +225,59 @@ def fault_report(mcap_path: str | Path, fault: Fault, at: float) -> dict:
     out["max_lean_deg"] = round(math.degrees(max_lean), 2) if max_lean is not None else None
     out["modes"] = [[round(t - stamp_of_fault, 2), mode, reason]
                     for t, mode, reason in data["modes"]]
+    # how well the path was still followed after the fault (MPC status; its stamps are the
+    # node clock, as the supervisor's, which the plant clock follows in wall-time mode)
+    xt = [abs(e) for t, e in data.get("cross_track", ()) if t >= stamp_of_fault]
+    out["cross_track_max_m"] = round(max(xt), 3) if xt else None
+    return out
+
+
+def _recording(mcap_path, out: dict) -> dict | None:
+    """:func:`_read` of the file, or of its salvaged complete records (``salvaged``) when the
+    file is unfinished; ``recording_ok`` true when the file itself reads."""
+    try:
+        data = _read(mcap_path)
+        out["recording_ok"] = True
+        return data
+    except Exception as exc:  # noqa: BLE001 - an unreadable recording is a result here
+        out["recording_error"] = repr(exc)
+    # what was written is still readable: the complete records (bike_bag.salvage)
+    try:
+        from bike_bag.salvage import salvage
+
+        fixed = Path(mcap_path).with_suffix(".salvaged.mcap")
+        salvage(mcap_path, fixed, overwrite=True)
+        data = _read(fixed)
+        out["salvaged"] = str(fixed)
+        return data
+    except Exception as exc2:  # noqa: BLE001
+        out["salvage_error"] = repr(exc2)
+        return None
+
+
+def ride_trace(d: dict) -> dict:
+    """Sort a ride trace (``truth``, ``estimate``, ``modes`` lists, ``goal``, ``release`` =
+    (plant time, stamp of plant time 0)) and make ``release`` (plant time, stamp of the
+    release); on the CAN path, with no ground truth, the valid estimate stands in for it."""
+    if not d["truth"]:   # the CAN path: the ground truth is inside the ECU
+        d["truth"], d["truth_from"] = list(d["estimate"]), topics.STATE
+    # (the samples stay in arrival order: their stamps may step, see unjump)
+    d["modes"] = sorted(d["modes"])
+    if d["release"] is not None:
+        t_rel, offset = d["release"]
+        d["release"] = (t_rel, offset + t_rel)
+    return d
+
+
+def unjump(samples: list, step: float) -> list:
+    """Samples (stamp first, in arrival order) whose stamps stepped once by ``step`` [s] (a
+    clock jump): from the first interval that differs from the one before by more than
+    ``|step| / 2`` on, ``step`` is taken off again. Without such an interval, unchanged."""
+    out = list(samples)
+    for i in range(1, len(out)):
+        dt = out[i][0] - out[i - 1][0]
+        if abs(dt - step) < abs(step) / 2.0:
+            return out[:i] + [(r[0] - step, *r[1:]) for r in out[i:]]
     return out
 
 
@@ -160,7 +288,8 @@ def _read(mcap_path) -> dict:
     def st(stamp):
         return stamp.sec + stamp.nanosec * 1e-9
 
-    d = {"truth": [], "estimate": [], "modes": [], "goal": False, "release": None}
+    d = {"truth": [], "estimate": [], "modes": [], "goal": False, "release": None,
+         "cross_track": []}
     last_mode = None
     with open(mcap_path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -174,18 +303,11 @@ def _read(mcap_path) -> dict:
                 last_mode = m.mode_name
                 d["modes"].append((st(m.header.stamp), m.mode_name,
                                    m.reasons[0] if m.reasons else ""))
-            elif topic == topics.MPC_STATUS and m.status == 3:   # STATUS_GOAL
-                d["goal"] = True
+            elif topic == topics.MPC_STATUS:
+                d["goal"] = d["goal"] or m.status == 3   # STATUS_GOAL
+                d["cross_track"].append((st(m.header.stamp), m.cross_track_error))
             elif (topic == topics.PLANT_STATUS and d["release"] is None and not m.held
                   and m.commands_received > 0):
                 # (plant time, stamp) of the release; the stamp is the plant clock
                 d["release"] = (m.sim_time, st(m.header.stamp) - m.sim_time)
-    if not d["truth"]:   # the CAN path: the ground truth is inside the ECU
-        d["truth"], d["truth_from"] = d["estimate"], topics.STATE
-    d["truth"].sort()
-    d["modes"].sort()
-    if d["release"] is not None:
-        # release in stamp time: stamp of plant time 0 + plant time of the release
-        t_rel, offset = d["release"]
-        d["release"] = (t_rel, offset + t_rel)
-    return d
+    return ride_trace(d)

@@ -86,7 +86,9 @@ class RunConfig:
     # fault_window_s later, and the killed process's exit does not end it
     fault_at_s: float | None = None
     fault_kill: str | None = None
+    fault_disk_full: bool = False   # at fault_at_s the recorder's file cannot grow (RLIMIT_FSIZE)
     fault_window_s: float = 20.0
+    ecu_faults: list = field(default_factory=list)   # virtual ECU --fault values (CAN path)
 
 
 @dataclass
@@ -102,6 +104,9 @@ class RunResult:
     rates: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
     fault_at_plant_s: float | None = None   # plant time the fault was injected at
+    #: the ride as the orchestrator saw it (bike_bringup.faults.ride_trace layout): truth,
+    #: modes, goal, release; the outcome of a fault of the recording itself
+    live: dict = field(default_factory=dict)
 
 
 #: balance_node on the CAN path. The sensor leg (ECU -> server -> bridge) is inside the state
@@ -247,7 +252,7 @@ def _mpc_config_param(name: str) -> dict:
 class _Monitor:
     """rclpy node of the orchestrator: graph matching and progress (imported lazily)."""
 
-    def __init__(self):
+    def __init__(self, with_state: bool = False):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -275,17 +280,25 @@ class _Monitor:
         self.supervisor: SupervisorStatus | None = None
         self.node.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
                                       self._on_supervisor, DEFAULT_QOS)
+        #: the ride as this node sees it, independent of the recorder (faults.ride_trace)
+        self.trace = {"truth": [], "estimate": [], "modes": [], "goal": False,
+                      "release": None}
+        if with_state:   # the CAN path: the ground truth is inside the ECU
+            self.node.create_subscription(BikeState, topics.STATE, self._on_state,
+                                          DEFAULT_QOS)
 
     def _on_mpc(self, m):
         self.mpc = m
         if m.status == 3:  # STATUS_GOAL
             self.goal = True
+            self.trace["goal"] = True
 
     def _on_plant(self, m):
         self.plant = m
         self.fallen = self.fallen or m.fallen
         if self.release_t is None and not m.held and m.commands_received > 0:
             self.release_t = m.sim_time
+            self.trace["release"] = (m.sim_time, _sec(m.header.stamp) - m.sim_time)
 
     def ride_time(self) -> float | None:
         """Plant time since the launcher released the bike (None before)."""
@@ -294,11 +307,20 @@ class _Monitor:
         return self.plant.sim_time - self.release_t
 
     def _on_supervisor(self, m):
+        if self.supervisor is None or m.mode_name != self.supervisor.mode_name:
+            self.trace["modes"].append((_sec(m.header.stamp), m.mode_name,
+                                        m.reasons[0] if m.reasons else ""))
         self.supervisor = m
 
     def _on_truth(self, m):
         self.truth = m
         self.fallen = self.fallen or m.fallen
+        self.trace["truth"].append((_sec(m.header.stamp), m.x, m.y, m.v, m.phi, m.fallen))
+
+    def _on_state(self, m):
+        if m.valid:
+            self.trace["estimate"].append((_sec(m.header.stamp), m.x, m.y, m.v, m.phi,
+                                           m.fallen))
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -321,6 +343,21 @@ class _Monitor:
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
+
+
+def _sec(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _disk_full(proc, path: Path) -> int:
+    """The recorder's file system is full from now on: its file size limit (RLIMIT_FSIZE,
+    set by pid) becomes the size its file has now, so every later write of it fails (EFBIG,
+    as ENOSPC on a full disk). Returns that size."""
+    import resource
+
+    size = path.stat().st_size if path.exists() else 0
+    resource.prlimit(proc.popen.pid, resource.RLIMIT_FSIZE, (size, size))
+    return size
 
 
 def _say(cfg: RunConfig, text: str) -> None:
@@ -356,7 +393,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
     matched_after = math.nan
     result_fault_t = None
     try:
-        monitor = _start_monitor(env)
+        monitor = _start_monitor(env, with_state=cfg.plant == "can")
         for spec in node_specs(cfg, mcap_path):
             group.start(spec.name, spec.argv(), env=spec_env(spec, env, cfg.executor))
             if spec.name == "recorder":
@@ -373,7 +410,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
                             seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")},
                             realtime=cfg.realtime, plant_model=cfg.plant_model,
-                            whipple_params=cfg.whipple_params, mu=cfg.mu)
+                            whipple_params=cfg.whipple_params, mu=cfg.mu,
+                            ecu_faults=cfg.ecu_faults)
         _say(cfg, f"started {len(group.procs)} processes (ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}); waiting for every subscription to match")
         t_match = time.monotonic() + cfg.match_timeout_s
@@ -403,11 +441,15 @@ def run_graph(cfg: RunConfig) -> RunResult:
                     fault_ride_t = rt
                     result_fault_t = monitor.plant.sim_time
                     t_end = time.monotonic() + cfg.fault_window_s + 5.0
+                    what = ""
                     if cfg.fault_kill:
                         victim = next(p for p in group.procs if p.name == cfg.fault_kill)
                         victim.popen.kill()   # SIGKILL, by pid; reaped by stop_all
-                    _say(cfg, f"FAULT at ride time {rt:.2f} s"
-                              + (f": SIGKILL {cfg.fault_kill}" if cfg.fault_kill else ""))
+                        what = f": SIGKILL {cfg.fault_kill}"
+                    if cfg.fault_disk_full:
+                        rec = next(p for p in group.procs if p.name == "recorder")
+                        what = f": disk full at {_disk_full(rec, mcap_path)} bytes"
+                    _say(cfg, f"FAULT at ride time {rt:.2f} s{what}")
             dead = [p.name for p in group.procs if not p.alive() and p.name != cfg.fault_kill]
             if dead:
                 reason = "process-exit"
@@ -438,11 +480,13 @@ def run_graph(cfg: RunConfig) -> RunResult:
         reason = "interrupted"
         _say(cfg, "interrupted: stopping every process")
     finally:
+        live = {}
         if monitor is not None:
+            live = monitor.trace
             monitor.close()
         codes = group.stop_all(timeout=10.0)
     result = RunResult(out, mcap_path, codes, reason, matched_after,
-                       fault_at_plant_s=result_fault_t)
+                       fault_at_plant_s=result_fault_t, live=live)
     _say(cfg, f"stopped ({reason}); exit codes {codes}")
     return result
 
@@ -456,14 +500,14 @@ def _free_port(host: str) -> int:
         return s.getsockname()[1]
 
 
-def _start_monitor(env: dict) -> _Monitor:
+def _start_monitor(env: dict, with_state: bool = False) -> _Monitor:
     """The monitor joins the run's domain with the run's DDS settings."""
     import os
 
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     try:
-        return _Monitor()
+        return _Monitor(with_state=with_state)
     finally:
         for k, v in saved.items():
             if v is None:

@@ -137,6 +137,9 @@ PARAMS = (
               "sample; later states repeat that prediction [s]", 0.0, 10.0),
     ParamSpec("watchdog_rate_hz", 100.0, "rate of the IMU-timeout watchdog [Hz]", 1.0, 1000.0),
     ParamSpec("diagnostics_period_s", 1.0, "/diagnostics period [s]", 0.1, 60.0),
+    ParamSpec("encoder_lost_s", 0.5, "an encoder (steer, wheel) seen once and then without "
+              "an accepted sample this long while joint states arrive is lost: /diagnostics "
+              "ERROR (the supervisor degrades the ride) [s]", 0.05, 60.0),
 )
 
 
@@ -224,6 +227,9 @@ class EstimatorNode(Node):
         self.heading_source = ""
         self.path = None            # (x, y, psi) of the reference path start
         self._seen_since_reset = set()
+        #: time.monotonic() of the newest accepted sample per encoder; the lost ones
+        self._encoder_ok: dict[str, float] = {}
+        self._encoders_lost: tuple = ()
         self._u = None              # held steer-rate command
         self._vcmd = None           # held speed command
         self._joint_rate = math.nan  # last steer joint velocity
@@ -412,10 +418,12 @@ class EstimatorNode(Node):
         t = self._time("joints", msg.header.stamp)
         if t is None:
             return
+        now = time.monotonic()
         if steer is not None:
             self.counts["steer"].received += 1
             if self.est.on_steer(t, steer):
                 self._seen_since_reset.add("steer")
+                self._encoder_ok["steer"] = now
             if steer_rate is not None and math.isfinite(steer_rate):
                 self._joint_rate = float(steer_rate)
         if wheel is not None:
@@ -425,7 +433,20 @@ class EstimatorNode(Node):
                 self._last_wheel_speed = speed
             if self.est.on_wheel(t, speed):
                 self._seen_since_reset.add("wheel")
+                self._encoder_ok["wheel"] = now
+        lost = self._lost_encoders(now)
+        if lost != self._encoders_lost:   # say a loss (or its end) at once, not at 1 Hz
+            self._encoders_lost = lost
+            if lost:
+                self.get_logger().error(f"encoder lost: {', '.join(lost)}")
+            self.on_diag()
         self._after_measurement()
+
+    def _lost_encoders(self, now: float) -> tuple:
+        """The encoders seen once and without an accepted sample for ``encoder_lost_s``."""
+        lim = self.p["encoder_lost_s"]
+        return tuple(n for n in ("steer", "wheel")
+                     if n in self._encoder_ok and now - self._encoder_ok[n] > lim)
 
     def on_gnss(self, msg: NavSatFix) -> None:
         c = self.counts["gnss"]
@@ -602,6 +623,11 @@ class EstimatorNode(Node):
             return WARN, "waiting for IMU", values
         if now - self._last_imu_wall > self.p["imu_timeout_s"]:
             return ERROR, "IMU timeout: publishing predictions with valid=false", values
+        lost = self._lost_encoders(now)
+        values["encoders_lost"] = ",".join(lost)
+        if lost:
+            return ERROR, (f"{' and '.join(lost)} encoder lost: no accepted sample for "
+                           f"{self.p['encoder_lost_s']:g} s"), values
         if not self.initialised:
             return WARN, "initialising (needs GNSS fix, wheel, steer and heading)", values
         return OK, "ok", values

@@ -30,6 +30,7 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from bike_common import msgconv, topics
 from bike_common.command_gate import MODE_NAMES, CommandGate, GateConfig
+from bike_common.fault_windows import FaultSchedule, FaultWindow
 from bike_common.latency import AgeStats, write_trace
 from bike_common.node import (
     CONTROL_QOS,
@@ -105,6 +106,16 @@ PARAMS = (
     ParamSpec("fault_imu_dropout_at_s", -1.0, "fault injection: no /bike/imu from this ride "
               "time on [s] (-1: none)", -1.0, 1e6),
     ParamSpec("fault_imu_dropout_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_steer_loss_at_s", -1.0, "fault injection: the steer encoder reads NaN "
+              "(position and rate) from this ride time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_steer_loss_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_wheel_loss_at_s", -1.0, "fault injection: the wheel encoder reads NaN "
+              "(angle and rate) from this ride time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_wheel_loss_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_clock_jump_at_s", -1.0, "fault injection: the plant clock (every stamp "
+              "and /clock) steps by fault_clock_jump_s at this ride time [s] (-1: none)",
+              -1.0, 1e6),
+    ParamSpec("fault_clock_jump_s", 0.0, "... by this much [s] (< 0: backwards)", -1e6, 1e6),
 )
 
 
@@ -119,11 +130,6 @@ def _check_plant_params(p: dict) -> None:
     except ValueError as exc:
         raise ParameterError(f"parameter 'plant_model'/'whipple_params' refused: {exc}") \
             from None
-
-
-def in_fault_window(at: float, duration: float, t: float) -> bool:
-    """A fault window starting at ``at`` (< 0: none) lasting ``duration`` (0: for good)."""
-    return 0.0 <= at <= t and (duration == 0.0 or t < at + duration)
 
 
 class PlantNode(Node):
@@ -169,8 +175,15 @@ class PlantNode(Node):
                                            require_supervisor=p["require_supervisor"]),
                                 now=time.monotonic())
         self._gate_reason = ""
-        self.fault_dropped = {"imu": 0, "gnss": 0}
-        self.t_release: float | None = None   # plant time of the launcher's release
+        # sensor faults drop samples ("imu", "gnss") or make them NaN ("steer", "wheel");
+        # "clock" steps the stamps once (bike_common.fault_windows, docs/safety.md)
+        self.faults = FaultSchedule({
+            "imu": FaultWindow(p["fault_imu_dropout_at_s"], p["fault_imu_dropout_s"]),
+            "gnss": FaultWindow(p["fault_gnss_loss_at_s"], p["fault_gnss_loss_s"]),
+            "steer": FaultWindow(p["fault_steer_loss_at_s"], p["fault_steer_loss_s"]),
+            "wheel": FaultWindow(p["fault_wheel_loss_at_s"], p["fault_wheel_loss_s"]),
+            "clock": FaultWindow(p["fault_clock_jump_at_s"], 0.0)}, on_start=self._fault_log)
+        self.clock_jump_ns = 0   # added to every stamp once the clock fault has applied
 
         self.commands = 0
         self.rejected = 0
@@ -216,7 +229,7 @@ class PlantNode(Node):
         return time.monotonic() - self.wall0
 
     def _ns(self, t: float) -> int:
-        return self.t0_ns + int(round(t * 1e9))
+        return self.t0_ns + self.clock_jump_ns + int(round(t * 1e9))
 
     def stamp(self, t: float):
         return Time(nanoseconds=self._ns(t)).to_msg()
@@ -260,16 +273,19 @@ class PlantNode(Node):
             self.publish_slow += 1
 
     def publish_events(self, events) -> None:
+        faults, held = self.faults, self.sim.held
         for ev in events:
+            if not self.clock_jump_ns and faults.active("clock", ev.t, held):
+                self.clock_jump_ns = int(round(self.p["fault_clock_jump_s"] * 1e9))
             ns = self._ns(ev.t)
             st = Time(nanoseconds=ns).to_msg()
-            if ev.kind in self.fault_dropped and self._faulted(ev.kind, ev.t):
+            if ev.kind in ("imu", "gnss") and faults.active(ev.kind, ev.t, held):
                 if ev.kind == "imu":   # the truth goes on: the physics is not the fault
                     self._publish(self.pub_truth, msgconv.state_msg(
                         st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
                 continue
             if ev.kind == "imu":
-                ride = not self.sim.held  # the ride: after the launcher's release
+                ride = not held  # the ride: after the launcher's release
                 if ride:
                     self.publish_lag.add((self.plant_now() - ev.t) * 1e3, ns)
                 self._publish(self.pub_imu, msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
@@ -280,29 +296,25 @@ class PlantNode(Node):
                     st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
             elif ev.kind == "joints":
                 d = ev.data
+                steer, steer_rate = d["steer"], d["steer_rate"]
+                if faults.active("steer", ev.t, held):   # a failed encoder reads NaN
+                    steer = steer_rate = math.nan
+                wheel_angle, wheel_rate = d["wheel_angle"], d["wheel_rate"]
+                if faults.active("wheel", ev.t, held):
+                    wheel_angle = wheel_rate = math.nan
                 self._publish(self.pub_joints, msgconv.joint_msg(
-                    st, d["steer"], d["steer_rate"], d["wheel_angle"], d["wheel_rate"]))
+                    st, steer, steer_rate, wheel_angle, wheel_rate))
             elif ev.kind == "gnss":
                 self._publish(self.pub_gnss, msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
                                                               ev.data.alt, ev.data.cov_enu))
 
-    def _faulted(self, kind: str, t: float) -> bool:
-        """``t`` (plant time) in the fault window of ``kind`` (ride time: since release)."""
-        if self.t_release is None:
-            if self.sim.held:
-                return False
-            self.t_release = t
-        t = t - self.t_release
-        p = self.p
-        at, dur = ((p["fault_imu_dropout_at_s"], p["fault_imu_dropout_s"]) if kind == "imu"
-                   else (p["fault_gnss_loss_at_s"], p["fault_gnss_loss_s"]))
-        if not in_fault_window(at, dur, t):
-            return False
-        if self.fault_dropped[kind] == 0:
-            self.get_logger().warn(f"FAULT injected at t = {t:.2f} s: no /bike/{kind} "
-                                   + (f"for {dur:g} s" if dur else "from now on"))
-        self.fault_dropped[kind] += 1
-        return True
+    def _fault_log(self, name: str, t: float, w) -> None:
+        what = {"imu": "no /bike/imu", "gnss": "no /bike/gnss",
+                "steer": "the steer encoder reads NaN", "wheel": "the wheel encoder reads NaN",
+                "clock": f"the plant clock steps by {self.p['fault_clock_jump_s']:+g} s"}[name]
+        span = "" if name == "clock" else (f" for {w.duration:g} s" if w.duration
+                                           else " from now on")
+        self.get_logger().warn(f"FAULT injected at ride time {t:.2f} s: {what}{span}")
 
     def on_steer(self, msg: SteerRateCommand) -> None:
         self.commands += 1
@@ -391,7 +403,7 @@ class PlantNode(Node):
         summary = {"plant_time_s": round(self.sim.t, 3), "fallen": self.sim.fallen,
                    "commands": self.commands, "rejected": self.rejected,
                    "clamped": self.clamped, "own_stops": self.gate.own_stops,
-                   "fault_dropped": self.fault_dropped,
+                   "fault_dropped": self.faults.counts,
                    "gate_rejected": self.gate.rejected,
                    "imu_publish_lag": self.publish_lag.summary(),
                    "imu_publish_done": self.publish_done.summary(),
