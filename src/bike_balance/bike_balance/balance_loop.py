@@ -208,6 +208,8 @@ class BalanceLoop:
         self.rejected_order = 0
         self.stale_tracking = 0
         self.rejected_tracking = 0
+        self._track_mono: int | None = None   # monotonic arrival of the tracking command
+        self._mono_now: int | None = None     # monotonic time of the current call
         self.states_used = 0
         self.errors_entered = 0
         self.started = False
@@ -255,15 +257,28 @@ class BalanceLoop:
         return replace(self.cfg, **changes)
 
     # ------------------------------------------------------------------ inputs
-    def on_tracking(self, lean_setpoint: float, stamp_ns: int) -> bool:
-        """Store a tracking command; False (counted) if the lean setpoint is NaN/Inf."""
+    def on_tracking(self, lean_setpoint: float, stamp_ns: int,
+                    mono_ns: int | None = None) -> bool:
+        """Store a tracking command; False (counted) if the lean setpoint is NaN/Inf.
+
+        With ``mono_ns`` (its monotonic arrival time) its freshness is aged on the monotonic
+        clock, as the state's, so that a step of the sensor or node clock (the state stamps
+        and the MPC's header stamps on different time bases for a while) does not make a
+        fresh command look stale; without, on its header stamp against the node clock."""
         if not math.isfinite(lean_setpoint):
             self.rejected_tracking += 1
             return False
         lim = self.cfg.max_lean_setpoint
         self._track_lean = min(max(lean_setpoint, -lim), lim)
         self._track_stamp = stamp_ns
+        self._track_mono = mono_ns
         return True
+
+    def _tracking_fresh(self, now_ns: int) -> bool:
+        lim = self.cfg.tracking_timeout_s * 1e9
+        if self._track_mono is not None and self._mono_now is not None:
+            return self._mono_now - self._track_mono <= lim
+        return self._track_stamp is not None and abs(now_ns - self._track_stamp) <= lim
 
     def on_imu(self, gyro, accel, stamp_ns: int, now_ns: int, mono_ns: int | None = None) -> bool:
         """An IMU sample for the fallback's lean filter; False (counted) if not finite."""
@@ -348,6 +363,7 @@ class BalanceLoop:
 
         With ``release_age_s`` > 0 the command is computed for its release time
         :meth:`release_ns` (the caller publishes it then, not before)."""
+        self._mono_now = mono_ns
         if not self.accept_state(sample, now_ns, finite, valid, fallen, mono_ns):
             return None
         if self.cfg.trigger != "event":
@@ -364,6 +380,7 @@ class BalanceLoop:
         """The periodic cycle: watchdog (fallback, or a zero command, after the state
         timeout; on the monotonic arrival time with ``mono_ns``) and, with the timer trigger,
         the PID sample on the newest unused state."""
+        self._mono_now = mono_ns
         if self._last is None:
             if self.started and mono_ns is not None and self._last_mono is not None \
                     and mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9:
@@ -453,8 +470,7 @@ class BalanceLoop:
         else:
             dt = (s.stamp_ns - self._prev_ctrl_stamp) * 1e-9
         # setpoint: tracking command while fresh, else ramp to zero
-        if self._track_stamp is not None and \
-                abs(now_ns - self._track_stamp) <= cfg.tracking_timeout_s * 1e9:
+        if self._track_stamp is not None and self._tracking_fresh(now_ns):
             sp = self._track_lean
             state = STATE_OK
         else:

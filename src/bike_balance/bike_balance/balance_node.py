@@ -290,7 +290,8 @@ class BalanceNode(Node):
 
     def on_tracking(self, msg: TrackingCommand) -> None:
         st = msg.header.stamp
-        if self.loop.on_tracking(msg.lean_setpoint, st.sec * 1_000_000_000 + st.nanosec):
+        if self.loop.on_tracking(msg.lean_setpoint, st.sec * 1_000_000_000 + st.nanosec,
+                                 time.monotonic_ns()):
             self.speed_cmd = msg.speed
         else:
             self.get_logger().warn("tracking command with a NaN/Inf lean setpoint rejected",

@@ -193,3 +193,28 @@ def test_steer_protection_can_be_switched_off():
 def test_invalid_loop_config_is_refused(kwargs):
     with pytest.raises(BalanceInputError):
         LoopConfig(**kwargs)
+
+
+def test_tracking_freshness_is_aged_on_the_monotonic_arrival_across_a_clock_step():
+    """The sensor clock stepped by +10 s (``bike faults run --fault clock-jump:10``): the
+    states (and the node clock the loop re-bases to) are 10 s ahead of the MPC's header
+    stamps. With the monotonic arrival times the commands are fresh (the graph ride followed
+    no curve any more before this: every command looked 10 s old); a command that really
+    stops arriving still goes stale after tracking_timeout_s (0.3 s)."""
+    loop = _loop()
+    jump = 10_000 * MS
+    mono0 = 5_000 * MS
+    for k in range(60):   # 0.6 s at 100 Hz; the step at k = 20
+        stamp = T0 + k * 10 * MS + (jump if k >= 20 else 0)
+        mono = mono0 + k * 10 * MS
+        if k < 40:   # the MPC's stamps stay on the old base; then it goes silent
+            loop.on_tracking(0.05, T0 + k * 10 * MS, mono)
+        cmd = loop.on_state(StateSample(stamp, 0.01, 0.0), stamp, mono_ns=mono)
+        if cmd is None:
+            continue
+        if k < 40 + 30:
+            assert cmd.state == STATE_OK and cmd.lean_setpoint == 0.05, k
+    # 0.3 s after the last command (k = 39): stale, the setpoint ramps to zero
+    stamp, mono = T0 + jump + 71 * 10 * MS, mono0 + 71 * 10 * MS
+    cmd = loop.on_state(StateSample(stamp, 0.01, 0.0), stamp, mono_ns=mono)
+    assert cmd is not None and cmd.state == STATE_NO_TRACKING
