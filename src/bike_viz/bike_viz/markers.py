@@ -8,8 +8,17 @@ Namespaces of ``/bike/markers`` (all in ``map``):
 * ``prediction``: the MPC's predicted positions (``/bike/mpc/prediction``), LINE_STRIP and
   SPHERE_LIST, orange;
 * ``lean_setpoint``: an arrow from the rear contact point along the up direction the lean
-  setpoint asks for (``Rz(psi) Rx(-phi*) z``), red; ``lean_limits``: the same for the MPC's
-  lean bound ``+-phi_max`` (Table III: pi/6), grey; ``lean_text``: lean, setpoint and speed.
+  setpoint asks for (``Rz(psi) Rx(-phi*) z``), red; ``lean_limits``: the same for the lean
+  bound in force, ``+-phi_max`` of the MPC (Table III: pi/6) in grey, or the supervisor's
+  ``lean_setpoint_limit`` in amber while a fresh status has one tighter than that
+  (:func:`lean_limit_shown`); ``lean_text``: lean, setpoint and speed;
+* ``supervisor_mode``: the supervisor's mode as text above the bike (TEXT_VIEW_FACING), its
+  reasons in brackets (``DEGRADED (gnss_lost)``) and on a second line the limits that bind
+  (``v <= 10.8 km/h`` when the speed limit is finite, ``lean <= 10.0 deg`` when the lean limit
+  is tighter than the MPC's); coloured by mode (:data:`MODE_COLORS`: green TRACKING, yellow
+  STARTUP and DEGRADED, orange STOPPING, grey STOPPED, red ESTOP). Without a status for
+  ``timeout`` seconds (0.5 s, on the node's monotonic arrival times, never on stamps) it reads
+  ``supervisor: no status`` in red (:func:`status_fresh`, :func:`supervisor_markers`).
 """
 
 from __future__ import annotations
@@ -23,6 +32,15 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bike_common import topics
+from bike_common.command_gate import (
+    DEGRADED,
+    ESTOP,
+    MODE_NAMES,
+    STARTUP,
+    STOPPED,
+    STOPPING,
+    TRACKING,
+)
 
 #: Length of the lean arrows [m] (about the bike's CoG height, Table I h = 0.515 m, doubled).
 ARROW_M = 1.0
@@ -89,8 +107,10 @@ def line_markers(stamp, ns: str, xy, color: ColorRGBA, dots: bool = False) -> li
 
 
 def lean_markers(stamp, x: float, y: float, psi: float, phi: float, setpoint: float | None,
-                 speed: float | None, lean_limit: float) -> list[Marker]:
-    """Setpoint arrow, limit arrows and a text line at the bike's rear contact point."""
+                 speed: float | None, lean_limit: float,
+                 limit_from_supervisor: bool = False) -> list[Marker]:
+    """Setpoint arrow, limit arrows (``+-lean_limit``; amber when ``limit_from_supervisor``,
+    grey otherwise) and a text line at the bike's rear contact point."""
     base = Point(x=float(x), y=float(y), z=0.0)
     out = []
 
@@ -102,8 +122,8 @@ def lean_markers(stamp, x: float, y: float, psi: float, phi: float, setpoint: fl
 
     if setpoint is not None:
         out.append(arrow("lean_setpoint", 0, setpoint, _color(0.9, 0.1, 0.1)))
-    grey = _color(0.6, 0.6, 0.6, 0.6)
-    out += [arrow("lean_limits", 0, lean_limit, grey), arrow("lean_limits", 1, -lean_limit, grey)]
+    lim = SUPERVISOR_LIMIT_COLOR if limit_from_supervisor else MPC_LIMIT_COLOR
+    out += [arrow("lean_limits", 0, lean_limit, lim), arrow("lean_limits", 1, -lean_limit, lim)]
     text = _marker(stamp, "lean_text", 0, Marker.TEXT_VIEW_FACING, _color(1, 1, 1), (0, 0, 0.15))
     text.pose.position = Point(x=float(x), y=float(y), z=ARROW_M + 0.3)
     parts = [f"lean {math.degrees(phi):+.1f} deg"]
@@ -118,6 +138,71 @@ def lean_markers(stamp, x: float, y: float, psi: float, phi: float, setpoint: fl
 
 REFERENCE_COLOR = _color(0.1, 0.8, 0.2)
 PREDICTION_COLOR = _color(1.0, 0.55, 0.0)
+#: the lean_limits arrows: the MPC's bound, or the supervisor's tighter one
+MPC_LIMIT_COLOR = _color(0.6, 0.6, 0.6, 0.6)
+SUPERVISOR_LIMIT_COLOR = _color(1.0, 0.75, 0.0, 0.8)
+
+# ---------------------------------------------------------------------------- supervisor
+GREEN, YELLOW, ORANGE = _color(0.1, 0.8, 0.2), _color(1.0, 0.9, 0.1), _color(1.0, 0.5, 0.0)
+GREY, RED = _color(0.6, 0.6, 0.6), _color(0.95, 0.1, 0.1)
+#: colour of the ``supervisor_mode`` text per mode number (bike_msgs/SupervisorStatus MODE_*);
+#: an unknown mode is red, as is no status
+MODE_COLORS = {STARTUP: YELLOW, TRACKING: GREEN, DEGRADED: YELLOW, STOPPING: ORANGE,
+               STOPPED: GREY, ESTOP: RED}
+NO_STATUS_TEXT = "supervisor: no status"
+#: without a status for this long [s] the text says NO_STATUS_TEXT (the consumers of the gate
+#: act on their own after 200 ms, bike_common.command_gate; the display is more patient)
+SUPERVISOR_TIMEOUT_S = 0.5
+#: height of the supervisor text above the rear contact point [m] (over lean_text)
+SUPERVISOR_TEXT_Z = ARROW_M + 0.8
+
+
+def status_fresh(arrival: float | None, now: float, timeout: float = SUPERVISOR_TIMEOUT_S) -> bool:
+    """Whether a status that arrived at ``arrival`` (monotonic seconds; None: never) is still
+    current at ``now``: younger than ``timeout``."""
+    return arrival is not None and now - arrival < timeout
+
+
+def lean_limit_shown(mpc_limit: float, supervisor_limit: float | None) -> tuple[float, bool]:
+    """The lean bound the ``lean_limits`` arrows show, and whether it is the supervisor's:
+    ``supervisor_limit`` (from a fresh status; None without one) where it is tighter than the
+    MPC's ``mpc_limit``, else ``mpc_limit``."""
+    if supervisor_limit is not None and supervisor_limit < mpc_limit:
+        return float(supervisor_limit), True
+    return float(mpc_limit), False
+
+
+def supervisor_text(mode: int, mode_name: str, reasons=(), speed_limit: float = math.inf,
+                    lean_limit: float | None = None) -> str:
+    """``MODE`` or ``MODE (reason, reason)``; a second line with the binding limits:
+    ``v <= .. km/h`` for a finite ``speed_limit``, ``lean <= .. deg`` for a ``lean_limit``
+    given (the caller passes it only when it is tighter than the MPC's). An empty
+    ``mode_name`` falls back to the mode's name (``mode N`` when unknown)."""
+    name = mode_name or (MODE_NAMES[mode] if 0 <= mode < len(MODE_NAMES) else f"mode {mode}")
+    text = f"{name} ({', '.join(reasons)})" if reasons else name
+    limits = []
+    if math.isfinite(speed_limit):
+        limits.append(f"v <= {speed_limit * 3.6:.1f} km/h")
+    if lean_limit is not None:
+        limits.append(f"lean <= {math.degrees(lean_limit):.1f} deg")
+    return text + ("\n" + ", ".join(limits) if limits else "")
+
+
+def supervisor_color(mode: int | None) -> ColorRGBA:
+    """:data:`MODE_COLORS` of ``mode``; red for None (no status) or an unknown mode."""
+    return MODE_COLORS.get(mode, RED) if mode is not None else RED
+
+
+def supervisor_markers(stamp, x: float, y: float, text: str | None,
+                       mode: int | None = None) -> list[Marker]:
+    """The ``supervisor_mode`` text above the bike at ``(x, y)``: ``text`` (from
+    :func:`supervisor_text`) coloured by ``mode``, or :data:`NO_STATUS_TEXT` in red when
+    ``text`` is None (no fresh status)."""
+    m = _marker(stamp, "supervisor_mode", 0, Marker.TEXT_VIEW_FACING,
+                supervisor_color(mode if text is not None else None), (0, 0, 0.2))
+    m.pose.position = Point(x=float(x), y=float(y), z=SUPERVISOR_TEXT_Z)
+    m.text = text if text is not None else NO_STATUS_TEXT
+    return [m]
 
 
 def marker_array(markers: list[Marker]) -> MarkerArray:

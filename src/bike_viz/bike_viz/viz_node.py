@@ -11,14 +11,18 @@ Publishes
   (truth, when the sim plant publishes it);
 * ``/robot_description`` (std_msgs/String, latched): the URDF from Table I;
 * ``/bike/markers`` (visualization_msgs/MarkerArray, ``marker_rate_hz``): reference ahead,
-  MPC prediction, lean setpoint and limits;
+  MPC prediction, lean setpoint and limits (the supervisor's lean-setpoint limit where it is
+  tighter than ``lean_limit_rad``), the supervisor's mode from ``/bike/supervisor/status``
+  (``supervisor: no status`` when none arrived for ``supervisor_timeout_s``, measured on the
+  node's monotonic clock at arrival);
 * ``/diagnostics`` at 1 Hz.
 
 It runs outside the control chain: the estimator publishes nothing more, and every input that
-a chain node writes reliably (``/bike/state``, ``/sim/ground_truth``, ``/bike/tracking_cmd``)
-is read best effort, so a late viz_node never makes a chain writer wait for acknowledgements
-(bike_common.node.PUBLISH_DEPTH). A non-finite state or joint value and an unknown joint name
-are counted and skipped.
+a chain node writes reliably (``/bike/state``, ``/sim/ground_truth``, ``/bike/tracking_cmd``,
+``/bike/supervisor/status``) is read best effort, so a late viz_node never makes a chain writer
+wait for acknowledgements (bike_common.node.PUBLISH_DEPTH). A non-finite state or joint value,
+an unknown joint name and a supervisor status with a non-finite or negative limit are counted
+and skipped.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,7 +58,7 @@ from bike_common.node import (
 )
 from bike_model.params import BikeParams, ParamsError, load_params
 from bike_model.urdf import bike_joints, bike_urdf
-from bike_msgs.msg import BikeState, TrackingCommand
+from bike_msgs.msg import BikeState, SupervisorStatus, TrackingCommand
 from bike_viz import markers, messages
 
 PARAMS = (
@@ -67,6 +72,8 @@ PARAMS = (
               1.0, 1000.0),
     ParamSpec("lean_limit_rad", math.pi / 6, "lean bound drawn (the MPC's, Table III) [rad]",
               0.0, 1.5),
+    ParamSpec("supervisor_timeout_s", markers.SUPERVISOR_TIMEOUT_S, "without a supervisor "
+              "status for this long the markers say so [s]", 0.05, 10.0),
     ParamSpec("marker_rate_hz", 10.0, "rate of /bike/markers [Hz]", 0.5, 50.0, read_only=True),
 )
 
@@ -98,7 +105,7 @@ class VizNode(Node):
         self.movable = {j.name for j in self.joints if j.type != "fixed"}
         self.counts = {"state": 0, "state_invalid": 0, "state_rejected": 0, "truth": 0,
                        "truth_rejected": 0, "joints": 0, "joints_rejected": 0, "tf": 0,
-                       "markers": 0}
+                       "supervisor": 0, "supervisor_rejected": 0, "markers": 0}
         self.joint_pos: dict[str, float] = {}
         self.joint_stamp = None
         self.state: BikeState | None = None
@@ -106,6 +113,8 @@ class VizNode(Node):
         self.path_xy = np.zeros((0, 2))
         self.path_closed = False
         self.prediction_xy = np.zeros((0, 2))
+        self.supervisor: SupervisorStatus | None = None
+        self.supervisor_t: float | None = None   # time.monotonic() at its arrival
 
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, TF_QOS)
         self.pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
@@ -128,6 +137,8 @@ class VizNode(Node):
                                  CHAIN_READ_QOS)
         self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
         self.create_subscription(Path, topics.MPC_PREDICTION, self.on_prediction, DEFAULT_QOS)
+        self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self.on_supervisor,
+                                 CHAIN_READ_QOS)
         self.create_timer(1.0 / p["marker_rate_hz"], self.on_markers)
         self.create_timer(1.0, self.on_diag)
         self.get_logger().info(f"viz_node up: {len(self.joints)} joints, movable "
@@ -189,6 +200,14 @@ class VizNode(Node):
         xy = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in m.poses]).reshape(-1, 2)
         self.prediction_xy = xy[np.isfinite(xy).all(axis=1)]
 
+    def on_supervisor(self, m: SupervisorStatus) -> None:
+        if not (math.isfinite(m.lean_setpoint_limit) and m.lean_setpoint_limit >= 0.0
+                and m.speed_limit >= 0.0):   # inf: no speed limit; NaN fails the comparison
+            self.counts["supervisor_rejected"] += 1
+            return
+        self.counts["supervisor"] += 1
+        self.supervisor, self.supervisor_t = m, time.monotonic()
+
     # ------------------------------------------------------------------ outputs
     def on_markers(self) -> None:
         if self.state is None:
@@ -200,11 +219,19 @@ class VizNode(Node):
         out = markers.line_markers(stamp, "reference_ahead", ahead, markers.REFERENCE_COLOR)
         out += markers.line_markers(stamp, "prediction", self.prediction_xy,
                                     markers.PREDICTION_COLOR, dots=True)
+        sup = self.supervisor if markers.status_fresh(
+            self.supervisor_t, time.monotonic(),
+            self.get_parameter("supervisor_timeout_s").value) else None
+        lean_limit, from_sup = markers.lean_limit_shown(
+            self.get_parameter("lean_limit_rad").value,
+            sup.lean_setpoint_limit if sup else None)
         cmd = self.cmd
         out += markers.lean_markers(stamp, s.x, s.y, s.psi, s.phi,
                                     cmd.lean_setpoint if cmd else None,
-                                    cmd.speed if cmd else None,
-                                    self.get_parameter("lean_limit_rad").value)
+                                    cmd.speed if cmd else None, lean_limit, from_sup)
+        text = (markers.supervisor_text(sup.mode, sup.mode_name, sup.reasons, sup.speed_limit,
+                                        lean_limit if from_sup else None) if sup else None)
+        out += markers.supervisor_markers(stamp, s.x, s.y, text, sup.mode if sup else None)
         self.pub_markers.publish(markers.marker_array(out))
         self.counts["markers"] += 1
 

@@ -91,3 +91,56 @@ def test_a_line_of_fewer_than_two_points_deletes_the_marker():
     ms = markers.line_markers(None, "prediction", np.array([[0, 0], [1, 1.0]]),
                               markers.PREDICTION_COLOR, dots=True)
     assert [m.type for m in ms] == [Marker.LINE_STRIP, Marker.SPHERE_LIST]
+
+
+def test_supervisor_text_names_the_mode_its_reasons_and_the_binding_limits():
+    assert markers.supervisor_text(1, "TRACKING") == "TRACKING"
+    assert markers.supervisor_text(2, "DEGRADED", ["gnss_lost"]) == "DEGRADED (gnss_lost)"
+    assert markers.supervisor_text(3, "STOPPING", ["state_lost", "imu_lost"], 2.5,
+                                   math.radians(4.0)) == \
+        "STOPPING (state_lost, imu_lost)\nv <= 9.0 km/h, lean <= 4.0 deg"
+    assert markers.supervisor_text(2, "DEGRADED", (), math.inf, 0.0) == "DEGRADED\nlean <= 0.0 deg"
+    assert markers.supervisor_text(5, "") == "ESTOP" and markers.supervisor_text(9, "") == "mode 9"
+
+
+def test_supervisor_colours_by_mode_and_red_without_a_status():
+    def rgb(mode):
+        c = markers.supervisor_color(mode)
+        return (c.r, c.g, c.b)
+    green, yellow, orange, grey, red = (
+        (c.r, c.g, c.b) for c in (markers.GREEN, markers.YELLOW, markers.ORANGE, markers.GREY,
+                                  markers.RED))
+    assert [rgb(m) for m in range(6)] == [yellow, green, yellow, orange, grey, red]
+    assert rgb(None) == red and rgb(17) == red
+    assert len({green, yellow, orange, grey, red}) == 5
+
+
+def test_supervisor_marker_says_no_status_in_red_when_the_status_is_stale():
+    assert not markers.status_fresh(None, 100.0)
+    assert markers.status_fresh(99.6, 100.0) and not markers.status_fresh(99.5, 100.0)
+    assert markers.status_fresh(99.0, 100.0, timeout=2.0)
+    (m,) = markers.supervisor_markers(None, 2.0, 3.0, "TRACKING", 1)
+    assert (m.ns, m.type, m.text) == ("supervisor_mode", Marker.TEXT_VIEW_FACING, "TRACKING")
+    assert (m.pose.position.x, m.pose.position.y) == (2.0, 3.0)
+    assert m.pose.position.z > markers.ARROW_M + 0.3          # above lean_text
+    assert (m.color.r, m.color.g, m.color.b) == (markers.GREEN.r, markers.GREEN.g,
+                                                 markers.GREEN.b)
+    (stale,) = markers.supervisor_markers(None, 2.0, 3.0, None, 1)
+    assert stale.text == markers.NO_STATUS_TEXT == "supervisor: no status"
+    assert (stale.color.r, stale.color.g) == (markers.RED.r, markers.RED.g)
+
+
+def test_lean_limits_show_the_supervisors_limit_only_when_tighter():
+    mpc = math.pi / 6
+    assert markers.lean_limit_shown(mpc, None) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, mpc) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, 1.0) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, math.radians(10.0)) == (math.radians(10.0), True)
+    ms = markers.lean_markers(None, 0.0, 0.0, 0.0, 0.0, None, None, math.radians(10.0), True)
+    limits = [m for m in ms if m.ns == "lean_limits"]
+    assert [m.points[1].y for m in limits] == pytest.approx(
+        [markers.ARROW_M * math.sin(math.radians(10.0)),
+         -markers.ARROW_M * math.sin(math.radians(10.0))])
+    assert all(m.color == markers.SUPERVISOR_LIMIT_COLOR for m in limits)
+    grey = markers.lean_markers(None, 0.0, 0.0, 0.0, 0.0, None, None, mpc)
+    assert all(m.color == markers.MPC_LIMIT_COLOR for m in grey if m.ns == "lean_limits")

@@ -2,6 +2,7 @@
 and the markers it derives from the graph's topics, and the inputs it rejects."""
 
 import json
+import math
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 from bike_common import frames
 from bike_common.rosenv import executable
 from bike_common.waiting import wait_until
+from bike_viz import markers
 
 pytestmark = pytest.mark.ros
 PROBE = Path(__file__).with_name("viz_probe.py")
@@ -52,6 +54,19 @@ def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_e
     # path points every 0.5 m from the bike's position: 10 m ahead is 21 points
     assert out["reference_points"] == 21
 
+    # the supervisor's mode: none yet, then DEGRADED with its limits, then none for 0.5 s
+    red, yellow = ([c.r, c.g, c.b] for c in (markers.RED, markers.YELLOW))
+    before, status, stale = out["markers_no_status"], out["markers_status"], out["markers_stale"]
+    assert "supervisor_mode" in before["ns"] and "supervisor_mode" in status["ns"]
+    assert before["text"] == stale["text"] == "supervisor: no status"
+    assert before["rgb"] == pytest.approx(red) and stale["rgb"] == pytest.approx(red)
+    assert status["text"] == "DEGRADED (gnss_lost)\nv <= 10.8 km/h, lean <= 10.0 deg"
+    assert status["rgb"] == pytest.approx(yellow)
+    # lean_limits: the supervisor's 10 deg while its status is fresh, the MPC's 30 deg without
+    assert status["limit_tip_z"] == pytest.approx([math.cos(math.radians(10.0))] * 2)
+    assert before["limit_tip_z"] == pytest.approx([math.cos(math.pi / 6)] * 2)
+    assert stale["limit_tip_z"] == pytest.approx([math.cos(math.pi / 6)] * 2)
+
     assert viz.stop() == 0, viz.log_text()
     line = wait_until(lambda: next((ln for ln in viz.log_text().splitlines()
                                     if ln.startswith("viz_node summary ")), None), 5.0)
@@ -60,6 +75,8 @@ def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_e
     assert out["bad_sent"] == 3
     assert 1 <= counts["state_rejected"] <= 3 and 1 <= counts["joints_rejected"] <= 3
     assert counts["state"] >= 1 and counts["tf"] == counts["state"]
+    assert out["bad_supervisor_sent"] == 3
+    assert 1 <= counts["supervisor_rejected"] <= 3 and counts["supervisor"] >= 1
 
 
 def test_refuses_a_bad_wheel_radius(procs, ros_env):
