@@ -18,7 +18,23 @@ Namespaces of ``/bike/markers`` (all in ``map``):
   is tighter than the MPC's); coloured by mode (:data:`MODE_COLORS`: green TRACKING, yellow
   STARTUP and DEGRADED, orange STOPPING, grey STOPPED, red ESTOP). Without a status for
   ``timeout`` seconds (0.5 s, on the node's monotonic arrival times, never on stamps) it reads
-  ``supervisor: no status`` in red (:func:`status_fresh`, :func:`supervisor_markers`).
+  ``supervisor: no status`` in red (:func:`status_fresh`, :func:`supervisor_markers`);
+* ``friction_use``: a flat disc on the ground below the centre of mass, coloured by the
+  tyres' friction use (:func:`friction_color`: green below 0.7, yellow below 0.9, red from 0.9
+  of the limit); ``friction_text``: ``friction use 0.42 (a_lat 2.89 m/s^2, mu 0.70, truth)``.
+
+  What is shown is the point-mass approximation, on either plant: no message on the graph
+  carries a friction use (``bike_msgs/PlantStatus`` has none; the Whipple plant's per-wheel
+  ``|F_lat| / (mu N)`` stays inside ``bike_sim``'s batch results), so the friction use is the
+  lateral acceleration of the rear contact point ``a_lat = v psi_dot``, ``psi_dot = v p
+  tan(delta) / (b cos(phi))`` (:func:`lateral_accel`, the kinematics of
+  :func:`bike_common.frames.body_twist`), against the friction limit ``mu g``
+  (:func:`friction_use`; ``mu`` 0.7 by default, the paper's Adams model). It is the
+  steady-turn part of the demand only: ``bike_sim.batch``'s slide-out check also adds the
+  CoG's yaw acceleration and the lean dynamics' terms, which need ``phi_ddot`` (not in
+  ``BikeState``), so in curve entries and lean transients the true demand is higher. The state
+  is ``/sim/ground_truth`` while it arrives, else the estimate ``/bike/state`` (the text says
+  which).
 """
 
 from __future__ import annotations
@@ -154,7 +170,7 @@ NO_STATUS_TEXT = "supervisor: no status"
 #: act on their own after 200 ms, bike_common.command_gate; the display is more patient)
 SUPERVISOR_TIMEOUT_S = 0.5
 #: height of the supervisor text above the rear contact point [m] (over lean_text)
-SUPERVISOR_TEXT_Z = ARROW_M + 0.8
+SUPERVISOR_TEXT_Z = ARROW_M + 0.9
 
 
 def status_fresh(arrival: float | None, now: float, timeout: float = SUPERVISOR_TIMEOUT_S) -> bool:
@@ -207,3 +223,67 @@ def supervisor_markers(stamp, x: float, y: float, text: str | None,
 
 def marker_array(markers: list[Marker]) -> MarkerArray:
     return MarkerArray(markers=markers)
+
+
+# ---------------------------------------------------------------------------- friction
+#: tyre-road friction assumed unless the node is told (the paper's Adams model, Sec. V; the
+#: Whipple plant's default)
+MU_DEFAULT = 0.7
+#: friction-use bands: green below FRICTION_WARN, yellow below FRICTION_HIGH, red from it
+FRICTION_WARN, FRICTION_HIGH = 0.7, 0.9
+#: diameter of the friction_use disc [m]
+FRICTION_DISC_M = 0.6
+#: the friction use is the truth's while one arrived within this long [s], else the estimate's
+TRUTH_TIMEOUT_S = 0.5
+#: height of the friction text above the rear contact point [m] (between lean_text and the
+#: supervisor's text)
+FRICTION_TEXT_Z = ARROW_M + 0.55
+
+
+def yaw_rate(v: float, phi: float, delta: float, p: float, b: float) -> float:
+    """Heading rate of the point-mass kinematics ``psi_dot = v p tan(delta) / (b cos(phi))``
+    (``p = sin(lambda)``, ``b`` the wheelbase; :func:`bike_common.frames.body_twist`)."""
+    return v * p * math.tan(delta) / (b * math.cos(phi))
+
+
+def lateral_accel(v: float, phi: float, delta: float, p: float, b: float) -> float:
+    """Lateral (centripetal) acceleration of the rear contact point, ``v psi_dot`` [m/s^2],
+    positive to the left."""
+    return v * yaw_rate(v, phi, delta, p, b)
+
+
+def friction_use(a_lat: float, mu: float, g: float) -> float:
+    """``|a_lat| / (mu g)``: the share of the friction limit the lateral acceleration uses
+    (normal force ``m g``, so the mass cancels); inf for a non-finite ``a_lat``."""
+    return abs(a_lat) / (mu * g) if math.isfinite(a_lat) else math.inf
+
+
+def friction_color(use: float) -> ColorRGBA:
+    """Green below :data:`FRICTION_WARN`, yellow below :data:`FRICTION_HIGH`, red from it (and
+    for NaN)."""
+    if use < FRICTION_WARN:
+        return GREEN
+    if use < FRICTION_HIGH:
+        return YELLOW
+    return RED
+
+
+def friction_text(use: float, a_lat: float, mu: float, source: str) -> str:
+    """``friction use 0.42 (a_lat 2.89 m/s^2, mu 0.70, truth)``."""
+    return f"friction use {use:.2f} (a_lat {abs(a_lat):.2f} m/s^2, mu {mu:.2f}, {source})"
+
+
+def friction_markers(stamp, x: float, y: float, psi: float, a_cog: float, use: float,
+                     text: str) -> list[Marker]:
+    """The ``friction_use`` disc on the ground ``a_cog`` ahead of the rear contact point
+    ``(x, y)`` along the heading ``psi`` (below the centre of mass, Table I a = 0.473 m),
+    coloured by ``use``, and the ``friction_text`` line above the bike."""
+    c = friction_color(use)
+    disc = _marker(stamp, "friction_use", 0, Marker.CYLINDER, _color(c.r, c.g, c.b, 0.6),
+                   (FRICTION_DISC_M, FRICTION_DISC_M, 0.01))
+    disc.pose.position = Point(x=float(x + a_cog * math.cos(psi)),
+                               y=float(y + a_cog * math.sin(psi)), z=0.005)
+    label = _marker(stamp, "friction_text", 0, Marker.TEXT_VIEW_FACING, c, (0, 0, 0.15))
+    label.pose.position = Point(x=float(x), y=float(y), z=FRICTION_TEXT_Z)
+    label.text = text
+    return [disc, label]

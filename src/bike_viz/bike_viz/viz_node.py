@@ -14,7 +14,8 @@ Publishes
   MPC prediction, lean setpoint and limits (the supervisor's lean-setpoint limit where it is
   tighter than ``lean_limit_rad``), the supervisor's mode from ``/bike/supervisor/status``
   (``supervisor: no status`` when none arrived for ``supervisor_timeout_s``, measured on the
-  node's monotonic clock at arrival);
+  node's monotonic clock at arrival) and the friction use ``v psi_dot / (mu g)`` of the truth
+  (the estimate when no truth arrives; bike_viz.markers says why this approximation);
 * ``/diagnostics`` at 1 Hz.
 
 It runs outside the control chain: the estimator publishes nothing more, and every input that
@@ -74,6 +75,8 @@ PARAMS = (
               0.0, 1.5),
     ParamSpec("supervisor_timeout_s", markers.SUPERVISOR_TIMEOUT_S, "without a supervisor "
               "status for this long the markers say so [s]", 0.05, 10.0),
+    ParamSpec("mu", markers.MU_DEFAULT, "tyre-road friction of the friction-use marker",
+              0.05, 2.0),
     ParamSpec("marker_rate_hz", 10.0, "rate of /bike/markers [Hz]", 0.5, 50.0, read_only=True),
 )
 
@@ -102,6 +105,7 @@ class VizNode(Node):
             raise ParameterError(str(exc)) from exc
         bp = params or BikeParams()
         self.p_sin, self.wheelbase = bp.p, bp.b
+        self.g, self.a_cog = bp.g, bp.a
         self.movable = {j.name for j in self.joints if j.type != "fixed"}
         self.counts = {"state": 0, "state_invalid": 0, "state_rejected": 0, "truth": 0,
                        "truth_rejected": 0, "joints": 0, "joints_rejected": 0, "tf": 0,
@@ -115,6 +119,8 @@ class VizNode(Node):
         self.prediction_xy = np.zeros((0, 2))
         self.supervisor: SupervisorStatus | None = None
         self.supervisor_t: float | None = None   # time.monotonic() at its arrival
+        self.truth: BikeState | None = None
+        self.truth_t: float | None = None        # time.monotonic() at its arrival
 
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, TF_QOS)
         self.pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
@@ -170,6 +176,7 @@ class VizNode(Node):
             self.counts["truth_rejected"] += 1
             return
         self.counts["truth"] += 1
+        self.truth, self.truth_t = m, time.monotonic()
         self.pub_truth.publish(messages.odometry(m.header.stamp, s, None, self.p_sin,
                                                  self.wheelbase, frame_id=topics.MAP_FRAME))
 
@@ -219,9 +226,9 @@ class VizNode(Node):
         out = markers.line_markers(stamp, "reference_ahead", ahead, markers.REFERENCE_COLOR)
         out += markers.line_markers(stamp, "prediction", self.prediction_xy,
                                     markers.PREDICTION_COLOR, dots=True)
+        now = time.monotonic()
         sup = self.supervisor if markers.status_fresh(
-            self.supervisor_t, time.monotonic(),
-            self.get_parameter("supervisor_timeout_s").value) else None
+            self.supervisor_t, now, self.get_parameter("supervisor_timeout_s").value) else None
         lean_limit, from_sup = markers.lean_limit_shown(
             self.get_parameter("lean_limit_rad").value,
             sup.lean_setpoint_limit if sup else None)
@@ -232,6 +239,14 @@ class VizNode(Node):
         text = (markers.supervisor_text(sup.mode, sup.mode_name, sup.reasons, sup.speed_limit,
                                         lean_limit if from_sup else None) if sup else None)
         out += markers.supervisor_markers(stamp, s.x, s.y, text, sup.mode if sup else None)
+        truth = markers.status_fresh(self.truth_t, now, markers.TRUTH_TIMEOUT_S)
+        f = self.truth if truth else s
+        mu = self.get_parameter("mu").value
+        a_lat = markers.lateral_accel(f.v, f.phi, f.delta, self.p_sin, self.wheelbase)
+        use = markers.friction_use(a_lat, mu, self.g)
+        out += markers.friction_markers(stamp, s.x, s.y, s.psi, self.a_cog, use,
+                                        markers.friction_text(use, a_lat, mu,
+                                                              "truth" if truth else "estimate"))
         self.pub_markers.publish(markers.marker_array(out))
         self.counts["markers"] += 1
 

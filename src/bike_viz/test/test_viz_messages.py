@@ -144,3 +144,47 @@ def test_lean_limits_show_the_supervisors_limit_only_when_tighter():
     assert all(m.color == markers.SUPERVISOR_LIMIT_COLOR for m in limits)
     grey = markers.lean_markers(None, 0.0, 0.0, 0.0, 0.0, None, None, mpc)
     assert all(m.color == markers.MPC_LIMIT_COLOR for m in grey if m.ns == "lean_limits")
+
+
+def test_lateral_accel_is_v_times_the_point_mass_yaw_rate():
+    v, phi, delta = 4.0, 0.2, 0.05
+    psi_dot = v * P * math.tan(delta) / (B * math.cos(phi))
+    assert markers.yaw_rate(v, phi, delta, P, B) == pytest.approx(psi_dot)
+    # the heading rate of base_link's twist: wz = psi_dot cos(phi)
+    wz = frames.body_twist([0, 0, 0, v, phi, 0, delta, 0], P, B)[5]
+    assert markers.yaw_rate(v, phi, delta, P, B) * math.cos(phi) == pytest.approx(wz)
+    assert markers.lateral_accel(v, phi, delta, P, B) == pytest.approx(v * psi_dot)
+    assert markers.lateral_accel(v, -phi, -delta, P, B) == pytest.approx(-v * psi_dot)
+    # a steady turn of radius R at 14 km/h: a = v^2 / R with psi_dot = v / R
+    v, r = 14 / 3.6, 10.0
+    delta = math.atan(B / (P * r))          # upright: psi_dot = v p tan(delta) / b = v / R
+    assert markers.lateral_accel(v, 0.0, delta, P, B) == pytest.approx(v * v / r)
+
+
+def test_friction_use_against_mu_g_and_its_colour_bands():
+    g = 9.82
+    assert markers.friction_use(0.5 * 0.7 * g, 0.7, g) == pytest.approx(0.5)
+    assert markers.friction_use(-0.7 * g, 0.7, g) == pytest.approx(1.0)
+    assert markers.friction_use(math.nan, 0.7, g) == math.inf
+    assert markers.friction_color(0.0) == markers.GREEN
+    assert markers.friction_color(0.69) == markers.GREEN
+    assert markers.friction_color(0.7) == markers.YELLOW
+    assert markers.friction_color(0.89) == markers.YELLOW
+    assert markers.friction_color(0.9) == markers.RED
+    assert markers.friction_color(1.5) == markers.RED
+    assert markers.friction_color(math.nan) == markers.RED
+
+
+def test_friction_markers_disc_below_the_cog_and_the_text():
+    text = markers.friction_text(0.4213, -2.894, 0.7, "truth")
+    assert text == "friction use 0.42 (a_lat 2.89 m/s^2, mu 0.70, truth)"
+    disc, label = markers.friction_markers(None, 1.0, 2.0, math.pi / 2, 0.473, 0.95, text)
+    assert (disc.ns, disc.type, label.ns, label.type) == (
+        "friction_use", Marker.CYLINDER, "friction_text", Marker.TEXT_VIEW_FACING)
+    assert (disc.pose.position.x, disc.pose.position.y) == pytest.approx((1.0, 2.473))
+    assert disc.scale.x == disc.scale.y == markers.FRICTION_DISC_M and disc.scale.z < 0.05
+    assert (disc.color.r, disc.color.g, disc.color.b) == (markers.RED.r, markers.RED.g,
+                                                          markers.RED.b)
+    assert label.text == text and label.color == markers.RED
+    # the texts stack: lean_text below friction_text below supervisor_mode
+    assert markers.ARROW_M + 0.3 < markers.FRICTION_TEXT_Z < markers.SUPERVISOR_TEXT_Z

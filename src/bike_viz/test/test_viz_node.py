@@ -23,7 +23,8 @@ TF_MESSAGE_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe
 
 def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_env):
     viz = procs.start("viz", [executable("bike_viz", "viz_node"), "--ros-args",
-                              "-p", "imu_xyz:=[0.3, 0.0, 0.6]", "-p", "path_ahead_m:=10.0"],
+                              "-p", "imu_xyz:=[0.3, 0.0, 0.6]", "-p", "path_ahead_m:=10.0",
+                              "-p", "mu:=0.5"],
                       env=ros_env)
     probe = procs.start("probe", [sys.executable, PROBE, "30"], env=ros_env)
     probe.popen.wait(timeout=60)
@@ -66,6 +67,9 @@ def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_e
     assert status["limit_tip_z"] == pytest.approx([math.cos(math.radians(10.0))] * 2)
     assert before["limit_tip_z"] == pytest.approx([math.cos(math.pi / 6)] * 2)
     assert stale["limit_tip_z"] == pytest.approx([math.cos(math.pi / 6)] * 2)
+    # friction use of the truth (v 4 m/s, lean 0.2, steer 0.1 rad): v psi_dot / (mu g)
+    assert {"friction_use", "friction_text"} <= set(status["ns"])
+    assert status["friction_text"] == "friction use 0.30 (a_lat 1.45 m/s^2, mu 0.50, truth)"
 
     assert viz.stop() == 0, viz.log_text()
     line = wait_until(lambda: next((ln for ln in viz.log_text().splitlines()

@@ -31,6 +31,8 @@ SUPERVISOR = dict(mode=SupervisorStatus.MODE_DEGRADED, mode_name="DEGRADED",
                   reasons=["gnss_lost"], speed_limit=3.0, lean_setpoint_limit=math.radians(10.0))
 NO_STATUS = "supervisor: no status"
 STATE = dict(x=3.0, y=-1.0, psi=0.6, v=4.0, phi=0.2, phi_dot=0.1, delta=0.05, delta_dot=0.0)
+#: the truth steers more than the estimate (the friction use is the truth's)
+TRUTH = {**STATE, "delta": 0.1}
 
 
 def main():
@@ -96,7 +98,7 @@ def main():
         pub_joints.publish(JointState(name=[topics.JOINT_STEER, topics.JOINT_REAR_WHEEL],
                                       position=[0.05, 1.0]))
         pub_state.publish(good)
-        pub_truth.publish(BikeState(valid=True, **STATE))
+        pub_truth.publish(BikeState(valid=True, **TRUTH))
         pub_cmd.publish(TrackingCommand(lean_setpoint=0.1, speed=4.0))
         if "markers_no_status" in seen and ("markers_status" not in seen
                                             or sent["bad_supervisor"] < 3):
@@ -146,6 +148,7 @@ def main():
             sup = next(m for m in ms if m.ns == "supervisor_mode")
             out[phase] = {
                 "ns": sorted({m.ns for m in ms}), "text": sup.text,
+                "friction_text": next((m.text for m in ms if m.ns == "friction_text"), None),
                 "rgb": [sup.color.r, sup.color.g, sup.color.b],
                 # height of the tips of the lean_limits arrows (cos of the bound shown)
                 "limit_tip_z": sorted(m.points[1].z for m in ms if m.ns == "lean_limits")}
