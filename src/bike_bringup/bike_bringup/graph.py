@@ -156,7 +156,10 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     common = {"params_file": cfg.params_file} if cfg.params_file else {}
     specs = [
         NodeSpec("recorder", "bike_bag", "recorder", {"output": str(mcap_path)}),
-        *([NodeSpec("viz_node", "bike_viz", "viz_node", dict(common))] if cfg.viz else []),
+        # the friction-use marker's mu is the run's (bike_viz.markers; else its default 0.7)
+        *([NodeSpec("viz_node", "bike_viz", "viz_node",
+                    {**common, **({"mu": float(cfg.mu)} if cfg.mu is not None else {})})]
+          if cfg.viz else []),
         *([NodeSpec("live_view", "bike_bag", "live_view",
                     {"host": cfg.view_host, "port": cfg.view_port})] if cfg.view else []),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",

@@ -56,6 +56,10 @@ def test_viz_node_is_part_of_the_graph_unless_turned_off():
     names = [s.name for s in node_specs(RunConfig(), mcap_path="x.mcap")]
     assert names.index("viz_node") == names.index("recorder") + 1
     assert "viz_node" not in [s.name for s in node_specs(RunConfig(viz=False), "x.mcap")]
+    # the friction-use marker gets the run's mu (the plant's default 0.7 is the viz default too)
+    viz = {s.name: s for s in node_specs(RunConfig(mu=0.5), "x.mcap")}["viz_node"]
+    assert viz.params["mu"] == 0.5
+    assert "mu" not in {s.name: s for s in node_specs(RunConfig(), "x.mcap")}["viz_node"].params
 
 
 def test_view_adds_the_live_view_on_loopback_by_default():
