@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>The bike as ROS tools (RViz, Foxglove) see it: /tf and /tf_static after REP 105,
     nav_msgs/Odometry of the estimate and the truth, the URDF on /robot_description and
-    visualization_msgs markers of the reference ahead, the MPC prediction and the lean setpoint.</description>
+    visualization_msgs markers of the reference ahead, the MPC prediction, the lean setpoint,
+    the supervisor's mode and the friction use.</description>
   <maintainer email="bike@example.com">Bike control team</maintainer>
   <license>Apache-2.0</license>
 
