@@ -91,3 +91,100 @@ def test_a_line_of_fewer_than_two_points_deletes_the_marker():
     ms = markers.line_markers(None, "prediction", np.array([[0, 0], [1, 1.0]]),
                               markers.PREDICTION_COLOR, dots=True)
     assert [m.type for m in ms] == [Marker.LINE_STRIP, Marker.SPHERE_LIST]
+
+
+def test_supervisor_text_names_the_mode_its_reasons_and_the_binding_limits():
+    assert markers.supervisor_text(1, "TRACKING") == "TRACKING"
+    assert markers.supervisor_text(2, "DEGRADED", ["gnss_lost"]) == "DEGRADED (gnss_lost)"
+    assert markers.supervisor_text(3, "STOPPING", ["state_lost", "imu_lost"], 2.5,
+                                   math.radians(4.0)) == \
+        "STOPPING (state_lost, imu_lost)\nv <= 9.0 km/h, lean <= 4.0 deg"
+    assert markers.supervisor_text(2, "DEGRADED", (), math.inf, 0.0) == "DEGRADED\nlean <= 0.0 deg"
+    assert markers.supervisor_text(5, "") == "ESTOP" and markers.supervisor_text(9, "") == "mode 9"
+
+
+def test_supervisor_colours_by_mode_and_red_without_a_status():
+    def rgb(mode):
+        c = markers.supervisor_color(mode)
+        return (c.r, c.g, c.b)
+    green, yellow, orange, grey, red = (
+        (c.r, c.g, c.b) for c in (markers.GREEN, markers.YELLOW, markers.ORANGE, markers.GREY,
+                                  markers.RED))
+    assert [rgb(m) for m in range(6)] == [yellow, green, yellow, orange, grey, red]
+    assert rgb(None) == red and rgb(17) == red
+    assert len({green, yellow, orange, grey, red}) == 5
+
+
+def test_supervisor_marker_says_no_status_in_red_when_the_status_is_stale():
+    assert not markers.status_fresh(None, 100.0)
+    assert markers.status_fresh(99.6, 100.0) and not markers.status_fresh(99.5, 100.0)
+    assert markers.status_fresh(99.0, 100.0, timeout=2.0)
+    (m,) = markers.supervisor_markers(None, 2.0, 3.0, "TRACKING", 1)
+    assert (m.ns, m.type, m.text) == ("supervisor_mode", Marker.TEXT_VIEW_FACING, "TRACKING")
+    assert (m.pose.position.x, m.pose.position.y) == (2.0, 3.0)
+    assert m.pose.position.z > markers.ARROW_M + 0.3          # above lean_text
+    assert (m.color.r, m.color.g, m.color.b) == (markers.GREEN.r, markers.GREEN.g,
+                                                 markers.GREEN.b)
+    (stale,) = markers.supervisor_markers(None, 2.0, 3.0, None, 1)
+    assert stale.text == markers.NO_STATUS_TEXT == "supervisor: no status"
+    assert (stale.color.r, stale.color.g) == (markers.RED.r, markers.RED.g)
+
+
+def test_lean_limits_show_the_supervisors_limit_only_when_tighter():
+    mpc = math.pi / 6
+    assert markers.lean_limit_shown(mpc, None) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, mpc) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, 1.0) == (mpc, False)
+    assert markers.lean_limit_shown(mpc, math.radians(10.0)) == (math.radians(10.0), True)
+    ms = markers.lean_markers(None, 0.0, 0.0, 0.0, 0.0, None, None, math.radians(10.0), True)
+    limits = [m for m in ms if m.ns == "lean_limits"]
+    assert [m.points[1].y for m in limits] == pytest.approx(
+        [markers.ARROW_M * math.sin(math.radians(10.0)),
+         -markers.ARROW_M * math.sin(math.radians(10.0))])
+    assert all(m.color == markers.SUPERVISOR_LIMIT_COLOR for m in limits)
+    grey = markers.lean_markers(None, 0.0, 0.0, 0.0, 0.0, None, None, mpc)
+    assert all(m.color == markers.MPC_LIMIT_COLOR for m in grey if m.ns == "lean_limits")
+
+
+def test_lateral_accel_is_v_times_the_point_mass_yaw_rate():
+    v, phi, delta = 4.0, 0.2, 0.05
+    psi_dot = v * P * math.tan(delta) / (B * math.cos(phi))
+    assert markers.yaw_rate(v, phi, delta, P, B) == pytest.approx(psi_dot)
+    # the heading rate of base_link's twist: wz = psi_dot cos(phi)
+    wz = frames.body_twist([0, 0, 0, v, phi, 0, delta, 0], P, B)[5]
+    assert markers.yaw_rate(v, phi, delta, P, B) * math.cos(phi) == pytest.approx(wz)
+    assert markers.lateral_accel(v, phi, delta, P, B) == pytest.approx(v * psi_dot)
+    assert markers.lateral_accel(v, -phi, -delta, P, B) == pytest.approx(-v * psi_dot)
+    # a steady turn of radius R at 14 km/h: a = v^2 / R with psi_dot = v / R
+    v, r = 14 / 3.6, 10.0
+    delta = math.atan(B / (P * r))          # upright: psi_dot = v p tan(delta) / b = v / R
+    assert markers.lateral_accel(v, 0.0, delta, P, B) == pytest.approx(v * v / r)
+
+
+def test_friction_use_against_mu_g_and_its_colour_bands():
+    g = 9.82
+    assert markers.friction_use(0.5 * 0.7 * g, 0.7, g) == pytest.approx(0.5)
+    assert markers.friction_use(-0.7 * g, 0.7, g) == pytest.approx(1.0)
+    assert markers.friction_use(math.nan, 0.7, g) == math.inf
+    assert markers.friction_color(0.0) == markers.GREEN
+    assert markers.friction_color(0.69) == markers.GREEN
+    assert markers.friction_color(0.7) == markers.YELLOW
+    assert markers.friction_color(0.89) == markers.YELLOW
+    assert markers.friction_color(0.9) == markers.RED
+    assert markers.friction_color(1.5) == markers.RED
+    assert markers.friction_color(math.nan) == markers.RED
+
+
+def test_friction_markers_disc_below_the_cog_and_the_text():
+    text = markers.friction_text(0.4213, -2.894, 0.7, "truth")
+    assert text == "friction use 0.42 (a_lat 2.89 m/s^2, mu 0.70, truth)"
+    disc, label = markers.friction_markers(None, 1.0, 2.0, math.pi / 2, 0.473, 0.95, text)
+    assert (disc.ns, disc.type, label.ns, label.type) == (
+        "friction_use", Marker.CYLINDER, "friction_text", Marker.TEXT_VIEW_FACING)
+    assert (disc.pose.position.x, disc.pose.position.y) == pytest.approx((1.0, 2.473))
+    assert disc.scale.x == disc.scale.y == markers.FRICTION_DISC_M and disc.scale.z < 0.05
+    assert (disc.color.r, disc.color.g, disc.color.b) == (markers.RED.r, markers.RED.g,
+                                                          markers.RED.b)
+    assert label.text == text and label.color == markers.RED
+    # the texts stack: lean_text below friction_text below supervisor_mode
+    assert markers.ARROW_M + 0.3 < markers.FRICTION_TEXT_Z < markers.SUPERVISOR_TEXT_Z
