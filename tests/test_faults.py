@@ -158,12 +158,15 @@ def test_killed_balance_on_the_can_path_stops_steer_and_drive(tmp_path, ros_env)
     """Balance killed (CAN path): the bridge's steer watchdog (50 ms) goes to SAFE_STOP and
     sends drive STOP frames, the supervisor STOPPING (balance_lost); the bike falls (expected:
     nothing balances it any more, issue 16). The 60 ms bound from the last enabled steer
-    frame to the drive stop frame is measured by test_can_bridge_core.py on a virtual bus."""
+    frame to the drive stop frame is measured here from the bridge's CAN log (and by
+    test_can_bridge_core.py on a virtual bus)."""
     rep = _ride(tmp_path, ros_env, "kill:balance_node", 2.0, "--plant", "can")
     assert rep["exit_codes"]["balance_node"] == -9
     assert rep["exit_codes"]["can_bridge_node"] == 0, rep
     assert _modes(rep)[0] == "STOPPING", rep["modes"]
-    assert next(m[2] for m in rep["modes"] if m[1] == "STOPPING") == "balance_lost"
+    # the supervisor misses balance after 0.5 s, or sees the bridge's SAFE_STOP first
+    assert next(m[2] for m in rep["modes"] if m[1] == "STOPPING") in (
+        "balance_lost", "can_bridge_node_error"), rep["modes"]
     assert rep["fell"] and rep["truth_from"] == "/bike/state"
     logs = tmp_path / "run" / "logs"
     line = next(ln for ln in (logs / "can_bridge_node.log").read_text().splitlines()
@@ -171,3 +174,93 @@ def test_killed_balance_on_the_can_path_stops_steer_and_drive(tmp_path, ros_env)
     bridge = json.loads(line.split(" ", 2)[2])
     assert bridge["watchdog_trips"] >= 1 and "steer_timeout" in bridge["reasons"], bridge
     assert "drive stop frame" in (logs / "can_server.log").read_text()
+    # at the bridge, from its CAN log: last enabled steer frame -> disabled steer, drive STOP
+    stop = rep["bridge_stop_ms"]
+    assert stop is not None and stop["drive_ms"] <= 60.0 and stop["steer_ms"] <= 60.0, stop
+
+
+def _after(rep) -> list[str]:
+    return [m[1] for m in rep["modes"] if m[0] >= 0.0]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.parametrize("fault", ["kill:recorder", "disk-full"])
+def test_recording_faults_leave_the_ride_alone(tmp_path, ros_env, fault):
+    """Recorder killed or its disk full at 2 s: the ride goes on untouched (outcome from the
+    orchestrator's own subscriptions), what was written reads (directly or salvaged) up to
+    within 1.5 s of the fault."""
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--window", "4")
+    assert rep["outcome_from"] == "orchestrator"
+    assert not rep["fell"] and not {"STOPPING", "ESTOP", "DEGRADED"} & set(_after(rep)), rep
+    assert rep["recording_ok"] and rep["recorded_until_s"] >= -1.5, rep
+    log = (tmp_path / "run" / "logs" / "recorder.log").read_text()
+    if fault == "kill:recorder":
+        assert rep["exit_codes"]["recorder"] == -9
+    else:   # the recorder stayed up, said why, and exited cleanly
+        assert rep["exit_codes"]["recorder"] == 0, log[-2000:]
+        assert "the recording stopped" in log and "is unfinished" in log, log[-2000:]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.parametrize("fault", ["steer-encoder-loss", "wheel-encoder-loss"])
+def test_lost_encoder_degrades_the_ride(tmp_path, ros_env, fault):
+    """An encoder reads NaN from 2 s on: the estimator says so (ERROR after 0.5 s without an
+    accepted sample), the supervisor degrades the ride (upright, slowing to 3 m/s); no fall."""
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--window", "4")
+    degraded = [m for m in rep["modes"] if m[0] >= 0.0 and m[1] == "DEGRADED"]
+    assert degraded and degraded[0][2] == "estimator_node_error" and degraded[0][0] < 2.0, rep
+    assert not rep["fell"] and rep["max_lean_deg"] < 15.0, rep
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.parametrize("step", ["10", "-5"])
+def test_plant_clock_jump_keeps_tracking(tmp_path, ros_env, step):
+    """Every stamp of the plant steps by +10 s / -5 s at 2 s: no false stop (no mode change),
+    no blind consumer (the path is still followed through the first curve: before the balance
+    loop aged the tracking command on its monotonic arrival, a +10 s step left the bike riding
+    straight on), no fall."""
+    rep = _ride(tmp_path, ros_env, f"clock-jump:{step}", 2.0, "--window", "4")
+    assert _after(rep) in ([], ["TRACKING"]), rep["modes"]
+    assert not rep["fell"] and rep["cross_track_max_m"] < 0.5, rep
+    assert rep["max_lean_deg"] > 3.0, rep   # it leaned into the first curve
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.ride
+@pytest.mark.flaky(reruns=2)
+@pytest.mark.parametrize("fault, falls", [("kill:can_bridge_node", True),
+                                          ("ecu-silent", True),
+                                          ("can-bus-off:0.2", False)])
+def test_can_path_faults(tmp_path, ros_env, fault, falls):
+    """CAN path at 2 s. Bridge killed or ECU silent: nothing carries sensors or commands any
+    more, the ECU's own protections act (steer 0 after 100 ms without STEER_CMD, steer and
+    drive stopped after 200 ms without a bridge heartbeat, or the drive ramp), balance has no
+    IMU (ERROR: zero steer), the supervisor STOPPING; the bike falls (expected: nothing
+    balances it). A 0.2 s bus-off: the same reactions, then a controlled stop with the bus
+    back, no fall while faster than 1 m/s."""
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--plant", "can", "--window", "6")
+    ecu = rep["ecu"]
+    assert ecu is not None, rep
+    assert _after(rep)[:1] == ["STOPPING"], rep["modes"]
+    if fault == "kill:can_bridge_node":
+        assert rep["exit_codes"]["can_bridge_node"] == -9
+        assert ecu["bridge_timeouts"] >= 1 and ecu["cmd_timeouts"] >= 1, ecu
+    if fault == "ecu-silent":
+        assert ecu["tx_fault_dropped"] > 0 and ecu["drive_timeouts"] >= 1, ecu
+    if fault.startswith("can-bus-off"):
+        assert ecu["rx_fault_dropped"] > 0 and ecu["tx_fault_dropped"] > 0, ecu
+    if falls:
+        assert rep["fell"], rep
+    else:
+        assert not rep["fell"] or rep["fell_at_speed_mps"] < 1.0, rep
+        assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep

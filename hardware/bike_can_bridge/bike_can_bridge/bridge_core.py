@@ -300,6 +300,10 @@ class BridgeCore(can.Listener):
         err = safe_send(self.bus, msg)
         if err is None:
             self.counters["tx_frames"] += 1
+            for listener in self._extra_listeners:   # a FrameLog records what was sent
+                sent = getattr(listener, "sent", None)
+                if sent is not None:
+                    sent(msg)
             return True
         self.counters[err] += 1
         return False

@@ -30,7 +30,7 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix
 from std_srvs.srv import Trigger
 
 from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
-from bike_can_bridge.canlog import open_writer
+from bike_can_bridge.canlog import FrameLog, open_writer
 from bike_can_bridge.protocol import Codec, close_bus, delay_summary, load_dbc, open_bus
 from bike_common import msgconv, topics
 from bike_common.node import (
@@ -70,7 +70,8 @@ PARAMS = (
               0.0, 1.0),
     ParamSpec("accel_noise_std", 0.02, "accelerometer noise std for the Imu covariance "
               "[m/s^2]", 0.0, 10.0),
-    ParamSpec("log_file", "", "record every received frame (.log candump, .asc, .blf)"),
+    ParamSpec("log_file", "", "record every received and sent frame (.log candump, .asc, "
+              ".blf)"),
     ParamSpec("speed_timeout_s", 0.3, "no speed command this long (after the first): the "
               "drive ramps down [s]", 0.02, 10.0),
     ParamSpec("supervisor_timeout_s", 0.2, "supervisor status missing this long (once seen, "
@@ -157,7 +158,7 @@ class CanBridgeNode(LifecycleNode):
         self.t_streaming = time.monotonic()
         listeners = ()
         if self.p["log_file"]:
-            self.log_writer = open_writer(self.p["log_file"])
+            self.log_writer = FrameLog(open_writer(self.p["log_file"]))
             listeners = (self.log_writer,)
         self.core.start_streaming(self.bus, listeners=listeners)
         self.get_logger().info("active: streaming")

@@ -11,14 +11,16 @@ as a generic bus error).
 
 from __future__ import annotations
 
+import copy
 import io
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import can
 from can.io.canutils import CAN_ERR_FLAG, CanutilsLogReader, CanutilsLogWriter
 
-__all__ = ["CandumpWriter", "open_writer", "read_log"]
+__all__ = ["CandumpWriter", "FrameLog", "open_writer", "read_log"]
 
 
 class CandumpWriter(CanutilsLogWriter):
@@ -44,6 +46,33 @@ def open_writer(path: str | Path, channel: str = "can0"):
     if path.suffix == ".log":
         return CandumpWriter(path, channel=channel)
     return can.Logger(path)
+
+
+class FrameLog(can.Listener):
+    """A log writer for both directions: received frames as a Notifier listener, sent frames
+    through :meth:`sent` (written with ``is_rx`` false: candump's ``T``); one lock, since the
+    Notifier thread and the senders' threads write to the same file."""
+
+    def __init__(self, writer):
+        self.writer = writer
+        self._lock = threading.Lock()
+        self._stopped = False   # frames after stop() are not logged (the file is closed)
+
+    def on_message_received(self, msg: can.Message) -> None:
+        with self._lock:
+            if not self._stopped:
+                self.writer.on_message_received(msg)
+
+    def sent(self, msg: can.Message) -> None:
+        tx = copy.copy(msg)
+        tx.is_rx = False
+        self.on_message_received(tx)
+
+    def stop(self) -> None:
+        with self._lock:
+            if not self._stopped:
+                self._stopped = True
+                self.writer.stop()
 
 
 def _error_line(line: str) -> can.Message | None:

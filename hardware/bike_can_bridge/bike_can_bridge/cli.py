@@ -71,7 +71,8 @@ def _cmd_replay(args) -> int:
 
         core = BridgeCore(record=True)
         for msg in read_log(args.log):
-            core.on_message_received(msg)
+            if msg.is_rx:   # the frames the bridge received (its own sent ones are logged too)
+                core.on_message_received(msg)
         out = {k: v for k, v in core.counters.items() if v}
         out["samples"] = len(core.samples)
         print(json.dumps(out, indent=1))
@@ -79,7 +80,7 @@ def _cmd_replay(args) -> int:
     import can
 
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate) as bus:
-        msgs = read_log(args.log)
+        msgs = (m for m in read_log(args.log) if m.is_rx)   # the bike's side of the log
         source = msgs if args.no_timing else can.MessageSync(msgs, timestamps=True)
         n = 0
         for msg in source:

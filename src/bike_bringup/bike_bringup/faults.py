@@ -158,7 +158,40 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
         rep["ecu"] = ecu_summary(Path(result.out_dir) / "logs")
         if rep["ecu"] and rep["ecu"].get("fallen"):
             rep["fell"] = True
+        can_log = Path(result.out_dir) / "can.log"
+        rep["bridge_stop_ms"] = bridge_stop_ms(can_log) if can_log.exists() else None
     return rep
+
+
+def bridge_stop_ms(can_log: str | Path) -> dict | None:
+    """From the bridge's CAN log (candump, every frame with its bus time stamp): the last
+    ENABLED ``STEER_CMD`` the bridge sent before its first drive ``STOP``, and how long after
+    it [ms] came the first DISABLED ``STEER_CMD`` (``steer_ms``) and the first ``DRIVE_CMD``
+    STOP (``drive_ms``): the issue's "steer and drive stop within 60 ms at the bridge" when
+    balance dies. None when the log holds no drive STOP after an enabled steer frame."""
+    from bike_can_bridge.canlog import read_log
+    from bike_can_bridge.protocol import Codec
+
+    codec = Codec()
+    last_enabled = steer_off = None
+    for msg in read_log(can_log):
+        frame = codec.by_id.get(msg.arbitration_id)
+        if frame is None or frame.name not in ("STEER_CMD", "DRIVE_CMD"):
+            continue
+        try:
+            v = codec.decode(msg)
+        except Exception:  # noqa: BLE001 - a malformed frame is not a command
+            continue
+        if frame.name == "STEER_CMD":
+            if v["SteerEnable"] == "ENABLED":
+                last_enabled, steer_off = msg.timestamp, None
+            elif last_enabled is not None and steer_off is None:
+                steer_off = msg.timestamp
+        elif v["DriveMode"] != "RUN" and last_enabled is not None:
+            return {"steer_ms": None if steer_off is None
+                    else round((steer_off - last_enabled) * 1e3, 1),
+                    "drive_ms": round((msg.timestamp - last_enabled) * 1e3, 1)}
+    return None
 
 
 def ecu_summary(log_dir: Path) -> dict | None:

@@ -125,3 +125,34 @@ def test_start_figures_from_the_recording(tmp_path):
     assert s["max_steer_deg"] == pytest.approx(1.0)
     assert s["goal_met"] is True
     assert s["first_tracking_cmd_s"] == pytest.approx(0.5, abs=0.02)
+
+
+def test_bridge_stop_ms_from_a_log_of_both_directions(tmp_path):
+    """The bridge's CAN log (FrameLog: received frames and, through ``sent``, its own):
+    enabled steer frames every 10 ms until t = 1.00 s, then the watchdog's DISABLED steer at
+    1.051 s and drive STOP at 1.052 s -> 51 ms and 52 ms by construction. A received frame
+    in between (any frame: here a heartbeat) is not a command."""
+    from bike_bringup.faults import bridge_stop_ms
+    from bike_can_bridge.canlog import FrameLog, open_writer, read_log
+    from bike_can_bridge.protocol import Codec
+
+    codec = Codec()
+    path = tmp_path / "can.log"
+    log = FrameLog(open_writer(path))
+    for k in range(11):
+        log.sent(codec.encode("STEER_CMD", {"SteerRateCmd": 0.1, "SteerEnable": "ENABLED"},
+                              timestamp=0.9 + 0.01 * k))
+        log.sent(codec.encode("DRIVE_CMD", {"SpeedCmd": 4.0, "DriveMode": "RUN"},
+                              timestamp=0.9 + 0.01 * k + 0.001))
+    log.on_message_received(codec.encode("BRIDGE_HEARTBEAT", {"BridgeState": "ACTIVE"},
+                                         timestamp=1.02))
+    log.sent(codec.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "DISABLED"},
+                          timestamp=1.051))
+    log.sent(codec.encode("DRIVE_CMD", {"SpeedCmd": 0.0, "DriveMode": "STOP"},
+                          timestamp=1.052))
+    log.stop()
+    log.sent(codec.encode("DRIVE_CMD", {"SpeedCmd": 0.0, "DriveMode": "STOP"},
+                          timestamp=2.0))   # after stop(): not written, no error
+    frames = list(read_log(path))
+    assert len(frames) == 25 and sum(not f.is_rx for f in frames) == 24
+    assert bridge_stop_ms(path) == {"steer_ms": 51.0, "drive_ms": 52.0}

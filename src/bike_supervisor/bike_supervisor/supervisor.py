@@ -103,6 +103,9 @@ class SupervisorConfig:
     stopped_speed: float = 0.3
     #: nodes whose /diagnostics at ERROR is a degrade reason ("" = none)
     diag_nodes: tuple = ("estimator_node", "mpc_node", "can_bridge_node")
+    #: ... of those, the ones whose ERROR is a stop reason: the bridge at ERROR is in
+    #: SAFE_STOP (it has disabled the steer and stopped the drive), the ride is over
+    diag_stop_nodes: tuple = ("can_bridge_node",)
 
     def __post_init__(self) -> None:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
@@ -338,7 +341,7 @@ class Supervisor:
                 degrade.append(f"{k}_rate_low")
         for name, err in sorted(self.diag_errors.items()):
             if err:
-                degrade.append(f"{name}_error")
+                (stop if name in c.diag_stop_nodes else degrade).append(f"{name}_error")
         return self._fatal(), stop, degrade
 
     def _ready(self, now: float) -> bool:

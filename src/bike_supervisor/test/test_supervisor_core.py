@@ -242,6 +242,21 @@ def test_balance_error_stops_and_a_low_rate_degrades():
     assert g.sup.mode == DEGRADED and "imu_rate_low" in g.sup.reasons
 
 
+def test_node_errors_on_diagnostics_estimator_degrades_bridge_stops():
+    """An estimator at ERROR (e.g. an encoder lost) degrades the ride; the bridge at ERROR is
+    in SAFE_STOP (steer disabled, drive stopped): a stop reason. Other nodes do not count."""
+    g = Graph()
+    g.tracking()
+    g.sup.on_diagnostic("recorder", 2)
+    assert g.run(0.1).mode == TRACKING
+    g.sup.on_diagnostic("estimator_node", 2)
+    snap = g.run(0.1)
+    assert snap.mode == DEGRADED and "estimator_node_error" in snap.reasons
+    g.sup.on_diagnostic("can_bridge_node", 2)
+    snap = g.run(0.1)
+    assert snap.mode == STOPPING and "can_bridge_node_error" in snap.reasons
+
+
 def test_fall_is_an_estop_released_only_by_the_operator():
     g = Graph()
     g.tracking()
