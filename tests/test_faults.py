@@ -74,6 +74,19 @@ def test_cli_refuses_a_bad_fault_with_exit_2():
     assert out.returncode == 2 and "kill:NODE" in out.stderr
 
 
+@pytest.mark.parametrize("cmd", [["run"], ["faults", "run", "--fault", "ecu-silent", "--at",
+                                             "1", "--plant", "can"]])
+@pytest.mark.parametrize("bad, says", [(["--mu", "5"], "--mu must be in [0.05, 2]"),
+                                       (["--plant-model", "whipple", "--whipple-params",
+                                         "/nonexistent.yaml"], "whipple")])
+def test_graph_commands_refuse_a_bad_plant_choice_with_exit_2(cmd, bad, says):
+    """``bike run`` and ``bike faults run`` share bike_sim.plant_args' options and check."""
+    out = subprocess.run([sys.executable, "-m", "bike_common.cli", *cmd, *bad],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and says in out.stderr, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
 def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run",
                            "--fault", fault, "--at", str(at), "--out", str(tmp_path / "run"),

@@ -10,6 +10,8 @@ import math
 import sys
 import time
 
+from bike_sim.plant_args import add_plant_arguments, check_plant_args
+
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from bike_bringup.graph import RunConfig, evaluate, run_graph
@@ -20,16 +22,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except TrackError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.plant_model == "whipple" or args.mu is not None:
-        from bike_model.whipple_params import WhippleParamsError, resolve
-
-        try:
-            if args.mu is not None and not (math.isfinite(args.mu) and 0.05 <= args.mu <= 2.0):
-                raise ValueError(f"--mu must be in [0.05, 2], got {args.mu}")
-            resolve(args.whipple_params)
-        except (WhippleParamsError, ValueError) as exc:
-            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
+    try:
+        check_plant_args(args, dest="plant_model")
+    except ValueError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     cfg = RunConfig(track=args.track, speed_kmh=args.speed_kmh, seed=args.seed,
                     out_dir=args.out, plant=args.plant, params_file=args.params or "",
                     mpc_config=args.mpc_config, timeout_s=args.timeout,
@@ -65,18 +62,21 @@ def _cmd_faults_run(args: argparse.Namespace) -> int:
     try:
         fault = parse_fault(args.fault)
         load_track(args.track)
+        check_plant_args(args, dest="plant_model")
         if not (math.isfinite(args.at) and args.at >= 0.0):
             raise FaultError(f"--at {args.at}: a ride time >= 0 [s]")
         if not (math.isfinite(args.window) and args.window > 0.0):
             raise FaultError(f"--window {args.window}: > 0 [s]")
-    except (FaultError, TrackError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (FaultError, TrackError, ValueError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     progress = None if args.json else (lambda line: print(line, file=sys.stderr))
     try:
         rep = run_fault(fault, args.at, track=args.track, speed_kmh=args.speed_kmh,
                         seed=args.seed, out_dir=args.out, plant=args.plant,
-                        window_s=args.window, progress=progress)
+                        window_s=args.window, progress=progress,
+                        plant_model=args.plant_model, whipple_params=args.whipple_params,
+                        mu=args.mu)
     except FaultError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -112,6 +112,7 @@ def _register_faults(subparsers) -> None:
     r.add_argument("--plant", choices=("sim", "can"), default="sim",
                    help="sim plant node, or CAN bridge + virtual ECU (the sensor and clock "
                    "faults need sim, can-bus-off, ecu-silent and kill:can_bridge_node can)")
+    add_plant_arguments(r, "--plant-model")
     r.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
     r.add_argument("--out", default=None, help="output directory (default runs/<time>)")
     r.add_argument("--window", type=float, default=20.0,
@@ -135,13 +136,7 @@ def register(subparsers) -> None:
     p.add_argument("--plant", choices=("sim", "can"), default="sim",
                    help="sim plant node, or CAN bridge + virtual ECU")
     p.add_argument("--params", default=None, help="bike parameter YAML (default Table I)")
-    p.add_argument("--plant-model", choices=("pointmass", "whipple"), default="pointmass",
-                   help="the bike the plant node or the virtual ECU simulates: pointmass "
-                   "(Eq. 5-7, default) or whipple (Carvallo-Whipple bicycle, docs/whipple.md)")
-    p.add_argument("--whipple-params", default="paper", metavar="paper|benchmark|FILE",
-                   help="Whipple parameter set (default paper)")
-    p.add_argument("--mu", type=float, default=None,
-                   help="tyre-road friction of the Whipple plant (default 0.7)")
+    add_plant_arguments(p, "--plant-model")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up after this many seconds of riding")
     p.add_argument("--mpc-config", default="improved",

@@ -1,18 +1,24 @@
-"""The plant choice of the in-process runs (``bike sim``, ``bike experiment``): the
-``--plant``, ``--whipple-params`` and ``--mu`` options and their check."""
+"""The plant choice: the ``--plant`` (in-process runs: ``bike sim``, ``bike experiment``) or
+``--plant-model`` (graph runs: ``bike run``, ``bike faults run``, where ``--plant`` picks sim
+or CAN) option, ``--whipple-params`` and ``--mu``, and their check."""
 
 from __future__ import annotations
 
 import argparse
 
+#: the friction coefficients a plant accepts (plant_node's ``mu`` parameter range)
+MU_RANGE = (0.05, 2.0)
 
-def check_plant_args(args) -> None:
-    """Raise ValueError (one line) for a bad ``--mu`` or ``--whipple-params``."""
+
+def check_plant_args(args, dest: str = "plant") -> None:
+    """Raise ValueError (one line) for a bad ``--mu`` or ``--whipple-params``; ``dest`` is the
+    attribute of the plant-model option (``plant`` or ``plant_model``)."""
     import math
 
-    if args.mu is not None and not (math.isfinite(args.mu) and args.mu > 0):
-        raise ValueError(f"--mu must be > 0, got {args.mu}")
-    if args.plant == "whipple":
+    lo, hi = MU_RANGE
+    if args.mu is not None and not (math.isfinite(args.mu) and lo <= args.mu <= hi):
+        raise ValueError(f"--mu must be in [{lo:g}, {hi:g}], got {args.mu}")
+    if getattr(args, dest) == "whipple":
         from bike_model.whipple_params import WhippleParamsError, resolve
 
         try:
@@ -21,9 +27,9 @@ def check_plant_args(args) -> None:
             raise ValueError(f"--whipple-params: {exc}") from None
 
 
-def add_plant_arguments(p: argparse.ArgumentParser) -> None:
-    """``--plant pointmass|whipple``, ``--whipple-params``, ``--mu`` (in-process runs)."""
-    p.add_argument("--plant", choices=("pointmass", "whipple"), default="pointmass",
+def add_plant_arguments(p: argparse.ArgumentParser, option: str = "--plant") -> None:
+    """``--plant pointmass|whipple`` (or ``option``), ``--whipple-params``, ``--mu``."""
+    p.add_argument(option, choices=("pointmass", "whipple"), default="pointmass",
                    help="plant model: pointmass (Eq. 5-7, what the controllers were designed "
                    "on) or whipple (Carvallo-Whipple multibody bicycle, docs/whipple.md)")
     p.add_argument("--whipple-params", default="paper", metavar="paper|benchmark|FILE",
