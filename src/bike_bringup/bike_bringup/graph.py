@@ -154,6 +154,14 @@ def _plant_model_params(cfg: RunConfig) -> dict:
     return out
 
 
+def _estimator_model_params(cfg: RunConfig) -> dict:
+    """The estimator's lean dynamics follow the bike it rides: on the Whipple plant (sim or
+    the virtual ECU's) the Whipple roll row and heading trail (docs/estimation.md)."""
+    if cfg.plant_model != "whipple":
+        return {}
+    return {"roll_model": "whipple", "roll_whipple_params": str(cfg.whipple_params)}
+
+
 def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
     """The graph, in start order (recorder first so it sees the latched path, the supervisor
     before the nodes that follow its status, plant last; viz_node, outside the control chain,
@@ -174,7 +182,8 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                  {"speed_kmh": cfg.speed_kmh, **common, **GRAPH_MPC_PARAMS,
                   **_mpc_config_param(cfg.mpc_config),
                   **(IMPROVED_MPC_PARAMS if cfg.mpc_config == "improved" else {})}),
-        NodeSpec("estimator_node", "bike_estimation", "estimator_node", dict(common)),
+        NodeSpec("estimator_node", "bike_estimation", "estimator_node",
+                 {**common, **_estimator_model_params(cfg)}),
         NodeSpec("balance_node", "bike_balance", "balance_node",
                  {**GRAPH_BALANCE_PARAMS,
                   **(IMPROVED_BALANCE_PARAMS if cfg.mpc_config == "improved" else {}),

@@ -87,6 +87,14 @@ class EstimatorConfig:
         (``phi > 0`` leans left, ``R_map_base = Rz(psi) Rx(-phi)``).
     motor_pole : float
         Eq. 11 steer-motor bandwidth [1/s].
+    roll_model : {"pointmass", "whipple"}
+        The lean dynamics of the process model: Eq. 7 (the point mass), or the roll row of
+        the linearised Carvallo-Whipple bicycle driven through the steer motor
+        (:func:`bike_estimation.model.whipple_roll_coefficients`; the steer's acceleration
+        reacts on the roll), for a bike (or plant) that is a multibody bicycle.
+    roll_whipple_params : str
+        Whipple parameter set of ``roll_model: whipple`` (``paper``, ``benchmark`` or a YAML
+        file, bike_model.whipple_params).
     heading_bootstrap : bool
         While the heading sigma exceeds ``heading_bootstrap_sigma`` and the bike moves, set the
         heading from two GNSS fixes at least ``heading_bootstrap_distance_m`` apart.
@@ -122,6 +130,8 @@ class EstimatorConfig:
     heading_bootstrap: bool = True
     heading_bootstrap_sigma: float = 0.5
     heading_bootstrap_distance_m: float = 2.0
+    roll_model: str = "pointmass"
+    roll_whipple_params: str = "paper"
 
     def __post_init__(self):
         for f in fields(self):
@@ -157,6 +167,13 @@ class EstimatorConfig:
                 setattr(self, f.name, merged)
             elif f.name == "heading_bootstrap":
                 setattr(self, f.name, bool(val))
+            elif f.name == "roll_model":
+                if val not in ROLL_MODELS:
+                    raise ConfigError(f"roll_model: one of {ROLL_MODELS}, got {val!r}")
+            elif f.name == "roll_whipple_params":
+                if not isinstance(val, str) or not val:
+                    raise ConfigError(f"roll_whipple_params: a set name or YAML file, got "
+                                      f"{val!r}")
             elif f.name == "gate_max_consecutive":
                 if isinstance(val, bool) or int(val) != val or val < 1:
                     raise ConfigError(f"{f.name}: expected an integer >= 1, got {val!r}")
@@ -187,6 +204,10 @@ class EstimatorConfig:
         for key in ("datum", "imu_position", "gnss_antenna_position"):
             d[key] = list(d[key])
         return d
+
+
+#: the process model's lean dynamics (EstimatorConfig.roll_model)
+ROLL_MODELS = ("pointmass", "whipple")
 
 
 def _positive(name, val):

@@ -226,7 +226,13 @@ class BikeEstimator:
             config = EstimatorConfig.from_dict(config)
         self.params = params
         self.config = config
-        self.k = ModelConstants.from_params(params, motor_pole=config.motor_pole)
+        roll = None
+        if config.roll_model == "whipple":
+            from .model import whipple_roll_coefficients
+
+            roll = whipple_roll_coefficients(config.roll_whipple_params)
+        self.k = ModelConstants.from_params(params, motor_pole=config.motor_pole,
+                                            whipple_roll=roll)
         from scipy.stats import chi2  # once, at construction: not in the hot path
 
         self._stats = {}
@@ -551,13 +557,22 @@ class BikeEstimator:
         if q is None:
             q = np.diag(self._q_diag * h)
             if self._u is None:
-                q[DELTA_DOT, DELTA_DOT] += self.config.q_steer_rate_free * h
-                q[DELTA, DELTA] += self.config.q_steer_rate_free * h**3 / 3.0
-                q[DELTA, DELTA_DOT] += self.config.q_steer_rate_free * h**2 / 2.0
-                q[DELTA_DOT, DELTA] = q[DELTA, DELTA_DOT]
+                qf = self.config.q_steer_rate_free
+                blk = np.array([[qf * h**3 / 3.0, qf * h**2 / 2.0], [qf * h**2 / 2.0, qf * h]])
             else:
                 blk = motor_noise_block(self.k, h, self.config.steer_disturbance_psd)
-                q[DELTA:DELTA_DOT + 1, DELTA:DELTA_DOT + 1] += blk
+            q[DELTA:DELTA_DOT + 1, DELTA:DELTA_DOT + 1] += blk
+            w = self.k.whipple_roll
+            if w is not None:
+                # the Whipple roll row: phi'' = -(M12/M11) delta'' + ..., so the noise share of
+                # [phi, phi_dot] is c times that of [delta, delta_dot], c = -M12/M11: the
+                # Sec. V-A steer-rate disturbance shakes the frame (J blk J^T)
+                c = -w[1] / w[0]
+                lean = [PHI, PHI_DOT]
+                steer = [DELTA, DELTA_DOT]
+                q[np.ix_(lean, lean)] += c * c * blk
+                q[np.ix_(lean, steer)] += c * blk
+                q[np.ix_(steer, lean)] += c * blk.T
             # position and lean get the integrated share of their derivative noise
             q[PHI, PHI] += self.config.q_phi_ddot * h**3 / 3.0
             q[PHI, PHI_DOT] += self.config.q_phi_ddot * h**2 / 2.0

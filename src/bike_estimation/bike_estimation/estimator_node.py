@@ -96,6 +96,11 @@ PARAMS = (
     ParamSpec("q_v", _D.q_v, "speed model error PSD [(m/s^2)^2 s]", 1e-12, 100.0),
     ParamSpec("q_pos", _D.q_pos, "position model error PSD [m^2/s]", 1e-12, 100.0),
     ParamSpec("q_bias", _D.q_bias, "gyro bias random walk PSD [(rad/s)^2/s]", 1e-20, 1.0),
+    ParamSpec("roll_model", _D.roll_model, "lean dynamics of the process model: pointmass "
+              "(Eq. 7) or whipple (the linearised Carvallo-Whipple roll row and the trail in "
+              "the heading rate: for a multibody bicycle; docs/estimation.md)"),
+    ParamSpec("roll_whipple_params", _D.roll_whipple_params, "Whipple parameter set of "
+              "roll_model whipple: paper, benchmark or a YAML file"),
     # gating, late messages
     ParamSpec("gate_probability_imu", _D.gate_probability["imu"],
               "chi-square gate probability, IMU (1 = no gate)", 0.5, 1.0),
@@ -156,7 +161,7 @@ def core_config(p: dict) -> EstimatorConfig:
     keys = ("gyro_sigma", "accel_sigma", "accel_x_unknown_vdot_sigma", "steer_sigma",
             "wheel_sigma", "gnss_sigma_m", "gnss_min_sigma_m", "steer_disturbance_psd",
             "q_steer_rate_free", "q_phi_ddot", "q_psi", "q_v", "q_pos", "q_bias",
-            "gate_max_consecutive", "history_window_s")
+            "gate_max_consecutive", "history_window_s", "roll_model", "roll_whipple_params")
     d = {k: p[k] for k in keys}
     d["datum"] = (p["datum_lat"], p["datum_lon"], p["datum_alt"])
     d["gate_probability"] = {s: p[f"gate_probability_{s}"] for s in SENSOR_NAMES}

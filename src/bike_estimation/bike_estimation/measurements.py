@@ -111,8 +111,8 @@ def imu_model(k: ModelConstants, x: np.ndarray, v_cmd=None, imu_xz=(0.0, 0.0),
     # built as scalar coefficients C (6 x 7) and Hl = C @ G: one small product instead of
     # some sixty 5-vector operations (this runs on every IMU sample, in the control loop).
     # yaw rate (Eq. 5) and its gradient
-    r = v * pb * T / cphi
-    gr = (pb * T / cphi, r * tphi, 0.0, v * pb * S / cphi, 0.0)
+    r = pb * (v * T + k.yaw_trail * deld) / cphi   # model.yaw_rate
+    gr = (pb * T / cphi, r * tphi, 0.0, v * pb * S / cphi, pb * k.yaw_trail / cphi)
     # yaw acceleration rd = pb * B / cos(phi)
     B = vdot * T + v * S * deld + v * T * tphi * phid
     rd = pb * B / cphi

@@ -89,11 +89,20 @@ class ModelConstants:
     drive_tau: float = 0.5
     max_accel: float = math.inf
     steer_rate_limit: float = math.inf
+    #: None: Eq. 7. Else :func:`whipple_roll_coefficients`: the linearised Whipple roll row
+    whipple_roll: tuple | None = None
+    #: trail [m] in the heading rate (:func:`yaw_rate`): 0 for Eq. 5; ``c`` with the Whipple
+    #: roll model (a steering front contact point swings the frame: ``c p delta_dot / b``)
+    yaw_trail: float = 0.0
 
     @classmethod
-    def from_params(cls, params, motor_pole: float = 100.0) -> ModelConstants:
-        """Build from a ``bike_model.params.BikeParams`` (or any object with the same fields)."""
+    def from_params(cls, params, motor_pole: float = 100.0,
+                    whipple_roll: tuple | None = None) -> ModelConstants:
+        """Build from a ``bike_model.params.BikeParams`` (or any object with the same fields);
+        with ``whipple_roll`` the heading rate also gets the trail term (``yaw_trail = c``)."""
         return cls(
+            whipple_roll=whipple_roll,
+            yaw_trail=float(params.c) if whipple_roll is not None else 0.0,
             a=float(params.a), h=float(params.h), g=float(params.g), b=float(params.b),
             c=float(params.c), p=float(params.p), motor_pole=float(motor_pole),
             drive_tau=float(getattr(params, "drive_tau_s", 0.5)),
@@ -166,9 +175,50 @@ def roll_acceleration_grad(k: ModelConstants, phi, phi_dot, delta, v, v_dot, del
     return d_phi, d_phid, d_delta, d_v, d_vdot, d_ddot
 
 
-def yaw_rate(k: ModelConstants, phi, delta, v):
-    r"""Heading rate of Eq. 5, :math:`\dot\psi = v p \tan\delta / (b\cos\varphi)`."""
-    return v * k.p * math.tan(delta) / (k.b * math.cos(phi))
+def whipple_roll_coefficients(spec="paper") -> tuple:
+    r"""``(M11, M12, C11, C12, gK0_11, gK0_12, K2_11, K2_12)`` of a Whipple parameter set.
+
+    The roll row of the benchmark equations (Meijaard et al. 2007, Eq. 10) with no roll
+    torque and the steer driven by the motor (``bike_model.whipple_linear``):
+
+    .. math::
+
+        \ddot\varphi = -\frac{M_{12}\ddot\delta + v C_{1,11}\dot\varphi
+            + v C_{1,12}\dot\delta + K_{11}\varphi + K_{12}\delta}{M_{11}},\qquad
+        K = g K_0 + v^2 K_2,\quad \ddot\delta = -k(\dot\delta - u)
+
+    It holds in this package's signs as well (lean and steer both flipped). Linear about
+    upright straight running: the lean angles of a ride (|phi| < 0.3 rad) keep its error
+    small, and ``q_phi_ddot`` covers the rest.
+    """
+    from bike_model.whipple_linear import set_matrices
+
+    m = set_matrices(spec)
+    return (float(m.M[0, 0]), float(m.M[0, 1]), float(m.C1[0, 0]), float(m.C1[0, 1]),
+            float(m.g * m.K0[0, 0]), float(m.g * m.K0[0, 1]), float(m.K2[0, 0]),
+            float(m.K2[0, 1]))
+
+
+def whipple_roll_acceleration(w: tuple, phi, phi_dot, delta, v, delta_dot, delta_ddot):
+    """:math:`\ddot\varphi` of :func:`whipple_roll_coefficients` and its partials with
+    respect to ``(phi, phi_dot, delta, v, delta_dot, delta_ddot)``."""
+    m11, m12, c11, c12, gk11, gk12, k2_11, k2_12 = w
+    i = -1.0 / m11
+    acc = i * (m12 * delta_ddot + v * (c11 * phi_dot + c12 * delta_dot)
+               + (gk11 + v * v * k2_11) * phi + (gk12 + v * v * k2_12) * delta)
+    grad = (i * (gk11 + v * v * k2_11), i * v * c11, i * (gk12 + v * v * k2_12),
+            i * (c11 * phi_dot + c12 * delta_dot + 2.0 * v * (k2_11 * phi + k2_12 * delta)),
+            i * v * c12, i * m12)
+    return acc, grad
+
+
+def yaw_rate(k: ModelConstants, phi, delta, v, delta_dot=0.0):
+    r"""Heading rate of Eq. 5, :math:`\dot\psi = p (v\tan\delta + c_\psi\dot\delta) /
+    (b\cos\varphi)` with :math:`c_\psi` = ``k.yaw_trail`` (0 in Eq. 5; the trail ``c`` for
+    a multibody bicycle, whose rear frame turns as the front contact point swings: on the
+    Whipple plant this term is 0.07 rad/s rms of the heading rate in a ride with the
+    Sec. V-A disturbance, the fit of its exact yaw rate gives 0.084 m for Table I's 0.087 m)."""
+    return k.p * (v * math.tan(delta) + k.yaw_trail * delta_dot) / (k.b * math.cos(phi))
 
 
 def continuous_derivatives(k: ModelConstants, x, u=None, v_cmd=None) -> np.ndarray:
@@ -190,10 +240,15 @@ def continuous_derivatives(k: ModelConstants, x, u=None, v_cmd=None) -> np.ndarr
     out = np.zeros(N_STATE)
     out[X] = v * math.cos(x[PSI])
     out[Y] = v * math.sin(x[PSI])
-    out[PSI] = yaw_rate(k, x[PHI], x[DELTA], v)
+    out[PSI] = yaw_rate(k, x[PHI], x[DELTA], v, x[DELTA_DOT])
     out[V] = v_dot
     out[PHI] = x[PHI_DOT]
-    out[PHI_DOT] = roll_acceleration(k, x[PHI], x[PHI_DOT], x[DELTA], v, v_dot, x[DELTA_DOT])
+    if k.whipple_roll is None:
+        out[PHI_DOT] = roll_acceleration(k, x[PHI], x[PHI_DOT], x[DELTA], v, v_dot,
+                                         x[DELTA_DOT])
+    else:
+        out[PHI_DOT] = whipple_roll_acceleration(k.whipple_roll, x[PHI], x[PHI_DOT], x[DELTA],
+                                                 v, x[DELTA_DOT], dd)[0]
     out[DELTA] = x[DELTA_DOT]
     out[DELTA_DOT] = dd
     return out
@@ -295,12 +350,23 @@ def step(k: ModelConstants, x: np.ndarray, h: float, u=None, v_cmd=None):
     gddm_dd = 0.5 * (1.0 + alpha)
     gvm_v = 0.5 * (1.0 + dv1_dv)
     # --- roll ---
-    acc = roll_acceleration(k, phi, phid, dm, vm, vdot, ddm)
-    a_phi, a_phid, a_d, a_v, a_vd, a_dd = roll_acceleration_grad(k, phi, phid, dm, vm, vdot, ddm)
     hh = 0.5 * h * h
-    # d acc / d state entries
-    acc_v = a_v * gvm_v + a_vd * dvdot_dv
-    acc_ddot = a_d * gdm_dd + a_dd * gddm_dd
+    if k.whipple_roll is None:
+        acc = roll_acceleration(k, phi, phid, dm, vm, vdot, ddm)
+        a_phi, a_phid, a_d, a_v, a_vd, a_dd = roll_acceleration_grad(k, phi, phid, dm, vm,
+                                                                     vdot, ddm)
+        # d acc / d state entries
+        acc_v = a_v * gvm_v + a_vd * dvdot_dv
+        acc_ddot = a_d * gdm_dd + a_dd * gddm_dd
+    else:
+        # the steer's mean acceleration over the step, (deld1 - deld) / h (exact for the
+        # motor block), reacts on the roll
+        ddd = (deld1 - deld) / h if h > 0 else 0.0
+        dddd_dd = (alpha - 1.0) / h if h > 0 else 0.0
+        acc, (a_phi, a_phid, a_d, a_v, a_dd, a_ddd) = whipple_roll_acceleration(
+            k.whipple_roll, phi, phid, dm, vm, ddm, ddd)
+        acc_v = a_v * gvm_v
+        acc_ddot = a_d * gdm_dd + a_dd * gddm_dd + a_ddd * dddd_dd
     F[PHI, PHI_DOT] = h + hh * a_phid
     F[PHI_DOT, PHI_DOT] = 1.0 + h * a_phid
     F[PHI, PHI] = 1.0 + hh * a_phi
@@ -316,13 +382,13 @@ def step(k: ModelConstants, x: np.ndarray, h: float, u=None, v_cmd=None):
     T = math.tan(dm)
     cphim = math.cos(phim)
     pb = k.p / k.b
-    r = vm * pb * T / cphim
+    r = pb * (vm * T + k.yaw_trail * ddm) / cphim
     r_v = pb * T / cphim * gvm_v
     r_d = vm * pb * (1.0 + T * T) / cphim
     r_phi = r * math.tan(phim)
     F[PSI, V] = h * r_v
     F[PSI, DELTA] = h * r_d
-    F[PSI, DELTA_DOT] = h * r_d * gdm_dd
+    F[PSI, DELTA_DOT] = h * (r_d * gdm_dd + pb * k.yaw_trail / cphim * gddm_dd)
     F[PSI, PHI] = h * r_phi
     F[PSI, PHI_DOT] = h * r_phi * 0.5 * h
     # --- position ---

@@ -39,3 +39,5 @@ motor_pole: 100.0                   # Eq. 11
 heading_bootstrap: true
 heading_bootstrap_sigma: 0.5
 heading_bootstrap_distance_m: 2.0
+roll_model: pointmass               # lean dynamics: pointmass (Eq. 7) or whipple (multibody bicycle)
+roll_whipple_params: paper          # Whipple parameter set of roll_model whipple

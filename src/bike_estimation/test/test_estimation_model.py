@@ -133,3 +133,76 @@ def test_motor_noise_block_is_the_exact_integral():
     qxd = integ(lambda s: (1 - math.exp(-k * s)) * k * math.exp(-k * s))
     qdd = integ(lambda s: (k * math.exp(-k * s)) ** 2)
     np.testing.assert_allclose(Q, [[qxx, qxd], [qxd, qdd]], rtol=1e-8)
+
+
+# ------------------------------------------------------------ roll_model: whipple
+def _kw():
+    from bike_estimation.model import whipple_roll_coefficients
+
+    return ModelConstants.from_params(P, whipple_roll=whipple_roll_coefficients("paper"))
+
+
+def test_whipple_roll_is_the_linearised_whipple_bicycle_driven_through_the_motor():
+    """The estimator's Whipple lean acceleration equals the A, B of
+    bike_model.whipple_linear.roll_with_motor_ss (state [delta_dot, phi_dot, phi, delta],
+    input the steer-rate command) at small angles, where tan(delta) = delta."""
+    from bike_model.whipple_linear import roll_with_motor_ss, set_matrices
+
+    kw = _kw()
+    for v in (2.0, 3.9, 5.5):
+        ss = roll_with_motor_ss(set_matrices("paper"), v)
+        for x in _states(5, seed=7):
+            x[3] = v
+            x[4], x[5], x[6], x[7] = 1e-4 * x[4], 1e-3 * x[5], 1e-4 * x[6], 1e-2 * x[7]
+            u = 0.01
+            xd = continuous_derivatives(kw, x, u, None)
+            zs = np.array([x[7], x[5], x[4], x[6]])
+            want = ss.A @ zs + ss.B[:, 0] * u
+            assert xd[5] == pytest.approx(want[1], rel=1e-9, abs=1e-12)
+            assert xd[7] == pytest.approx(want[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("cmd", [(0.7, 4.5), (None, None), (0.7, None)])
+def test_whipple_step_jacobian_matches_finite_differences(cmd):
+    u, vc = cmd
+    h = 0.01
+    kw = _kw()
+    for x in _states(10, seed=8):
+        _, F = step(kw, x, h, u, vc)
+        Fn = _fd(lambda xx: step(kw, xx, h, u, vc)[0], x)
+        np.testing.assert_allclose(F, Fn, atol=5e-4 * h * 10)
+
+
+@pytest.mark.parametrize("vc", [4.5, None])
+def test_whipple_imu_jacobian_with_the_heading_trail(vc):
+    kw = _kw()
+    assert kw.yaw_trail == P.c and K.yaw_trail == 0.0
+    for x in _states(10, seed=9):
+        z, H = imu_model(kw, x, vc, (0.0, 0.0), -1.0)
+        Hn = _fd(lambda xx: imu_model(kw, xx, vc, (0.0, 0.0), -1.0)[0], x)
+        np.testing.assert_allclose(H, Hn, atol=1e-6)
+        # the gyro z reads the heading rate p (v tan(delta) + c delta_dot) / (b cos(phi)) cos(phi)
+        r = P.p * (x[3] * math.tan(x[6]) + P.c * x[7]) / P.b
+        assert z[2] - x[9] == pytest.approx(r * math.cos(-x[4]) / math.cos(x[4]), rel=1e-12)
+
+
+def test_whipple_process_noise_shakes_the_frame_with_the_steer():
+    """The Sec. V-A disturbance enters the lean through -M12/M11 (Q = J blk J^T)."""
+    from bike_estimation.config import EstimatorConfig
+    from bike_estimation.ekf import BikeEstimator
+    from bike_estimation.model import DELTA, DELTA_DOT, PHI, PHI_DOT
+
+    est = BikeEstimator(P, EstimatorConfig(roll_model="whipple"))
+    est._u = 0.1
+    q = est._Q(0.01)
+    w = est.k.whipple_roll
+    c = -w[1] / w[0]
+    blk = motor_noise_block(est.k, 0.01, est.config.steer_disturbance_psd)
+    assert q[PHI_DOT, DELTA_DOT] == pytest.approx(c * blk[1, 1], rel=1e-12)
+    assert q[PHI, DELTA] == pytest.approx(c * blk[0, 0], rel=1e-12)
+    assert q[PHI_DOT, PHI_DOT] >= c * c * blk[1, 1]
+    assert np.all(np.linalg.eigvalsh(q) > -1e-18)   # still a covariance
+    assert np.allclose(q, q.T)
+    base = BikeEstimator(P, EstimatorConfig())
+    base._u = 0.1
+    assert base._Q(0.01)[PHI_DOT, DELTA_DOT] == 0.0   # Eq. 7: no such coupling

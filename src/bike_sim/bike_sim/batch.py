@@ -247,6 +247,7 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
     noise = sim.noise
     noise.disturbance_std = setup.disturbance_std  # PaperNoise scales its unit samples
     noise.lean_noise_std_rad = math.radians(setup.lean_noise_std_deg)
+    plant_model = plant   # the name; from here on ``plant`` is the plant object
     plant = sim.plant
     sim.held = False  # no launch rig: the controllers run from t = 0
 
@@ -257,6 +258,10 @@ def simulate(track, speed_kmh: float, seed: int = 0, setup=None, params=None,
         from bike_model.geo import DEFAULT_DATUM
 
         ecfg = dict(setup.estimator)
+        if plant_model == "whipple":   # the estimator's lean dynamics: the plant's family
+            ecfg.setdefault("roll_model", "whipple")
+            if isinstance(whipple_params, (str, Path)):   # (a mapping: the paper set's)
+                ecfg.setdefault("roll_whipple_params", str(whipple_params))
         ecfg.setdefault("datum", list(getattr(sim.sensors, "datum", DEFAULT_DATUM)))
         ecfg_obj = EstimatorConfig.from_dict(ecfg)
         s0 = plant.state
