@@ -200,7 +200,7 @@ def whipple_roll_coefficients(spec="paper") -> tuple:
 
 
 def whipple_roll_acceleration(w: tuple, phi, phi_dot, delta, v, delta_dot, delta_ddot):
-    """:math:`\ddot\varphi` of :func:`whipple_roll_coefficients` and its partials with
+    """:math:`\\ddot\varphi` of :func:`whipple_roll_coefficients` and its partials with
     respect to ``(phi, phi_dot, delta, v, delta_dot, delta_ddot)``."""
     m11, m12, c11, c12, gk11, gk12, k2_11, k2_12 = w
     i = -1.0 / m11
