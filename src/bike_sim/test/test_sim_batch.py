@@ -82,6 +82,18 @@ def test_estimator_on_completes():
     assert r.metrics.mse < 0.01
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_estimator_on_the_whipple_plant_is_consistent_and_the_ride_completes(seed):
+    """The estimator with the Whipple roll model (chosen for that plant) in the loop of the
+    improved setup: the ride completes (with Eq. 7 it slid out within 2.4 s) and the NEES of
+    the 8 plant states averages near 8 (chi-square mean; measured 8.9 and 9.8 for seeds 0 and
+    1, docs/estimation.md; 150-590 with Eq. 7)."""
+    res = simulate("short", 14.0, seed=seed, setup="improved", estimator=True,
+                   plant="whipple")
+    assert res.metrics.completed and not res.fell, res.fall_reason
+    assert 4.0 < res.est_nees < 16.0, res.est_nees
+
+
 def test_custom_track_csv_from_track_import_and_params_file(tmp_path, capsys):
     from bike_model.cli import main as model_main
 
