@@ -39,6 +39,9 @@ def metrics(run: RunData, traj: Trajectory, wall_time_s: float = math.nan) -> Ru
     goal = np.nonzero(run.mpc_status == STATUS_GOAL)[0]
     end = goal[0] + 1 if len(goal) else len(run.mpc_t)
     sel = np.nonzero(active[:end])[0]
+    if len(sel) < 2:   # e.g. a fall before the MPC commanded (STANDBY in the soft start)
+        raise ValueError("the MPC never commanded (no TRACKING before the run ended): "
+                         "nothing to evaluate")
     t = run.mpc_t[sel]
     bike_xy = np.column_stack([np.interp(t, pos_t, pos[:, 0]), np.interp(t, pos_t, pos[:, 1])])
     rx, ry, _, _ = traj.interpolate(run.mpc_progress[sel])
