@@ -87,6 +87,14 @@ def test_graph_commands_refuse_a_bad_plant_choice_with_exit_2(cmd, bad, says):
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
 
 
+def ride_case(test):
+    """A graph ride (markers ros, slow, ride; two reruns: the shared host's stalls)."""
+    for mark in (pytest.mark.flaky(reruns=2), pytest.mark.ride, pytest.mark.slow,
+                 pytest.mark.ros):
+        test = mark(test)
+    return test
+
+
 def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run",
                            "--fault", fault, "--at", str(at), "--out", str(tmp_path / "run"),
@@ -106,10 +114,7 @@ def _modes(rep) -> list[str]:
     return after[1:] if after[:1] == ["TRACKING"] else after
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 @pytest.mark.parametrize("node, reason", [("mpc_node", "mpc_lost"),
                                           ("estimator_node", "state_lost")])
 def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason):
@@ -125,10 +130,7 @@ def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reas
     assert rep["max_lean_deg"] < 10.0, rep
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
     rep = _ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6")
     modes = _modes(rep)
@@ -137,20 +139,14 @@ def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
     assert not rep["fell"] and rep["reason"] == "fault-window", rep
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env):
     rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4")
     assert "STOPPING" not in _modes(rep) and "ESTOP" not in _modes(rep), rep["modes"]
     assert not rep["fell"] and rep["reason"] == "fault-window", rep
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 def test_killed_supervisor_plant_and_balance_stop_on_their_own(tmp_path, ros_env):
     """Supervisor silent for 200 ms: the plant ramps its drive down, balance's lean limit goes
     to 0, the MPC stands by: a controlled stop without any supervisor mode after the fault."""
@@ -163,10 +159,7 @@ def test_killed_supervisor_plant_and_balance_stop_on_their_own(tmp_path, ros_env
     assert "acting as STOPPING on its own (supervisor_lost)" in log
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 def test_killed_balance_on_the_can_path_stops_steer_and_drive(tmp_path, ros_env):
     """Balance killed (CAN path): the bridge's steer watchdog (50 ms) goes to SAFE_STOP and
     sends drive STOP frames, the supervisor STOPPING (balance_lost); the bike falls (expected:
@@ -196,10 +189,7 @@ def _after(rep) -> list[str]:
     return [m[1] for m in rep["modes"] if m[0] >= 0.0]
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 @pytest.mark.parametrize("fault", ["kill:recorder", "disk-full"])
 def test_recording_faults_leave_the_ride_alone(tmp_path, ros_env, fault):
     """Recorder killed or its disk full at 2 s: the ride goes on untouched (outcome from the
@@ -217,10 +207,7 @@ def test_recording_faults_leave_the_ride_alone(tmp_path, ros_env, fault):
         assert "the recording stopped" in log and "is unfinished" in log, log[-2000:]
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 @pytest.mark.parametrize("fault", ["steer-encoder-loss", "wheel-encoder-loss"])
 def test_lost_encoder_degrades_the_ride(tmp_path, ros_env, fault):
     """An encoder reads NaN from 2 s on: the estimator says so (ERROR after 0.5 s without an
@@ -231,10 +218,7 @@ def test_lost_encoder_degrades_the_ride(tmp_path, ros_env, fault):
     assert not rep["fell"] and rep["max_lean_deg"] < 15.0, rep
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 @pytest.mark.parametrize("step", ["10", "-5"])
 def test_plant_clock_jump_keeps_tracking(tmp_path, ros_env, step):
     """Every stamp of the plant steps by +10 s / -5 s at 2 s: no false stop (no mode change),
@@ -247,10 +231,7 @@ def test_plant_clock_jump_keeps_tracking(tmp_path, ros_env, step):
     assert rep["max_lean_deg"] > 3.0, rep   # it leaned into the first curve
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.ride
-@pytest.mark.flaky(reruns=2)
+@ride_case
 @pytest.mark.parametrize("fault, falls", [("kill:can_bridge_node", True),
                                           ("ecu-silent", True),
                                           ("can-bus-off:0.2", False)])
