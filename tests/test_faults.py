@@ -131,6 +131,20 @@ def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reas
 
 
 @ride_case
+def test_killed_mpc_on_the_whipple_plant_gives_a_controlled_stop(tmp_path, ros_env):
+    """The MPC killed on the Carvallo-Whipple plant at 14 km/h (the estimator with its Whipple
+    roll model): a controlled stop within 25 m, no fall while faster than 1 m/s (measured
+    8.9 m; at 20 km/h 18.3 m). The estimator killed on this plant is not a pytest row: the IMU
+    fallback stopped the bike in 5 of 6 rides at 14 km/h and fell at 20 km/h (docs/safety.md,
+    a known limit)."""
+    rep = _ride(tmp_path, ros_env, "kill:mpc_node", 2.0, "--plant-model", "whipple")
+    assert _modes(rep)[0] == "STOPPING", rep["modes"]
+    assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
+    if rep["fell"]:
+        assert rep["fell_at_speed_mps"] < 1.0, rep
+
+
+@ride_case
 def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
     rep = _ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6")
     modes = _modes(rep)

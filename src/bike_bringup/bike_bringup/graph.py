@@ -115,11 +115,16 @@ class RunResult:
 #: ``steer_cmd_transport``) comes on top of the sim's balance -> plant hop that the default
 #: 3 ms stands for.
 CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
-#: balance_node in ``bike run``: state timeout 100 ms instead of the node's 50 ms default. On 2
-#: shared cores the state stream stalls for 50-70 ms now and then, and the zero command after
-#: a timeout made the bike fall on a straight (measured in CI rehearsals); 100 ms is still far
-#: below the ~0.5 s the bike needs to fall.
-GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.1}
+#: balance_node in ``bike run``: state timeout 30 ms instead of the node's 50 ms default. A
+#: late state now switches to the IMU fallback (which balances; the zero command needs the IMU
+#: lost too, ``imu_timeout_s``), so a short timeout costs nothing when the state stream stalls
+#: on a loaded host, and it shortens the time without commands when the estimator dies: on the
+#: Whipple plant at 14 km/h, kill:estimator_node gave a controlled stop in 3/3 rides at 30 ms,
+#: 2/3 at 50 ms, 1/3 at 100 ms (the plant holds the last steer rate meanwhile; docs/safety.md).
+#: Its IMU timeout (the fallback gives up: zero steer) 100 ms instead of 50 ms, so that a
+#: short IMU dropout, which also stops the states, is bridged on the fallback's lean filter
+#: (held over the gap) instead of a zero command (imu-dropout:0.1 row of docs/safety.md).
+GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.03, "imu_timeout_s": 0.1}
 #: balance_node with ``--mpc-config improved``: the balance options of the ``improved`` setup
 #: (src/bike_sim/config/sim_improved.yaml, docs/improvements.md), so the graph runs the design
 #: `bike sim --config improved` evaluates
