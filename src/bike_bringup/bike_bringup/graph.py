@@ -107,6 +107,8 @@ class RunResult:
     #: the ride as the orchestrator saw it (bike_bringup.faults.ride_trace layout): truth,
     #: modes, goal, release; the outcome of a fault of the recording itself
     live: dict = field(default_factory=dict)
+    #: ``ok``, or ``salvaged (why)`` when evaluate() had to read the complete records
+    recording: str = "ok"
 
 
 #: balance_node on the CAN path. The sensor leg (ECU -> server -> bridge) is inside the state
@@ -552,6 +554,28 @@ def _progress_line(monitor: _Monitor, traj) -> str:
     return "  ".join(parts) or "waiting for the first status"
 
 
+def readable_recording(result: RunResult) -> Path:
+    """The run's MCAP, or, when it is unfinished (the recorder did not get to write its
+    summary: killed, or stopped by the 10 s stop timeout), its complete records salvaged to
+    ``run.salvaged.mcap`` (bike_bag.salvage); ``result.recording`` then says so.
+    Raises ValueError when neither reads."""
+    from bike_bag.bagfile import check_file
+    from bike_bag.salvage import salvage
+
+    try:
+        check_file(result.mcap)
+        return Path(result.mcap)
+    except Exception as exc:  # noqa: BLE001 - any parse error: try the complete records
+        fixed = Path(result.mcap).with_suffix(".salvaged.mcap")
+        try:
+            salvage(result.mcap, fixed, overwrite=True)
+        except Exception as exc2:  # noqa: BLE001
+            raise ValueError(f"{result.mcap} is unreadable ({exc}) and cannot be salvaged "
+                             f"({exc2})") from None
+        result.recording = f"salvaged ({exc})"
+        return fixed
+
+
 def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
              plot: bool = True) -> dict:
     """Metrics, timing and rates from the run's MCAP; writes metrics.json (+ trajectory.png)."""
@@ -563,15 +587,17 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     from bike_model.track import load_track
 
     traj = load_track(track)
-    run = read_run(result.mcap)
+    mcap = readable_recording(result)
+    run = read_run(mcap)
     m = metrics(run, traj, wall_time_s)
-    result.figures = bench_figures(result.mcap, Path(result.out_dir) / "logs")
+    result.figures = bench_figures(mcap, Path(result.out_dir) / "logs")
     result.timing = timing(run, result.figures)
     result.rates = rates(run)
     result.counts = dict(run.counts)
     result.metrics = write_metrics(
         result.out_dir / "metrics.json", m,
         {"reason": result.reason, "exit_codes": result.exit_codes,
+         "recording": result.recording,
          "cross_track_max_m": m.cross_track_max_m, "timing": result.timing,
          "start": start_figures(result.mcap)})
     if plot:

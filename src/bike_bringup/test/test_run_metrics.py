@@ -30,3 +30,43 @@ def test_a_fall_before_the_mpc_ever_commanded_is_a_clear_error_not_a_crash():
     or STANDBY (6); ``bike run`` printed an IndexError traceback there."""
     with pytest.raises(ValueError, match="never commanded"):
         metrics(_run([6, 5, 5, 5]), load_track("short"))
+
+
+@pytest.mark.ros   # the message definitions come from the installed bike_msgs
+def test_an_unfinished_recording_is_evaluated_from_its_salvaged_records(tmp_path):
+    """A recorder stopped before its summary (seen once in a `bike bench graph` run: the
+    evaluation died on the unreadable footer): evaluate reads the complete chunks instead and
+    says so (``recording``); a finished file is used as it is."""
+    from pathlib import Path
+
+    from bike_bag.bagfile import BagWriter
+    from bike_bag.synthetic import encoder, stamp
+    from bike_bringup.graph import RunResult, readable_recording
+
+    path = tmp_path / "run.mcap"
+    w = BagWriter(path, chunk_seconds=1e9, overwrite=True)
+    enc, text = encoder("bike_msgs/msg/BikeState")
+    cid = w.add_topic("/sim/ground_truth", "bike_msgs/msg/BikeState", text, {})
+    for k in range(20):
+        w.write(cid, 1_000 + k, bytes(enc({"header": {"stamp": stamp(1_000 + k)},
+                                           "covariance": [0.0] * 64})))
+        if k == 9:
+            w.close_chunk()
+    w.finish()
+    ok = RunResult(tmp_path, path, {}, "goal", 1.0)
+    assert readable_recording(ok) == path and ok.recording == "ok"
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) // 2 + 200])   # inside the second chunk or after
+    res = RunResult(tmp_path, cut, {}, "goal", 1.0)
+    fixed = readable_recording(res)
+    assert fixed == Path(tmp_path / "cut.salvaged.mcap") and res.recording.startswith("salvaged")
+    from mcap.reader import make_reader
+
+    with open(fixed, "rb") as f:
+        n = sum(1 for _ in make_reader(f).iter_messages())
+    assert 10 <= n <= 20
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(ValueError, match="cannot be salvaged"):
+        readable_recording(RunResult(tmp_path, junk, {}, "goal", 1.0))
