@@ -115,10 +115,13 @@ def _modes(rep) -> list[str]:
 
 
 @ride_case
+@pytest.mark.parametrize("at", [2.0, 4.5])   # on the straight; in the first curve (30-43 m)
 @pytest.mark.parametrize("node, reason", [("mpc_node", "mpc_lost"),
                                           ("estimator_node", "state_lost")])
-def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason):
-    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--speed-kmh", "20")
+def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason, at):
+    """At 20 km/h, killed on the straight (2 s) or in the first curve (4.5 s: the MPC's
+    progress 33-40 m): a controlled stop within 25 m, no fall while faster than 1 m/s."""
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", at, "--speed-kmh", "20")
     assert rep["exit_codes"][node] == -9
     modes = _modes(rep)
     # STOPPED, or the fall at the end of the stop (< 1 m/s, below) first
