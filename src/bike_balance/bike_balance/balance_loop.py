@@ -209,6 +209,7 @@ class BalanceLoop:
         self.stale_tracking = 0
         self.rejected_tracking = 0
         self._track_mono: int | None = None   # monotonic arrival of the tracking command
+        self._fb_imu_mono: int | None = None  # monotonic time of the last IMU-driven fallback
         self._mono_now: int | None = None     # monotonic time of the current call
         self.states_used = 0
         self.errors_entered = 0
@@ -375,25 +376,45 @@ class BalanceLoop:
         ns): the stamp plus ``release_age_s`` (the stamp itself when that is 0)."""
         return state_stamp_ns + int(round(self.cfg.release_age_s * 1e9))
 
+    def _state_stale(self, now_ns: int, mono_ns: int | None) -> bool | None:
+        """The newest used state is older than ``state_timeout_s`` (None: none used yet)."""
+        if self._last is None:
+            if self.started and mono_ns is not None and self._last_mono is not None \
+                    and mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9:
+                return True   # re-based, and no state on the new base yet
+            return None
+        if mono_ns is not None and self._last_mono is not None:
+            return mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9
+        return now_ns - self._offset_ns - self._last.stamp_ns > self.cfg.state_timeout_s * 1e9
+
+    def on_imu_sample(self, now_ns: int, mono_ns: int) -> Command | None:
+        """After an accepted IMU sample (:meth:`on_imu`): in the fallback, the command on it
+        at once. Event-driven like the state path: on the periodic tick the fallback's
+        command came up to a period after its sample, with the tick's jitter, and on the
+        Whipple plant (whose roll answers the steer's acceleration at once, ``-M12/M11``)
+        that delay made the lean-rate loop oscillate at ~16 Hz within 0.15 s (docs/safety.md).
+        The tick then stays quiet while samples drive it, and takes over when they stop."""
+        self._mono_now = mono_ns
+        if not (self.cfg.fallback and self.imu.seeded) or not self._state_stale(now_ns,
+                                                                                 mono_ns):
+            return None
+        self._fb_imu_mono = mono_ns
+        return self._fallback(now_ns)
+
     # ------------------------------------------------------------------ periodic
     def tick(self, now_ns: int, mono_ns: int | None = None) -> Command | None:
         """The periodic cycle: watchdog (fallback, or a zero command, after the state
         timeout; on the monotonic arrival time with ``mono_ns``) and, with the timer trigger,
         the PID sample on the newest unused state."""
         self._mono_now = mono_ns
-        if self._last is None:
-            if self.started and mono_ns is not None and self._last_mono is not None \
-                    and mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9:
-                stale = True   # re-based, and no state on the new base yet
-            else:
-                return None  # nothing used yet: publish nothing, the launcher keeps holding
-        elif mono_ns is not None and self._last_mono is not None:
-            stale = mono_ns - self._last_mono > self.cfg.state_timeout_s * 1e9
-        else:
-            stale = now_ns - self._offset_ns - self._last.stamp_ns > \
-                self.cfg.state_timeout_s * 1e9
+        stale = self._state_stale(now_ns, mono_ns)
+        if stale is None:
+            return None  # nothing used yet: publish nothing, the launcher keeps holding
         if stale:
             if self.cfg.fallback and self.imu.seeded and self.imu_fresh(now_ns, mono_ns):
+                if (mono_ns is not None and self._fb_imu_mono is not None
+                        and mono_ns - self._fb_imu_mono < 1.5 * self.cfg.Ts * 1e9):
+                    return None   # the IMU samples drive the fallback (on_imu_sample)
                 return self._fallback(now_ns)
             return self._zero(now_ns)
         if self.cfg.trigger == "timer" and self._pending is not None:

@@ -298,12 +298,19 @@ class BalanceNode(Node):
                                    throttle_duration_sec=1.0)
 
     def on_imu(self, msg: Imu) -> None:
+        t0 = time.perf_counter()
         w, a = msg.angular_velocity, msg.linear_acceleration
         st = msg.header.stamp
+        now, mono = self._clock.now().nanoseconds, time.monotonic_ns()
         if not self.loop.on_imu((w.x, w.y, w.z), (a.x, a.y, a.z),
-                                st.sec * 1_000_000_000 + st.nanosec,
-                                self._clock.now().nanoseconds, time.monotonic_ns()):
+                                st.sec * 1_000_000_000 + st.nanosec, now, mono):
             self.get_logger().warn("IMU sample with NaN/Inf rejected", throttle_duration_sec=1.0)
+            return
+        # in the fallback, the command answers the sample at once (BalanceLoop.on_imu_sample)
+        self.loop.lean_limit = self.gate.lean_limit_now(mono * 1e-9)
+        cmd = self.loop.on_imu_sample(now, mono)
+        if cmd is not None:
+            self.publish_command(cmd, t0)
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
         if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit,

@@ -147,3 +147,37 @@ def test_imu_lean_rejects_bad_samples():
     assert f.phi == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(ValueError):
         ImuLean(tau_s=0.0)
+
+
+def test_the_fallback_answers_each_imu_sample_and_the_tick_takes_over_when_they_stop():
+    """In the fallback each accepted IMU sample gets its command at once
+    (BalanceLoop.on_imu_sample); the periodic tick stays quiet meanwhile (no second command
+    per period), runs the fallback itself once the samples stop, and commands zero after the
+    IMU timeout. Before the first used state nothing is commanded (the launcher holds)."""
+    loop = BalanceLoop(BalancePid(), LoopConfig(state_timeout_s=0.03, imu_timeout_s=0.1))
+    ms = 1_000_000
+    assert loop.on_imu_sample(0, 0) is None            # nothing used yet
+    for k in range(10):                                 # states and IMU at 100 Hz
+        t = k * 10 * ms
+        loop.on_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.81), t, t, t)
+        assert loop.on_imu_sample(t, t) is None        # states fresh: the state path acts
+        assert loop.on_state(StateSample(t, 0.0, 0.0, 0.0, SPEED), t, mono_ns=t) is not None
+    last_state = 9 * 10 * ms
+    imu_cmds, tick_cmds = 0, 0
+    for k in range(10, 30):                             # states stop, the IMU goes on
+        t = k * 10 * ms
+        loop.on_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.81), t, t, t)
+        cmd = loop.on_imu_sample(t, t)
+        if t - last_state > 30 * ms:
+            assert cmd is not None and cmd.state == STATE_FALLBACK
+            imu_cmds += 1
+        tick = loop.tick(t + 5 * ms, t + 5 * ms)
+        if t - last_state > 30 * ms:
+            tick_cmds += tick is not None
+    assert imu_cmds == 17 and tick_cmds == 0
+    t_imu = 29 * 10 * ms
+    # the IMU stops too: the tick runs the fallback, then zero after imu_timeout (0.1 s)
+    got = [loop.tick(t_imu + j * 10 * ms, t_imu + j * 10 * ms) for j in range(2, 16)]
+    states = [c.state for c in got]
+    assert states[0] == STATE_FALLBACK and all(c is not None for c in got)
+    assert states[-1] != STATE_FALLBACK and not got[-1].enable
