@@ -134,13 +134,14 @@ def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reas
 
 
 @ride_case
-def test_killed_mpc_on_the_whipple_plant_gives_a_controlled_stop(tmp_path, ros_env):
-    """The MPC killed on the Carvallo-Whipple plant at 14 km/h (the estimator with its Whipple
-    roll model): a controlled stop within 25 m, no fall while faster than 1 m/s (measured
-    8.9 m; at 20 km/h 18.3 m). The estimator killed on this plant is not a pytest row: the IMU
-    fallback stopped the bike in 5 of 6 rides at 14 km/h and fell at 20 km/h (docs/safety.md,
-    a known limit)."""
-    rep = _ride(tmp_path, ros_env, "kill:mpc_node", 2.0, "--plant-model", "whipple")
+@pytest.mark.parametrize("node", ["mpc_node", "estimator_node"])
+def test_killed_chain_node_on_the_whipple_plant_gives_a_controlled_stop(tmp_path, ros_env,
+                                                                        node):
+    """The MPC or the estimator killed on the Carvallo-Whipple plant at 14 km/h (the estimator
+    with its Whipple roll model; without it, balance on its IMU fallback, driven by each IMU
+    sample): a controlled stop within 25 m, no fall while faster than 1 m/s (measured 8.9 m and
+    12.7-13.6 m; at 20 km/h 18.3 m and 21.8-23.4 m, docs/safety.md)."""
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--plant-model", "whipple")
     assert _modes(rep)[0] == "STOPPING", rep["modes"]
     assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
     if rep["fell"]:
