@@ -23,7 +23,7 @@ endif
 # Standard interface packages the wheels lack (ros2_ws/wheel_compat/README.md): built only where
 # /opt/ros/jazzy does not provide them.
 ifeq ($(wildcard /opt/ros/jazzy/share/tf2_msgs/package.xml),)
-COLCON_PATHS := --base-paths ../src ../hardware wheel_compat
+COLCON_PATHS := --base-paths ../src ../hardware ../bringup wheel_compat
 else
 COLCON_PATHS :=
 endif

@@ -16,8 +16,9 @@ import os
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-for pkg in ("bike_common", "bike_model", "bike_sim", "bike_bag", "bike_bringup"):
+for pkg in ("bike_common", "bike_model", "bike_sim", "bike_bag"):
     sys.path.insert(0, os.path.join(HERE, "..", "src", pkg))
+sys.path.insert(0, os.path.join(HERE, "..", "bringup", "bike_bringup"))
 
 from bike_bringup.cli import bench_main  # noqa: E402
 

@@ -18,8 +18,9 @@ COPY scripts/ scripts/
 COPY ros2_ws/colcon_defaults.yaml ros2_ws/colcon_defaults.yaml
 COPY src/ src/
 COPY hardware/ hardware/
+COPY bringup/ bringup/
 
-# Every package of the workspace (tests/test_docker.py checks this list against src/ and hardware/).
+# Every package of the workspace (tests/test_docker.py checks this list against src/, hardware/ and bringup/).
 ARG BIKE_PACKAGES="bike_msgs bike_common bike_model bike_balance bike_mpc bike_estimation bike_supervisor bike_sim bike_bag bike_viz bike_can_bridge bike_bringup"
 # colcon under the venv's interpreter: every entry point's shebang is /opt/bike/.venv/bin/python,
 # which sees /opt/ros/jazzy and the venv (scripts/venv_colcon.py).

@@ -19,7 +19,7 @@ def _instructions():
 
 def _workspace_packages() -> set[str]:
     pkgs = set()
-    for base in ("src", "hardware"):
+    for base in ("src", "hardware", "bringup"):
         for xml in (ROOT / base).glob("*/package.xml"):
             m = re.search(r"<name>\s*([\w-]+)\s*</name>", xml.read_text())
             assert m, f"{xml} has no <name>"

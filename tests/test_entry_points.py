@@ -26,7 +26,8 @@ pytestmark = pytest.mark.ros
 def console_scripts() -> list[tuple[str, str, str]]:
     """``(package, executable, module)`` of every package's setup.py entry points."""
     out = []
-    for setup in sorted([*ROOT.glob("src/*/setup.py"), *ROOT.glob("hardware/*/setup.py")]):
+    for setup in sorted([*ROOT.glob("src/*/setup.py"), *ROOT.glob("hardware/*/setup.py"),
+                         *ROOT.glob("bringup/*/setup.py")]):
         tree = ast.parse(setup.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.keyword) and node.arg == "entry_points":

@@ -26,7 +26,7 @@ def _name(call: ast.Call) -> str:
 
 def node_modules() -> list[Path]:
     out = []
-    for base in ("src", "hardware"):
+    for base in ("src", "hardware", "bringup"):
         for path in sorted((ROOT / base).glob("*/*/*.py")):
             if path.parent.name != "test" and "declare_parameters(" in path.read_text() \
                     and path.name != "node.py":

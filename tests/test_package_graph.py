@@ -91,7 +91,7 @@ class Source:
 
 def _packages() -> dict[str, Path]:
     found = {}
-    for base in (ROOT / "src", ROOT / "hardware"):
+    for base in (ROOT / "src", ROOT / "hardware", ROOT / "bringup"):
         for xml in sorted(base.glob("*/package.xml")):
             found[ET.parse(xml).getroot().findtext("name")] = xml.parent
     return found
@@ -170,6 +170,18 @@ def test_no_upward_import(graph):
             if not ok:
                 bad.append(f"{src.path.relative_to(ROOT)}:{line} {src.package} imports {name}")
     assert not bad, "imports against the layering:\n" + "\n".join(bad)
+
+
+def test_the_directories_follow_the_layers(graph):
+    """``src/`` holds the layers below the hardware, ``hardware/`` the hardware, ``bringup/``
+    the graph on top: no package imports a package of a directory further up."""
+    packages, sources = graph
+    rank = {"src": 0, "hardware": 1, "bringup": 2}
+    where = {name: rank[d.relative_to(ROOT).parts[0]] for name, d in packages.items()}
+    bad = [f"{src.path.relative_to(ROOT)}:{line} imports {name}"
+           for src in sources for name, line in src.imports
+           if name.split(".")[0] in where and where[name.split(".")[0]] > where[src.package]]
+    assert not bad, "imports from a directory further up:\n" + "\n".join(bad)
 
 
 def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
