@@ -270,24 +270,20 @@ def fault_report(mcap_path: str | Path, fault: Fault, at: float,
 def _recording(mcap_path, out: dict) -> dict | None:
     """:func:`_read` of the file, or of its salvaged complete records (``salvaged``) when the
     file is unfinished; ``recording_ok`` true when the file itself reads."""
-    try:
-        data = _read(mcap_path)
-        out["recording_ok"] = True
-        return data
-    except Exception as exc:  # noqa: BLE001 - an unreadable recording is a result here
-        out["recording_error"] = repr(exc)
-    # what was written is still readable: the complete records (bike_bag.salvage)
-    try:
-        from bike_bag.salvage import salvage
+    from bike_bag.salvage import readable
 
-        fixed = Path(mcap_path).with_suffix(".salvaged.mcap")
-        salvage(mcap_path, fixed, overwrite=True)
-        data = _read(fixed)
-        out["salvaged"] = str(fixed)
-        return data
-    except Exception as exc2:  # noqa: BLE001
-        out["salvage_error"] = repr(exc2)
+    try:   # what was written is readable even unfinished: its complete records
+        path, why = readable(mcap_path)
+        data = _read(path)
+    except Exception as exc:  # noqa: BLE001 - an unreadable recording is a result here
+        out["recording_error"] = out["salvage_error"] = str(exc)   # (it says both reasons)
         return None
+    if why is None:
+        out["recording_ok"] = True
+    else:
+        out["recording_error"] = why
+        out["salvaged"] = str(path)
+    return data
 
 
 def ride_trace(d: dict) -> dict:

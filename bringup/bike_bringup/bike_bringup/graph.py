@@ -559,21 +559,16 @@ def readable_recording(result: RunResult) -> Path:
     summary: killed, or stopped by the 10 s stop timeout), its complete records salvaged to
     ``run.salvaged.mcap`` (bike_bag.salvage); ``result.recording`` then says so.
     Raises ValueError when neither reads."""
-    from bike_bag.bagfile import check_file
-    from bike_bag.salvage import salvage
+    from bike_bag.bagfile import BagError
+    from bike_bag.salvage import readable
 
     try:
-        check_file(result.mcap)
-        return Path(result.mcap)
-    except Exception as exc:  # noqa: BLE001 - any parse error: try the complete records
-        fixed = Path(result.mcap).with_suffix(".salvaged.mcap")
-        try:
-            salvage(result.mcap, fixed, overwrite=True)
-        except Exception as exc2:  # noqa: BLE001
-            raise ValueError(f"{result.mcap} is unreadable ({exc}) and cannot be salvaged "
-                             f"({exc2})") from None
-        result.recording = f"salvaged ({exc})"
-        return fixed
+        path, why = readable(result.mcap)
+    except BagError as exc:
+        raise ValueError(str(exc)) from None
+    if why is not None:
+        result.recording = f"salvaged ({why})"
+    return path
 
 
 def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,

@@ -268,6 +268,26 @@ def _qos_brief(channel: Channel) -> str:
     return ",".join(sorted({f"{p['reliability']}/{p['durability']}" for p in profiles})) or "-"
 
 
+def readable(path: str | os.PathLike) -> tuple[Path, str | None]:
+    """``(path, None)`` when the file is finished and reads; else ``(salvaged, why)``: its
+    complete records salvaged next to it as ``<stem>.salvaged.mcap``. Raises
+    :class:`BagError` when neither reads."""
+    from .bagfile import check_file
+
+    path = Path(path)
+    try:
+        check_file(path)
+        return path, None
+    except Exception as exc:  # noqa: BLE001 - any parse error: try the complete records
+        why = str(exc)
+    fixed = path.with_suffix(".salvaged.mcap")
+    try:
+        salvage(path, fixed, overwrite=True)
+    except Exception as exc:  # noqa: BLE001
+        raise BagError(f"{path} is unreadable ({why}) and cannot be salvaged ({exc})") from None
+    return fixed, why
+
+
 def info(path: str | os.PathLike) -> BagInfo:
     """Topics, types, counts, rates and duration of a recording (finished or not).
 
