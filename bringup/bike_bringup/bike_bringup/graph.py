@@ -116,7 +116,10 @@ class RunResult:
 #: the bridge (bridge -> python-can-remote server -> ECU, measured p50 ~1 ms: the ECU's
 #: ``steer_cmd_transport``) comes on top of the sim's balance -> plant hop that the default
 #: 3 ms stands for.
-CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004}
+#: On the CAN path the state timeout stays 100 ms: its state stream has gaps of 150-290 ms
+#: in a ride's first seconds, and with 30 ms the repeated fallbacks (each ramps the lean
+#: setpoint towards 0) took the CAN ride's MSE from ~0.004 to 0.5 m^2 (CI rehearsal).
+CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004, "state_timeout_s": 0.1}
 #: balance_node in ``bike run``: state timeout 30 ms instead of the node's 50 ms default. A
 #: late state now switches to the IMU fallback (which balances; the zero command needs the IMU
 #: lost too, ``imu_timeout_s``), so a short timeout costs nothing when the state stream stalls

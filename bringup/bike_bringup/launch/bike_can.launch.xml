@@ -43,7 +43,7 @@
     <env name="BIKE_RT_PRIORITY" value="25"/>
   </node>
   <node pkg="bike_balance" exec="balance_node">
-    <param name="state_timeout_s" value="0.03"/>
+    <param name="state_timeout_s" value="0.1"/>
     <param name="imu_timeout_s" value="0.1"/>
     <!-- improved's balance options: D on the lean rate, setpoint slew 0.8 rad/s -->
     <param name="derivative_input" value="lean_rate"/>
