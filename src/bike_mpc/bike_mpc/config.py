@@ -134,6 +134,13 @@ class MpcConfig:
     roll_whipple_params : str
         The Whipple parameter set of ``roll_model: whipple`` (``paper``, ``benchmark`` or a
         YAML file).
+    speed_schedule : float
+        Speed grid (m/s) of a speed-scheduled prediction model; 0 (default, the paper): one
+        model at ``nominal_speed``. With a step ``dv > 0`` every sample uses the model, the
+        input reference ``u_r`` and the speed bounds of ``v_s = dv round(v_r / dv)``, where
+        ``v_r`` is the reference's own speed over the horizon (the mean spacing of its points
+        over ``Ts``; a curvature-aware speed profile makes it vary), kept within
+        ``[v_min_factor, 1] nominal_speed``.
     """
 
     Ts: float = 0.1
@@ -183,6 +190,7 @@ class MpcConfig:
     pid_setpoint_weight_d: float = 0.0
     roll_model: str = "pointmass"
     roll_whipple_params: str = "paper"
+    speed_schedule: float = 0.0
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
@@ -350,6 +358,8 @@ def _validate(c: MpcConfig) -> None:
         need(not any(math.isnan(v) for v in getattr(c, key)), key, "NaN is not a bound")
     need(c.roll_model == "pointmass" or c.pid_model == "measured_derivative", "roll_model",
          "whipple needs pid_model measured_derivative")
+    need(math.isfinite(c.speed_schedule) and c.speed_schedule >= 0, "speed_schedule",
+         "must be finite and >= 0 (0: one model at the nominal speed)")
 
 
 def config_from_dict(d: dict | None, base: MpcConfig | None = None) -> MpcConfig:

@@ -296,6 +296,9 @@ class MpcTracker:
         self.rejected_states = 0
         self._x0 = np.zeros(9)
         self.lean_limit = math.inf   # the supervisor's gate (set_lean_limit)
+        self._sched_key = None
+        #: the speeds (m/s) whose model a ``speed_schedule`` run has used
+        self.scheduled_speeds: set[float] = set()
         self._set_speed(self.config.nominal_speed)
         self.reset()
 
@@ -319,8 +322,43 @@ class MpcTracker:
             self._qps[key] = MpcQp(A, B, C, self.config, self.state_scale)
         self._qp = self._qps[key]
         self._qp.set_lean_limit(self.lean_limit)
+        self._sched_key = key
         self._u_ref = self.config.u_ref
         self._safe_u = np.array([self.config.fallback_speed_factor * v, 0.0])
+
+    def scheduled_speed(self, points) -> float:
+        """``v_s`` of ``speed_schedule`` for the horizon's map-frame reference rows
+        ``[psi, x, y]``: their mean spacing over ``Ts``, on the grid, within
+        ``[v_min_factor, 1] nominal_speed``."""
+        cfg = self.config
+        v_nom = cfg.nominal_speed
+        pts = np.asarray(points, float)
+        if len(pts) < 2:
+            return v_nom
+        gaps = np.hypot(np.diff(pts[:, 1]), np.diff(pts[:, 2]))
+        # a held end point (spacing 0) says nothing about the speed
+        gaps = gaps[gaps > 1e-9]
+        if not len(gaps):
+            return v_nom
+        v_r = float(np.mean(gaps)) / cfg.Ts
+        step = cfg.speed_schedule
+        v_s = step * round(v_r / step)
+        return float(min(max(v_s, cfg.v_min_factor * v_nom), v_nom))
+
+    def _schedule(self, points) -> None:
+        """Switch the QP (model, ``u_r``, speed bounds) to the scheduled speed of this
+        horizon; the nominal speed, the reference and the last command stay."""
+        v_s = self.scheduled_speed(points)
+        key = ModelCache.key(v_s)
+        if key == self._sched_key:
+            return
+        if key not in self._qps:
+            A, B, C = self.models.get(v_s)
+            self._qps[key] = MpcQp(A, B, C, self.config.with_speed(v_s), self.state_scale)
+        self._qp = self._qps[key]
+        self._qp.set_lean_limit(self.lean_limit)
+        self._sched_key = key
+        self.scheduled_speeds.add(v_s)
 
     def set_lean_limit(self, limit: float) -> None:
         """``|phi*| <= limit`` [rad] from now on (``inf``: the configured bound only): the
@@ -449,6 +487,8 @@ class MpcTracker:
             x0[3], x0[4] = x0[3] + (c - 1.0) * self._u_prev[1] / N, N * x0[4] + x0[3]
         x0[5], x0[6], x0[7], x0[8] = st.delta_dot, st.phi_dot, st.phi, st.delta
 
+        if self.config.speed_schedule > 0:
+            self._schedule(ref.points)
         qp = self._qp
         qp.update(x0, ref.r, self._u_prev, ref.held if ref.at_end else None)
         sol = qp.solve()

@@ -232,6 +232,7 @@ def test_shipped_config_is_the_default():
     ({"foo": 1}, "foo"), ({"du_max": [-0.1, 1]}, "du_max"), ({"Ts": "fast"}, "Ts"),
     ({"reference_mode": "magic"}, "reference_mode"), ({"soft_outputs": "yes"}, "soft_outputs"),
     ({"v_min_factor": 2.0}, "v_min_factor"), ({"y_min": [0, 0, 0, 1, 0]}, "y_min"),
+    ({"speed_schedule": -0.1}, "speed_schedule"), ({"speed_schedule": "nan"}, "speed_schedule"),
 ])
 def test_config_errors_name_the_key(bad, key):
     with pytest.raises(MpcConfigError, match=rf"^{key}\b"):
@@ -314,3 +315,30 @@ def test_lean_limit_bounds_the_plan_and_lifts_again():
     assert trk.qp._ub[3] == pytest.approx(math.pi / 6)
     with pytest.raises(ValueError):
         trk.set_lean_limit(math.nan)
+
+
+def test_speed_schedule_uses_the_model_of_the_reference_speed():
+    """``speed_schedule``: the QP of a sample is the one built at the reference's own speed
+    (mean point spacing over Ts, on the grid, within [v_min_factor, 1] v_nom), with that
+    speed as ``u_r``; without it the nominal model stays."""
+    v_slow = 0.8 * V                                    # 3.11 m/s -> grid 0.25: 3.0
+    cfg = MpcConfig(speed_schedule=0.25)
+    trk = MpcTracker(config=cfg)
+    trk.set_path(_line(step=v_slow * TS))
+    res = trk.step(_state(), 0.0)
+    assert res.ok
+    assert trk.scheduled_speed(trk.reference.points[:10]) == pytest.approx(3.0)
+    A, B, C = trk.models.get(3.0)
+    assert trk.qp.A is A and trk.qp.config.u_ref[0] == pytest.approx(3.0)
+    assert trk.nominal_speed == pytest.approx(V)         # the run's speed is unchanged
+    # a slower reference is held at v_min_factor v_nom; a faster one at v_nom
+    assert trk.scheduled_speed(_line(step=0.2 * V * TS)) == pytest.approx(0.5 * V)
+    assert trk.scheduled_speed(_line(step=1.3 * V * TS)) == pytest.approx(V)
+    # over the nominal spacing the nominal QP is used again, and built only once
+    trk.set_path(_line(step=V * TS))
+    trk.step(_state(), 0.0)
+    assert trk.qp.A is trk.models.get(V)[0] and trk.scheduled_speeds == {3.0, V}
+    plain = MpcTracker()
+    plain.set_path(_line(step=v_slow * TS))
+    plain.step(_state(), 0.0)
+    assert plain.qp.A is plain.models.get(V)[0] and not plain.scheduled_speeds

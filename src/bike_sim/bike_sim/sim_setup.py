@@ -76,7 +76,8 @@ _SETUP_KEYS = {"name", "description", "mpc", "balance", "speed_profile", "estima
                "disturbance_std", "lean_noise_std_deg"}
 
 
-_PROFILE_KEYS = {"enabled", "lean_max_deg", "decel", "accel", "min_factor", "smooth_m"}
+_PROFILE_KEYS = {"enabled", "lean_max_deg", "decel", "accel", "min_factor", "smooth_m",
+                 "lead_s"}
 
 
 def config_dir() -> Path:
@@ -134,7 +135,7 @@ def setup_from_dict(d, source: str = "setup") -> SimSetup:
         except (ValueError, TypeError) as exc:
             raise SimSetupError(f"{source}: estimator: {exc}") from None
     for key, lo in (("lean_max_deg", 0.0), ("decel", 0.0), ("accel", 0.0), ("min_factor", 0.0),
-                    ("smooth_m", -1e-12)):
+                    ("smooth_m", -1e-12), ("lead_s", -1e-12)):
         if key in prof:
             try:
                 val = float(prof[key])

@@ -10,13 +10,18 @@ import numpy as np
 
 def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
                   decel: float = 1.0, accel: float = 1.0, min_factor: float = 0.5,
-                  smooth_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+                  smooth_m: float = 2.0, lead_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Speed limit along the track: ``v(s) = min(v_nom, sqrt(g R tan(phi_max)))``.
 
     The steady-turn lean of the point-mass model is ``tan(phi) = v^2 / (g R)``, so
     ``v_max = sqrt(g R tan(phi_max))`` keeps the lean of a curve of radius ``R`` at
     ``phi_max``. Braking before a curve (``decel``) and speeding up after it (``accel``) are
     added by forward/backward passes of ``v^2 <= v_next^2 + 2 a ds``.
+
+    ``lead_s`` moves every slow-down earlier by ``v_nom lead_s`` metres:
+    ``v(s) <- min v(s')`` over ``s <= s' <= s + v_nom lead_s``. A first-order drive with time
+    constant ``tau`` follows a speed ramp ``tau`` late, so with ``lead_s = tau`` the bike
+    (not only its command) reaches the curve speed at the curve; speeding up is unchanged.
 
     Returns
     -------
@@ -40,6 +45,14 @@ def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
         v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * decel * ds[i]))
     for i in range(1, len(v)):  # limited acceleration after it
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * accel * ds[i - 1]))
+    if lead_s > 0 and len(s) > 1:
+        # the slowest speed within the lead distance ahead (a closed track wraps around)
+        s_ahead, v_ahead = s, v
+        if traj.closed:
+            s_ahead = np.concatenate([s, s[1:] + s[-1]])
+            v_ahead = np.concatenate([v, v[1:]])
+        end = np.searchsorted(s_ahead, s + v_nom * lead_s, side="right")
+        v = np.array([v_ahead[i:max(j, i + 1)].min() for i, j in enumerate(end)])
     return s, v
 
 

@@ -23,6 +23,15 @@ mpc:
   #    more lateral force than the front tyre has
   du_min: [-0.2, -0.08]
   du_max: [0.2, 0.08]
+  # 7. a speed-scheduled prediction model: every sample uses the model (and the input
+  #    reference u_r) linearised at the reference's own speed over the horizon, on a
+  #    0.25 m/s grid; with the curve-speed profile (6.) the bike rides the tight curves at
+  #    60-75 % of the nominal speed, where the nominal speed's model over-predicts the lean
+  #    it needs and the MPC swung the lean setpoint between its bounds
+  speed_schedule: 0.25
+  # ... and speed commands at most 1.1 x that speed (Table III: 1.5): catching up a
+  #    time-indexed reference by speeding up in a curve costs the tyres' friction
+  v_max_factor: 1.1
 balance:             # Table II gains (docs/balance.md)
   options:
     # 4. D on the measured lean rate (the gyro's roll rate through the estimate), not on the
@@ -31,13 +40,16 @@ balance:             # Table II gains (docs/balance.md)
     derivative_input: lean_rate
     setpoint_slew: 0.8           # rad/s
 # 6. friction-aware speed: the reference speed through a curve of radius R is at most
-#    sqrt(g R tan(16 deg)) (a steady lateral demand of 0.29 g, 41 % of the tyres' mu 0.7,
-#    leaving the rest to the curve entry's and the lean reversal's transients), reached by
-#    braking at 2.0 m/s^2 before the curve and accelerating at 0.8 m/s^2 after it
+#    sqrt(g R tan(12 deg)) (a steady lateral demand of 0.21 g, 30 % of the tyres' mu 0.7,
+#    leaving the rest to the Sec. V-A disturbance's steer-rate spikes, the curve entry's and
+#    the lean reversal's transients), reached by braking at the drive's limit of 1.5 m/s^2
+#    (BikeParams.max_accel_m_s2) starting 0.5 s early (the drive's first-order lag,
+#    drive_tau_s), and accelerating at 0.8 m/s^2 after the curve
 speed_profile:
   enabled: true
-  lean_max_deg: 16
-  decel: 2.0
+  lean_max_deg: 12
+  decel: 1.5
+  lead_s: 0.5
   accel: 0.8
 disturbance_std: 0.701
 lean_noise_std_deg: 0.0316227766

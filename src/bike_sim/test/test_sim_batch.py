@@ -159,3 +159,27 @@ def test_speed_profile_points_slow_down_in_curves():
     assert step[:50].max() == pytest.approx(v * 0.1, rel=1e-3)  # the first straight
     assert step.min() < 0.8 * v * 0.1  # the R 5.5 m S-curve
     assert math.dist(pts[-1, 1:], traj.xy[-1]) < 1e-6
+
+
+def test_speed_profile_lead_brakes_earlier_by_the_lead_distance():
+    """``lead_s``: every slow-down starts ``v_nom lead_s`` metres earlier (a first-order drive
+    with time constant ``lead_s`` then reaches the curve speed at the curve); the speed-up
+    after a curve is unchanged."""
+    from bike_model.track import load_track
+    from bike_sim.speed_profile import speed_profile
+
+    traj = load_track("short")
+    v = 20 / 3.6
+    kw = dict(lean_max_deg=12.0, decel=1.5, accel=0.8)
+    s, v0 = speed_profile(traj, v, 9.81, **kw)
+    s1, v1 = speed_profile(traj, v, 9.81, lead_s=0.5, **kw)
+    assert np.array_equal(s, s1) and (v1 <= v0 + 1e-12).all()
+    first = int(np.argmax(v0 < v - 1e-6))            # where the first braking starts
+    first_lead = int(np.argmax(v1 < v - 1e-6))
+    assert s[first] - s[first_lead] == pytest.approx(v * 0.5, abs=2 * np.diff(s).max())
+    # the profile with the lead is the plain one shifted: v1(s) = min v0 over [s, s + lead]
+    i = first_lead + 3
+    ahead = (s >= s[i]) & (s <= s[i] + v * 0.5)
+    assert v1[i] == pytest.approx(v0[ahead].min())
+    last_slow = int(np.nonzero(v0 < v - 1e-6)[0][-1])   # the speed-up ends where it did
+    assert v1[last_slow + 1:].min() == pytest.approx(v)
