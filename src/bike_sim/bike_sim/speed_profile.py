@@ -23,6 +23,10 @@ def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
     constant ``tau`` follows a speed ramp ``tau`` late, so with ``lead_s = tau`` the bike
     (not only its command) reaches the curve speed at the curve; speeding up is unchanged.
 
+    The profile is one lap from ``s = 0``, where the bike rides in at speed: on a closed track
+    neither the curvature window nor the lead wraps around (the curve before the finish line
+    of ``gokart`` does not slow its start).
+
     Returns
     -------
     s, v : ndarray
@@ -34,7 +38,9 @@ def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
         ds = float(np.median(np.diff(s)))
         w = max(1, int(round(smooth_m / ds)))
         # the curve speed must hold over the whole curve: take the max over a window
-        pad = np.pad(kappa, w, mode="wrap" if traj.closed else "edge")
+        # one lap from the start line (also on a closed track): the curve before the finish
+        # must not slow the start, where the bike rides in at speed
+        pad = np.pad(kappa, w, mode="edge")
         kappa = np.lib.stride_tricks.sliding_window_view(pad, 2 * w + 1).max(axis=1)
     tanp = math.tan(math.radians(lean_max_deg))
     with np.errstate(divide="ignore"):
@@ -46,13 +52,9 @@ def speed_profile(traj, v_nom: float, g: float, lean_max_deg: float = 20.0,
     for i in range(1, len(v)):  # limited acceleration after it
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * accel * ds[i - 1]))
     if lead_s > 0 and len(s) > 1:
-        # the slowest speed within the lead distance ahead (a closed track wraps around)
-        s_ahead, v_ahead = s, v
-        if traj.closed:
-            s_ahead = np.concatenate([s, s[1:] + s[-1]])
-            v_ahead = np.concatenate([v, v[1:]])
-        end = np.searchsorted(s_ahead, s + v_nom * lead_s, side="right")
-        v = np.array([v_ahead[i:max(j, i + 1)].min() for i, j in enumerate(end)])
+        # the slowest speed within the lead distance ahead (up to the finish)
+        end = np.searchsorted(s, s + v_nom * lead_s, side="right")
+        v = np.array([v[i:max(j, i + 1)].min() for i, j in enumerate(end)])
     return s, v
 
 

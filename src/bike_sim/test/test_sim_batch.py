@@ -183,3 +183,19 @@ def test_speed_profile_lead_brakes_earlier_by_the_lead_distance():
     assert v1[i] == pytest.approx(v0[ahead].min())
     last_slow = int(np.nonzero(v0 < v - 1e-6)[0][-1])   # the speed-up ends where it did
     assert v1[last_slow + 1:].min() == pytest.approx(v)
+
+
+def test_speed_profile_of_a_closed_track_starts_at_speed():
+    """``gokart`` ends in its R 6 m curve just before the start line and starts on a
+    straight: the lap's profile starts at the nominal speed (a wrapped curvature window made
+    it 3.5 m/s, and the bike, riding in at 5.6 m/s, ran ahead of its reference) and still
+    brakes for the last curve."""
+    from bike_model.track import load_track
+    from bike_sim.speed_profile import speed_profile
+
+    traj = load_track("gokart")
+    assert traj.closed and abs(traj.kappa[0]) < 1e-9 and abs(traj.kappa[-1]) > 0.16
+    v = 20 / 3.6
+    s, vp = speed_profile(traj, v, 9.81, lean_max_deg=12.0, decel=1.5, accel=0.8, lead_s=0.5)
+    assert vp[0] == pytest.approx(v)
+    assert vp[-1] == pytest.approx(math.sqrt(9.81 * 6.0 * math.tan(math.radians(12.0))), rel=1e-3)
