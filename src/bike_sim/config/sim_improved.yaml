@@ -17,12 +17,12 @@ mpc:
   #    acceleration reacts on the roll (the point mass's Eq. 9 has no such term)
   roll_model: whipple
   roll_whipple_params: paper
-  # 3. the lean setpoint moves at most 0.08 rad per 0.1 s step (Table III: pi/3 = 1.05 rad),
-  #    and the balance PID ramps it at 0.8 rad/s: a setpoint jump kicks the P term, a fast
+  # 3. the lean setpoint moves at most 0.05 rad per 0.1 s step (Table III: pi/3 = 1.05 rad),
+  #    and the balance PID ramps it at 0.5 rad/s: a setpoint jump kicks the P term, a fast
   #    steer, and on a bicycle with tyres (the Whipple plant) the steer's acceleration needs
   #    more lateral force than the front tyre has
-  du_min: [-0.2, -0.08]
-  du_max: [0.2, 0.08]
+  du_min: [-0.2, -0.05]
+  du_max: [0.2, 0.05]
   # 7. a speed-scheduled prediction model: every sample uses the model (and the input
   #    reference u_r) linearised at the reference's own speed over the horizon, on a
   #    0.25 m/s grid; with the curve-speed profile (6.) the bike rides the tight curves at
@@ -32,13 +32,19 @@ mpc:
   # ... and speed commands at most 1.1 x that speed (Table III: 1.5): catching up a
   #    time-indexed reference by speeding up in a curve costs the tyres' friction
   v_max_factor: 1.1
-balance:             # Table II gains (docs/balance.md)
+balance:             # Table II's Kp, Ki, Kd (docs/balance.md)
+  gains:
+    # 8. the derivative filter's pole at 80 rad/s (Table II: N = 234): on the Whipple bicycle
+    #    every steer-rate step moves the gyro's roll rate at once (the steer's reaction on the
+    #    roll), and the D term passed those jumps on to the next tick's steer rate nearly
+    #    unfiltered (exp(-N Ts) = 0.10; with 80 rad/s: 0.45); the MPC models the same N
+    N: 80.0
   options:
     # 4. D on the measured lean rate (the gyro's roll rate through the estimate), not on the
     #    difference of the measured lean: the paper's lean noise through the lead pole made
     #    +-2-4 rad/s steer-rate chatter each tick, which slides the Whipple plant's front tyre
     derivative_input: lean_rate
-    setpoint_slew: 0.8           # rad/s
+    setpoint_slew: 0.5           # rad/s (change 3)
 # 6. friction-aware speed: the reference speed through a curve of radius R is at most
 #    sqrt(g R tan(12 deg)) (a steady lateral demand of 0.21 g, 30 % of the tyres' mu 0.7,
 #    leaving the rest to the Sec. V-A disturbance's steer-rate spikes, the curve entry's and
