@@ -130,9 +130,11 @@ CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004, "state_timeout_s": 0.1}
 #: short IMU dropout, which also stops the states, is bridged on the fallback's lean filter
 #: (held over the gap) instead of a zero command (imu-dropout:0.1 row of docs/safety.md).
 GRAPH_BALANCE_PARAMS = {"state_timeout_s": 0.03, "imu_timeout_s": 0.1}
-#: balance_node with ``--mpc-config improved``: the balance options of the ``improved`` setup
-#: (src/bike_sim/config/sim_improved.yaml, docs/improvements.md), so the graph runs the design
-#: `bike sim --config improved` evaluates
+#: balance_node with ``--mpc-config improved``: the balance options of changes 1-5 of the
+#: ``improved`` setup (docs/improvements.md). The graph does not yet run changes 6-8 of
+#: src/bike_sim/config/sim_improved.yaml (the curve-speed profile with the speed-scheduled
+#: model, the 0.05 rad / 0.5 rad/s setpoint rate and the derivative pole at 80 rad/s): its
+#: path publisher sends the track at the nominal speed
 IMPROVED_BALANCE_PARAMS = {"derivative_input": "lean_rate", "setpoint_slew": 0.8}
 #: mpc_node with ``--mpc-config improved``: its lean-setpoint step bound (the node's
 #: ``dphi_ref_max`` parameter sets ``du`` over the core file's) matching that slew: an MPC

@@ -34,11 +34,13 @@ mpc:
   v_max_factor: 1.1
 balance:             # Table II's Kp, Ki, Kd (docs/balance.md)
   gains:
-    # 8. the derivative filter's pole at 80 rad/s (Table II: N = 234): on the Whipple bicycle
+    # 8. the derivative filter's pole at 120 rad/s (Table II: N = 234): on the Whipple bicycle
     #    every steer-rate step moves the gyro's roll rate at once (the steer's reaction on the
     #    roll), and the D term passed those jumps on to the next tick's steer rate nearly
-    #    unfiltered (exp(-N Ts) = 0.10; with 80 rad/s: 0.45); the MPC models the same N
-    N: 80.0
+    #    unfiltered (exp(-N Ts) = 0.10; with 120 rad/s: 0.30). 80 rad/s carries the Whipple
+    #    bicycle as well, but costs the point mass its damping at 20 km/h (MSE x4); the MPC
+    #    models the same N
+    N: 120.0
   options:
     # 4. D on the measured lean rate (the gyro's roll rate through the estimate), not on the
     #    difference of the measured lean: the paper's lean noise through the lead pole made

@@ -94,6 +94,18 @@ def test_estimator_on_the_whipple_plant_is_consistent_and_the_ride_completes(see
     assert 4.0 < res.est_nees < 16.0, res.est_nees
 
 
+@pytest.mark.parametrize("track", ["short", "gokart"])
+def test_improved_completes_both_tracks_at_20_kmh_on_the_whipple_plant(track):
+    """The goal of docs/improvements.md: ``improved`` (changes 1-8) rides both tracks at
+    20 km/h on the Whipple plant (mu 0.7) without sliding out. The reviewed evaluation (seeds
+    0-9): 10/10 on each, MSE 8.9e-3 m^2 (short) and 3.9e-3 m^2 (gokart), front friction use at
+    most 0.86 and 0.94; the design before changes 7-8 completed 4/10 and 6/10."""
+    res = simulate(track, 20.0, seed=0, setup="improved", plant="whipple")
+    assert res.metrics.completed and not res.fell, (res.fall_reason, res.metrics.sim_time_s)
+    assert res.friction_use < 1.0
+    assert res.metrics.mse < 0.02, res.metrics.mse
+
+
 def test_custom_track_csv_from_track_import_and_params_file(tmp_path, capsys):
     from bike_model.cli import main as model_main
 
