@@ -243,10 +243,13 @@ def test_plant_clock_jump_keeps_tracking(tmp_path, ros_env, step):
     no blind consumer (the path is still followed through the first curve: before the balance
     loop aged the tracking command on its monotonic arrival, a +10 s step left the bike riding
     straight on), no fall."""
-    rep = _ride(tmp_path, ros_env, f"clock-jump:{step}", 2.0, "--window", "4")
+    # window 7 s: the ride reaches 9 s, well into the first curve (30-43 m at 3.9 m/s). With
+    # 4 s it ended on the curve's approach, and the lean there (1.6-8.8 deg between rides) said
+    # more about the host's launch timing than about the bike
+    rep = _ride(tmp_path, ros_env, f"clock-jump:{step}", 2.0, "--window", "7")
     assert _after(rep) in ([], ["TRACKING"]), rep["modes"]
     assert not rep["fell"] and rep["cross_track_max_m"] < 0.5, rep
-    assert rep["max_lean_deg"] > 3.0, rep   # it leaned into the first curve
+    assert rep["max_lean_deg"] > 5.0, rep   # it leaned into the first curve
 
 
 @ride_case
