@@ -296,7 +296,6 @@ class MpcTracker:
         self.rejected_states = 0
         self._x0 = np.zeros(9)
         self.lean_limit = math.inf   # the supervisor's gate (set_lean_limit)
-        self._sched_key = None
         #: the speeds (m/s) whose model a ``speed_schedule`` run has used
         self.scheduled_speeds: set[float] = set()
         self._set_speed(self.config.nominal_speed)
@@ -316,13 +315,7 @@ class MpcTracker:
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"nominal speed must be finite and > 0, got {v!r}")
         self.config = self.config.with_speed(v)
-        key = ModelCache.key(v)
-        if key not in self._qps:
-            A, B, C = self.models.get(v)
-            self._qps[key] = MpcQp(A, B, C, self.config, self.state_scale)
-        self._qp = self._qps[key]
-        self._qp.set_lean_limit(self.lean_limit)
-        self._sched_key = key
+        self._use_qp(v)
         self._u_ref = self.config.u_ref
         self._safe_u = np.array([self.config.fallback_speed_factor * v, 0.0])
 
@@ -345,20 +338,24 @@ class MpcTracker:
         v_s = step * round(v_r / step)
         return float(min(max(v_s, cfg.v_min_factor * v_nom), v_nom))
 
+    def _use_qp(self, v: float) -> None:
+        """Make the QP of speed ``v`` (model, ``u_r`` and speed bounds of that speed; built on
+        first use, then cached) the current one, with the supervisor's lean limit."""
+        key = ModelCache.key(v)
+        qp = self._qps.get(key)
+        if qp is None:
+            A, B, C = self.models.get(v)
+            qp = self._qps[key] = MpcQp(A, B, C, self.config.with_speed(v), self.state_scale)
+        self._qp = qp
+        qp.set_lean_limit(self.lean_limit)
+
     def _schedule(self, points) -> None:
-        """Switch the QP (model, ``u_r``, speed bounds) to the scheduled speed of this
-        horizon; the nominal speed, the reference and the last command stay."""
+        """Switch to the QP of this horizon's scheduled speed; the nominal speed, the
+        reference and the last command stay."""
         v_s = self.scheduled_speed(points)
-        key = ModelCache.key(v_s)
-        if key == self._sched_key:
-            return
-        if key not in self._qps:
-            A, B, C = self.models.get(v_s)
-            self._qps[key] = MpcQp(A, B, C, self.config.with_speed(v_s), self.state_scale)
-        self._qp = self._qps[key]
-        self._qp.set_lean_limit(self.lean_limit)
-        self._sched_key = key
-        self.scheduled_speeds.add(v_s)
+        if self._qps.get(ModelCache.key(v_s)) is not self._qp:
+            self._use_qp(v_s)
+            self.scheduled_speeds.add(v_s)
 
     def set_lean_limit(self, limit: float) -> None:
         """``|phi*| <= limit`` [rad] from now on (``inf``: the configured bound only): the
