@@ -12,9 +12,12 @@ Phases (100 Hz states stamped with the node clock, tracking at 10 Hz while on):
   recover3  0.4 s  valid states
   stopped   0.6 s  no states at all
 
-For each phase: the commands (count, enabled, disabled), the BalanceStatus states and counters
-at its end, the /diagnostics levels, and for the bad phases the time from the last valid state
-sent to the first disabled command received. Prints one JSON line.
+For each phase: the commands (count, enabled, disabled), the entries into zero-command
+(``entries``: an enabled command followed by a disabled one), the BalanceStatus states and
+counters at its end, the /diagnostics levels, the longest gaps between the probe's own state
+sends (``send_gap``) and between the commands it received (``cmd_gap``) [s], and for the bad
+phases the time from the last valid state sent to the first disabled command received. Prints
+one JSON line.
 """
 
 import json
@@ -44,10 +47,16 @@ def main():
     pub_state = node.create_publisher(BikeState, topics.STATE, CONTROL_QOS)
     pub_track = node.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_QOS)
     phase = {"name": None}
-    rec = {name: {"cmds": 0, "enabled": 0, "disabled": 0, "states": {}, "setpoints": [],
-                  "diag": [], "first_disabled": None, "status": None} for name, _ in PHASES}
+    rec = {name: {"cmds": 0, "enabled": 0, "disabled": 0, "entries": 0, "states": {},
+                  "setpoints": [], "diag": [], "first_disabled": None, "status": None,
+                  "send_gap": 0.0, "cmd_gap": 0.0} for name, _ in PHASES}
     rec["before"] = {"cmds": 0}
     last_valid_sent = {"t": None}
+    last = {"cmd_t": None, "enable": None, "sent_t": None}
+
+    def gap(r, key, t_prev, t):
+        if t_prev is not None and key in r:
+            r[key] = max(r[key], t - t_prev)
 
     def cur():
         return rec[phase["name"]] if phase["name"] else rec["before"]
@@ -55,6 +64,12 @@ def main():
     def on_cmd(msg):
         r = cur()
         r["cmds"] += 1
+        now = time.monotonic()
+        gap(r, "cmd_gap", last["cmd_t"], now)
+        last["cmd_t"] = now
+        if last["enable"] and not msg.enable and "entries" in r:
+            r["entries"] += 1
+        last["enable"] = msg.enable
         if msg.enable:
             r["enabled"] = r.get("enabled", 0) + 1
         else:
@@ -118,6 +133,9 @@ def main():
                 if name != "stopped":
                     m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
                     pub_state.publish(m)
+                    sent = time.monotonic()
+                    gap(cur(), "send_gap", last["sent_t"], sent)
+                    last["sent_t"] = sent
                     if name not in BAD:
                         last_valid_sent["t"] = time.monotonic()
                 if name == "good" and k % 10 == 0:

@@ -18,6 +18,9 @@ from bike_common.rosenv import dds_env, executable, pick_domain_id
 pytestmark = pytest.mark.ros
 PROBE = Path(__file__).with_name("bad_input_probe.py")
 STATE_OK, STATE_NO_TRACKING, STATE_ERROR = "0", "1", "2"
+PHASES = ("good", "notrack", "nan", "recover", "stale", "recover2", "invalid", "recover3",
+          "stopped")   # bad_input_probe.PHASES
+BAD = ("nan", "stale", "invalid", "stopped")
 DIAG_OK, DIAG_WARN, DIAG_ERROR = 0, 1, 2
 TIMEOUT, PERIOD = 0.05, 0.01
 #: transport and scheduling on a shared 2-core machine, on top of timeout + one period
@@ -50,13 +53,19 @@ def run(tmp_path_factory):
         group.stop_all()
 
 
+def _stalled(r) -> bool:
+    """A stall longer than the state timeout in a phase: between the probe's own state sends
+    or between the commands it received (the shared 2 cores gave such stalls in CI)."""
+    return max(r["send_gap"], r["cmd_gap"]) > TIMEOUT
+
+
 def test_nothing_is_published_before_the_first_valid_state(run):
     assert run["before"]["cmds"] == 0
 
 
 def test_good_states_are_answered_with_enabled_commands_and_the_tracking_setpoint(run):
     g = run["good"]
-    assert g["cmds"] >= 80 and g["disabled"] == 0, g
+    assert g["cmds"] >= 80 and (g["disabled"] == 0 or _stalled(g)), g
     assert g["status"]["state"] == 0, g
     assert g["setpoint_last"] == pytest.approx(0.05), g
     assert g["status"]["rejected_nan"] == 0 and g["status"]["rejected_stale"] == 0, g
@@ -67,7 +76,7 @@ def test_stale_tracking_ramps_the_setpoint_to_zero(run):
     assert r["states"].get(STATE_NO_TRACKING, 0) > 20, r
     assert r["setpoint_monotone_down"], r
     assert r["setpoint_first"] == pytest.approx(0.05) and r["setpoint_last"] == 0.0, r
-    assert r["disabled"] == 0, r                      # still controlling: upright
+    assert r["disabled"] == 0 or _stalled(r), r       # still controlling: upright
     assert r["status"]["stale_tracking"] > 20, r
     assert r["status"]["stale_tracking"] > run["good"]["status"]["stale_tracking"], r
     assert any(d["level"] == DIAG_WARN for d in r["diag"]), r["diag"]
@@ -97,7 +106,13 @@ def test_rejections_are_counted(run):
     final = run["stopped"]["diag"][-1]["values"]
     assert int(final["rejected_invalid"]) >= 35           # 40 valid=false states sent
     assert int(final["rejected_nan"]) == counter("recover", "rejected_nan")
-    assert int(final["errors_entered"]) == 4              # nan, stale, invalid, stopped
+    # one ERROR per bad phase (nan, stale, invalid, stopped), and the counter says so
+    entries = {name: run[name]["entries"] for name in PHASES}
+    assert int(final["errors_entered"]) == sum(entries.values()), entries
+    assert all(entries[name] == 1 for name in BAD), entries
+    # with valid states flowing, only a stall longer than the timeout stops the controller
+    for name in set(PHASES) - set(BAD):
+        assert entries[name] == 0 or _stalled(run[name]), (name, run[name])
     assert run["stopped"]["status"]["rejected_stale"] > counter("recover3", "rejected_stale")
 
 

@@ -54,7 +54,7 @@ _IMU, _STEER, _WHEEL, _GNSS, _CMD = range(5)
 _KIND_NAME = {_IMU: "imu", _STEER: "steer", _WHEEL: "wheel", _GNSS: "gnss", _CMD: "command"}
 _DIM = {"imu": 6, "steer": 1, "wheel": 1, "gnss": 2}
 # outcomes
-_ACC, _GATE = 1, 2
+_ACC, _GATE, _FORCED = 1, 2, 3   # event outcomes (_FORCED: fused despite the gate)
 
 
 @dataclass
@@ -306,14 +306,20 @@ class BikeEstimator:
         return {k: s.to_dict() for k, s in self._stats.items()}
 
     def _snapshot(self):
+        # the gate's reject streaks are filter state: a re-run replays the same measurements
+        # and must not count a rejection twice (else one outlier replayed by a few re-runs
+        # reaches gate_max_consecutive and is forced in)
+        streaks = tuple(s.consecutive_rejects for s in self._stats.values())
         return (self._t, self.ekf.x.copy(), self.ekf.P.copy(), self._u, self._vcmd,
-                self._valid, self._boot, dict(self._seen))
+                self._valid, self._boot, dict(self._seen), streaks)
 
     def _restore(self, snap):
-        (self._t, x, P, self._u, self._vcmd, self._valid, self._boot, seen) = snap
+        (self._t, x, P, self._u, self._vcmd, self._valid, self._boot, seen, streaks) = snap
         self.ekf.x = x.copy()
         self.ekf.P = P.copy()
         self._seen = dict(seen)
+        for s, n in zip(self._stats.values(), streaks):
+            s.consecutive_rejects = n
 
     # ------------------------------------------------------------------ public inputs
     def on_imu(self, t, gyro, accel) -> bool:
@@ -466,25 +472,29 @@ class BikeEstimator:
             hx, H = meas.gnss_model(self.ekf.x, self._ant_xz, self.config.lean_sign)
         st = self._stats[name]
         outcome, nis = self._update(z, hx, H, R, st)
-        if outcome == _ACC and kind == _GNSS:
+        fused = outcome != _GATE
+        if fused and kind == _GNSS:
             self._valid = True
         # counters: a re-run replaces the outcome recorded the first time
         if prev != outcome:
-            if prev == _ACC:
-                st.accepted -= 1
-            elif prev == _GATE:
-                st.rejected_gate -= 1
-            if outcome == _ACC:
-                st.accepted += 1
-            else:
-                st.rejected_gate += 1
+            self._count(st, prev, -1)
+            self._count(st, outcome, +1)
             ev[4] = outcome
         if prev == 0:
             st.nis_last = nis
-            if outcome == _ACC:
+            if fused:
                 st.nis_sum += nis
                 st.nis_count += 1
-        return outcome == _ACC
+        return fused
+
+    @staticmethod
+    def _count(st, outcome, step):
+        if outcome == _GATE:
+            st.rejected_gate += step
+        elif outcome in (_ACC, _FORCED):
+            st.accepted += step
+            if outcome == _FORCED:
+                st.forced += step
 
     def _update(self, z, hx, H, R, st):
         """filterpy EKF update (Joseph form) with chi-square gating; returns (outcome, NIS)."""
@@ -500,11 +510,13 @@ class BikeEstimator:
                 ekf.x = x_prior
                 ekf.P = P_prior
                 return _GATE, nis
-            st.forced += 1
+            outcome = _FORCED
+        else:
+            outcome = _ACC
         st.consecutive_rejects = 0
         P = ekf.P
         ekf.P = 0.5 * (P + P.T)
-        return _ACC, nis
+        return outcome, nis
 
     def _seed_state(self, idx, value, sigma):
         """First direct measurement of a state that was unknown: set it, clear correlations."""

@@ -108,6 +108,32 @@ def test_gnss_jump_of_20m_is_rejected_and_track_undisturbed():
     assert dev.max() < 0.1
 
 
+def test_replayed_outlier_is_not_forced_in_by_re_runs():
+    """A 20 m GNSS jump, then late IMU samples stamped before it: each one re-runs the filter
+    over the jump.  The jump is one rejection, however often it is replayed; with
+    ``gate_max_consecutive`` 2 a streak counted per replay reached 3 at the third re-run and
+    forced the jump in (CI, estimator_node: a 3.5 m position error)."""
+    run = _run(duration=20.0)
+    t_jump = next(t for t, kind, _d in run.events if kind == "gnss" and t > 10.0)
+    imu_before = [ev for ev in run.events if ev[1] == "imu" and t_jump - 0.09 < ev[0] < t_jump]
+    clean = _est(run, gate_max_consecutive=2)
+    est = _est(run, gate_max_consecutive=2)
+    for t, kind, data in run.events:
+        deliver(clean, t, kind, data)
+        if kind == "gnss" and t == t_jump:
+            deliver(est, t, kind, (data[0] + 20.0, data[1], data[2]))
+            continue
+        deliver(est, t, kind, data)
+        if t_jump < t < t_jump + 0.08 and kind == "imu" and imu_before:  # before the next fix
+            late = imu_before.pop(0)
+            deliver(est, late[0] - 1e-4, late[1], late[2])  # re-runs from before the jump
+    assert est.n_reruns >= 5 and est.stats["imu"].delayed == est.n_reruns
+    g = est.stats["gnss"]
+    assert (g.rejected_gate, g.forced) == (1, 0)
+    assert g.accepted == clean.stats["gnss"].accepted - 1
+    assert math.hypot(est.x[0] - clean.x[0], est.x[1] - clean.x[1]) < 0.1
+
+
 def test_gnss_outage_dead_reckons_with_growing_covariance():
     run = _run()
     t0, t1 = 10.0, 15.0
