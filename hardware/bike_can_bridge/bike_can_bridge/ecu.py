@@ -16,6 +16,13 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
   ``DRIVE_CMD`` RUN for ``drive_cmd_timeout_s`` (300 ms) after the first -> the drive ramps
   down at ``drive_stop_decel`` (1 m/s^2: the drive never keeps its last speed on its own,
   docs/safety.md); fall -> ``FaultTilt``;
+* the launch rig keeps the bike's launch speed while it holds the bike, as on the sim plant
+  node (which applies no drive speed while held): ``DRIVE_CMD`` frames and the bridge-timeout
+  drive stop that come while the rig holds it are counted (``held_drive``) and not applied,
+  and the drive-command timeout starts with the first RUN after the release. A stall while
+  the nodes start (a lost heartbeat, a gap in the speed commands) thus does not release the
+  bike with its drive stopped or ramping down; the first DRIVE_CMD after the release sets the
+  drive. An e-stop always stops the drive;
 * fault injection for ``bike faults run`` (``--fault NAME:AT[:SECONDS]``, ride time since the
   launch rig's release, :mod:`bike_common.fault_windows`): ``bus-off`` (no frame in or out
   for SECONDS, as a driver whose CAN controller went bus-off) and ``silent`` (nothing sent
@@ -96,7 +103,7 @@ class VirtualEcu:
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
             "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
             "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts",
-            "rx_fault_dropped", "tx_fault_dropped"), 0)
+            "rx_fault_dropped", "tx_fault_dropped", "held_drive"), 0)
         self.rejects: dict[str, int] = {}
         #: injected faults (``bus-off``, ``silent``: FaultWindow by name)
         self.faults_injected = FaultSchedule(
@@ -191,7 +198,18 @@ class VirtualEcu:
                 else:
                     self.sim.steer_rate_cmd = 0.0
             elif res.name == "DRIVE_CMD":
-                if v["DriveMode"] == "RUN" and not self.estop and not self.bridge_timeout:
+                stop = v["DriveMode"] != "RUN"
+                if stop:
+                    if self.last_drive_stop_t is None:
+                        self._say(f"drive stop frame at t={now - self.t0:.3f} s"
+                                  + (" (held: the rig keeps the launch speed)"
+                                     if self.sim.held else ""))
+                    self.counters["drive_stop"] += 1
+                    self.last_drive_stop_t = now
+                if self.sim.held and not self.estop:   # the rig's speed (module docstring)
+                    self.counters["held_drive"] += 1
+                    self.counters["drive_run"] += not stop
+                elif v["DriveMode"] == "RUN" and not self.estop and not self.bridge_timeout:
                     self.counters["drive_run"] += 1
                     self.last_drive_run_t = now
                     if self.drive_timeout:
@@ -200,12 +218,7 @@ class VirtualEcu:
                     self._ramp = None
                     self.sim.command(speed=float(v["SpeedCmd"]))
                 else:
-                    if v["DriveMode"] != "RUN":
-                        if self.last_drive_stop_t is None:
-                            self._say(f"drive stop frame at t={now - self.t0:.3f} s")
-                        self.counters["drive_stop"] += 1
-                        self.last_drive_stop_t = now
-                    self.sim.command(speed=0.0)
+                    self._drive_stop()
             elif res.name == "BRIDGE_HEARTBEAT":
                 self.counters["bridge_heartbeats"] += 1
                 self.last_hb_t = now
@@ -225,6 +238,14 @@ class VirtualEcu:
 
     def _safe_outputs(self) -> None:
         self.sim.steer_rate_cmd = 0.0
+        self.sim.command(speed=0.0)
+
+    def _drive_stop(self) -> None:
+        """Drive speed 0, except while the launch rig holds the bike (it keeps the launch
+        speed: counted in ``held_drive``; see the module docstring)."""
+        if self.sim.held and not self.estop:
+            self.counters["held_drive"] += 1
+            return
         self.sim.command(speed=0.0)
 
     # ------------------------------------------------------------------ transmit
@@ -339,7 +360,8 @@ class VirtualEcu:
                 self.bridge_timeout = True
                 self.counters["bridge_timeouts"] += 1
                 self._say("bridge heartbeat lost: steer 0, drive stop")
-                self._safe_outputs()
+                self.sim.steer_rate_cmd = 0.0
+                self._drive_stop()
             if self.last_drive_run_t is not None and not self.drive_timeout \
                     and now - self.last_drive_run_t > self.cfg.drive_cmd_timeout_s:
                 self.drive_timeout = True

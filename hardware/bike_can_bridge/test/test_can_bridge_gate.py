@@ -15,6 +15,7 @@ import pytest
 from bike_can_bridge.bridge_core import ERROR, OK, BridgeConfig, BridgeCore
 from bike_can_bridge.protocol import Codec
 from bike_common.command_gate import STOPPING, TRACKING
+from bike_model.plant import V
 
 CODEC = Codec()
 
@@ -117,8 +118,12 @@ def test_virtual_ecu_ramps_the_drive_down_without_drive_commands():
     clk = Clock(50.0)
     bus = can.Bus(interface="virtual", channel="gate-test-ecu")
     try:
-        ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False),
-                         clock=clk)
+        ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False,
+                                                  min_hold_s=0.0), clock=clk)
+        # released (the drive timeout is armed by RUN frames after the launch rig's release)
+        ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+                   now=clk.t)
+        ecu.step(clk.t + 0.002)
         for _ in range(10):   # 200 ms of drive commands at 50 Hz (a new counter each)
             clk.t = round(clk.t + 0.02, 6)
             ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 4.0, "DriveMode": "RUN"}),
@@ -137,6 +142,51 @@ def test_virtual_ecu_ramps_the_drive_down_without_drive_commands():
         assert ecu.sim.speed_cmd == pytest.approx(2.0) and not ecu.drive_timeout
     finally:
         bus.shutdown()
+
+
+def test_virtual_ecu_keeps_the_launch_speed_while_the_rig_holds_the_bike():
+    """Drive stops and speeds while the launch rig holds the bike (the bridge heartbeat lost
+    for 200 ms, a STOP frame, a ramped-down RUN speed and then 400 ms without drive frames,
+    as stalls while the nodes start gave) are counted, not applied, and arm no drive timeout:
+    the bike is released at the launch speed, as from the sim plant node. After the release
+    the frames apply again. (Before: CAN rides started up to 0.9 m/s slow, MSE 4x the sim
+    ride's.)"""
+    from bike_can_bridge.ecu import VirtualEcu
+
+    clk = Clock(50.0)
+    bus = Bus()
+    ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False,
+                                              min_hold_s=0.0), clock=clk)
+    hb = {"BridgeState": "ACTIVE"}
+    ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", hb), now=clk.t)
+    while clk.t < 50.3:              # no heartbeat for 300 ms: the ECU's bridge timeout
+        clk.t = round(clk.t + 0.01, 6)
+        ecu.step(clk.t)
+    assert ecu.bridge_timeout and ecu.sim.held
+    ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 0.0, "DriveMode": "STOP"}), now=clk.t)
+    ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", hb), now=clk.t)
+    ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 3.0, "DriveMode": "RUN"}), now=clk.t)
+    t_run = clk.t
+    while clk.t < t_run + 0.4:       # past drive_cmd_timeout_s without drive frames
+        clk.t = round(clk.t + 0.01, 6)
+        ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", hb), now=clk.t)
+        ecu.step(clk.t)
+    assert ecu.counters["held_drive"] == 3 and ecu.counters["drive_timeouts"] == 0
+    assert ecu.sim.speed_cmd == 4.0
+    ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+               now=clk.t)
+    for _ in range(50):              # 0.5 s ridden, heartbeats and steer commands at 100 Hz
+        clk.t = round(clk.t + 0.01, 6)
+        ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", hb), now=clk.t)
+        ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0,
+                                              "SteerEnable": "ENABLED"}), now=clk.t)
+        ecu.step(clk.t)
+    assert not ecu.sim.held
+    assert ecu.sim.speed_cmd == 4.0 and ecu.sim.plant.state[V] == pytest.approx(4.0, abs=0.01)
+    ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 3.5, "DriveMode": "RUN"}), now=clk.t)
+    assert ecu.sim.speed_cmd == 3.5
+    ecu.handle(CODEC.encode("DRIVE_CMD", {"SpeedCmd": 0.0, "DriveMode": "STOP"}), now=clk.t)
+    assert ecu.sim.speed_cmd == 0.0 and ecu.counters["held_drive"] == 3
 
 
 @pytest.mark.parametrize("name", ["bus-off", "silent"])
