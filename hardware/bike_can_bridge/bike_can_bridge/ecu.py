@@ -82,11 +82,19 @@ class VirtualEcu:
     config : EcuConfig, optional
     clock : callable
         Monotonic seconds; plant time is ``clock() - t0``.
+    wait_for_bridge : bool
+        Plant time 0 (the launch rig starts rolling the bike) at the first valid frame from
+        the bridge instead of at construction; until then the ECU sends nothing. The server
+        and the ``virtual_ecu`` script start before the graph's nodes: with the clock running
+        from their start, the rig had rolled the bike 2-5 m further along the track by the
+        time the controllers took over than from the sim plant node (which starts with
+        them), and the CAN rides that started past x = 15 m on the short track had 3-60x
+        the MSE of those that started before it (11 rides, seed 1).
     """
 
     def __init__(self, bus: can.BusABC, sim=None, codec: Codec | None = None,
                  config: EcuConfig | None = None, clock=time.monotonic, verbose: bool = False,
-                 faults: dict | None = None):
+                 faults: dict | None = None, wait_for_bridge: bool = False):
         self.bus = bus
         self.sim = sim if sim is not None else self.make_sim()
         self.codec = codec if codec is not None else Codec()
@@ -98,6 +106,7 @@ class VirtualEcu:
         # wall time (time.time(), the ROS clock) of plant time 0: sensor frames carry the wall
         # time of their sample (see _send_event)
         self.wall_t0 = time.time()
+        self.waiting_for_bridge = bool(wait_for_bridge)
         self.lock = threading.RLock()
         self.counters = dict.fromkeys((
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
@@ -174,6 +183,8 @@ class VirtualEcu:
                     self.rejects[res.status] = self.rejects.get(res.status, 0) + 1
                 return
             self.counters["rx_ok"] += 1
+            if self.waiting_for_bridge:
+                self._start_clock(now)
             v = res.values
             if res.name in ("STEER_CMD", "DRIVE_CMD", "ESTOP"):
                 # integrate up to the arrival with the previous command first (zero-order hold
@@ -345,11 +356,20 @@ class VirtualEcu:
         for ev in self.sim.advance_to(now - self.t0):
             self._send_event(ev)
 
+    def _start_clock(self, now: float) -> None:
+        """Plant time 0 now (``wait_for_bridge``: the bridge's first frame)."""
+        self.waiting_for_bridge = False
+        self.t0 = now
+        self.wall_t0 = time.time()
+        self._say("bridge up: plant time 0, the launch rig rolls")
+
     def step(self, now: float | None = None) -> None:
         """Advance the plant to ``now`` (plant time ``now - t0``), apply the protections and
         send every frame that fell due."""
         with self.lock:
             now = self.clock() if now is None else now
+            if self.waiting_for_bridge:
+                return
             if self.last_steer_t is not None and not self.cmd_timeout \
                     and now - self.last_steer_t > self.cfg.steer_cmd_timeout_s:
                 self.cmd_timeout = True
@@ -384,6 +404,8 @@ class VirtualEcu:
     def next_due(self) -> float:
         """Clock time of the next thing to send: the next sensor sample (IMU/encoders at
         100 Hz, GNSS at 10 Hz) or the next DRIVER_STATUS."""
+        if self.waiting_for_bridge:
+            return self.clock() + self.cfg.loop_period_s
         sim = self.sim
         t = min(sim._next_imu, sim._next_gnss) if sim._sampled_start else 0.0
         if self.heartbeat_enabled:
@@ -452,7 +474,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
                               seed=args.seed, disturbance=not args.no_disturbance,
                               min_hold_s=args.min_hold, **sim_options(args))
-    ecu = VirtualEcu(bus, sim, verbose=True, faults=dict(args.fault))
+    ecu = VirtualEcu(bus, sim, verbose=True, faults=dict(args.fault), wait_for_bridge=True)
     stop = ecu._stop
 
     def _on_signal(signum, frame):  # noqa: ARG001

@@ -189,6 +189,32 @@ def test_virtual_ecu_keeps_the_launch_speed_while_the_rig_holds_the_bike():
     assert ecu.sim.speed_cmd == 0.0 and ecu.counters["held_drive"] == 3
 
 
+def test_virtual_ecu_waiting_for_the_bridge_starts_its_plant_at_the_first_bridge_frame():
+    """``wait_for_bridge`` (the server and the ``virtual_ecu`` script): before the bridge's
+    first frame the plant does not run and nothing is sent; plant time 0 is that frame, so
+    the launch rig rolls the bike from when the bridge is up, as the sim plant node does from
+    its own start."""
+    from bike_can_bridge.ecu import VirtualEcu
+
+    clk = Clock(50.0)
+    bus = Bus()
+    ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False),
+                     clock=clk, wait_for_bridge=True)
+    for _ in range(200):             # 2 s before the bridge is up
+        clk.t = round(clk.t + 0.01, 6)
+        ecu.step(clk.t)
+    assert ecu.sim.t == 0.0 and bus.sent == [] and ecu.next_due() > clk.t
+    ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", {"BridgeState": "IDLE"}), now=clk.t)
+    t_up = clk.t
+    for _ in range(50):
+        clk.t = round(clk.t + 0.01, 6)
+        ecu.step(clk.t)
+    assert ecu.t0 == t_up and ecu.sim.t == pytest.approx(0.5, abs=0.002)
+    names = [n for n, _v in bus.sent]
+    assert names.count("IMU_GYRO") >= 49 and "DRIVER_STATUS" in names
+    assert ecu.sim.plant.state[0] == pytest.approx(2.0, abs=0.02)   # rolled 4 m/s x 0.5 s
+
+
 @pytest.mark.parametrize("name", ["bus-off", "silent"])
 def test_virtual_ecu_fault_windows_cut_its_frames_while_the_physics_goes_on(name):
     """``bike faults run``'s CAN faults (ecu --fault): from ride time 0.2 s for 0.3 s the ECU
