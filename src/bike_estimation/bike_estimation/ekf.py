@@ -318,7 +318,7 @@ class BikeEstimator:
         self.ekf.x = x.copy()
         self.ekf.P = P.copy()
         self._seen = dict(seen)
-        for s, n in zip(self._stats.values(), streaks):
+        for s, n in zip(self._stats.values(), streaks, strict=True):
             s.consecutive_rejects = n
 
     # ------------------------------------------------------------------ public inputs
