@@ -187,10 +187,15 @@ def test_killed_balance_on_the_can_path_stops_steer_and_drive(tmp_path, ros_env)
     rep = _ride(tmp_path, ros_env, "kill:balance_node", 2.0, "--plant", "can")
     assert rep["exit_codes"]["balance_node"] == -9
     assert rep["exit_codes"]["can_bridge_node"] == 0, rep
-    assert _modes(rep)[0] == "STOPPING", rep["modes"]
-    # the supervisor misses balance after 0.5 s, or sees the bridge's SAFE_STOP first
-    assert next(m[2] for m in rep["modes"] if m[1] == "STOPPING") in (
-        "balance_lost", "can_bridge_node_error"), rep["modes"]
+    # the supervisor misses balance after its 0.5 s input timeout (checked at 20 Hz), or sees
+    # the bridge's SAFE_STOP first; a fall before that (0.54 s after the kill in 1 of 10
+    # local runs, 0.65-0.8 s in the others) goes to ESTOP at once
+    first = next(m for m in rep["modes"] if m[0] >= 0.0 and m[1] != "TRACKING")
+    if first[1] == "ESTOP":
+        assert first[2] == "fallen" and first[0] <= 0.5 + 0.05 + 0.02, rep["modes"]
+    else:
+        assert first[1] == "STOPPING" and first[2] in (
+            "balance_lost", "can_bridge_node_error"), rep["modes"]
     assert rep["fell"] and rep["truth_from"] == "/bike/state"
     logs = tmp_path / "run" / "logs"
     line = next(ln for ln in (logs / "can_bridge_node.log").read_text().splitlines()

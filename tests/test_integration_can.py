@@ -35,14 +35,15 @@ def _ride(out: Path, plant: str, env: dict) -> dict:
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.timeout(900)  # two rides (about 45 s each here); the suite default is 300 s
-@pytest.mark.flaky(reruns=1)
+@pytest.mark.flaky(reruns=2)
 @pytest.mark.ride
 def test_can_path_rides_the_short_track_like_the_sim_path(tmp_path, ros_env):
     """The CAN path (one more hop each way: bridge <-> python-can-remote server <-> ECU) rides
     the short track and its MSE is at most 3x the sim path's with the same seed (measured
     up to 2.45x, see MSE_RATIO_MAX). Two real rides on 2 shared cores; skipped where SCHED_FIFO is
-    refused (conftest.py). One retry (``reruns=1``) for a stall of the shared host; each
-    failure is still reported (``-raR``).
+    refused (conftest.py). Two retries (``reruns=2``): both rides follow the shared host's
+    load (a pair at load 3.3 gave sim 0.012, 4x its quiet-host value); each failure is still reported
+    (``-raR``).
     """
     can = _ride(tmp_path / "can", "can", ros_env)
     sim = _ride(tmp_path / "sim", "sim", ros_env)

@@ -119,6 +119,10 @@ class RunResult:
 #: On the CAN path the state timeout stays 100 ms: its state stream has gaps of 150-290 ms
 #: in a ride's first seconds, and with 30 ms the repeated fallbacks (each ramps the lean
 #: setpoint towards 0) took the CAN ride's MSE from ~0.004 to 0.5 m^2 (CI rehearsal).
+#: Tried again (2026-12-20) once the virtual ECU started its plant with the bridge: 30 ms gave
+#: 0.0026-0.0040 in 4 rides, then 0.043 in a pytest pair at load 3.3; left at 100 ms. With
+#: 100 ms a 50-100 ms state gap trips the bridge's 50 ms steer watchdog before the fallback
+#: acts (docs/can.md).
 CAN_BALANCE_PARAMS = {"actuation_delay_s": 0.004, "state_timeout_s": 0.1}
 #: balance_node in ``bike run``: state timeout 30 ms instead of the node's 50 ms default. A
 #: late state now switches to the IMU fallback (which balances; the zero command needs the IMU

@@ -239,8 +239,13 @@ class CanBridgeNode(LifecycleNode):
         if not self.context.ok():
             print(f"can_bridge_node event during shutdown: {text}", flush=True)
             return
-        log = self.get_logger()
-        (log.error if level == ERROR else log.info)(text)
+        # one logging call per severity: rclpy binds a call site to the severity of its first
+        # call and raises ValueError for any other (one shared call site made every SAFE_STOP
+        # after a "safe stop cleared" raise here: not logged, and no ERROR on /diagnostics)
+        if level == ERROR:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
         self._diag(level, text)
 
     # ------------------------------------------------------------------ ROS callbacks

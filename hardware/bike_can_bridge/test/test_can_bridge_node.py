@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 from pathlib import Path
 
 import can
@@ -119,6 +120,8 @@ def test_bridge_node_with_virtual_ecu_over_remote(ros_env, procs, tmp_path, ecu_
     assert "can_bridge_node summary" in log, log[-2000:]
     summary = json.loads(log.split("can_bridge_node summary ", 1)[1].splitlines()[0])
     assert summary["rx_decoded"] > 500 and summary["watchdog_trips"] >= 1
+    # the SAFE_STOP event was logged at once (and sent as an ERROR diagnostic)
+    assert "SAFE_STOP: steer_timeout" in log, log[-3000:]
     assert summary["bad_checksum"] == 0 and summary["repeated_counter"] == 0
     assert (tmp_path / "bridge.log").stat().st_size > 10000
     # ... and so does the ECU (in the server or its own process), exit code 0
@@ -166,3 +169,42 @@ def test_lifecycle_transitions_open_stream_disable_close(ros_env, procs, tmp_pat
     assert tail[2][2]["BridgeState"] == "IDLE"
     assert tail[-1][0] <= t_deact_done + 0.05
     assert bridge.alive()
+
+
+@pytest.mark.ros
+def test_safety_events_of_either_severity_are_logged_and_published(ros_env, monkeypatch):
+    """The core's events reach the log and /diagnostics at once, whatever came before: an
+    ERROR (SAFE_STOP) after an OK event ("safe stop cleared") from the same callback. rclpy
+    ties a logging call site to its first severity; with one call site for both, every
+    SAFE_STOP after a cleared one raised inside the sink (counted as ``sink_errors``) and was
+    neither logged nor published (seen in graph rides: no SAFE_STOP line in any bridge log)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from bike_can_bridge.bridge_core import ERROR, OK
+    from bike_can_bridge.can_bridge_node import CanBridgeNode
+    from bike_common import topics
+
+    for k, v in ros_env.items():
+        monkeypatch.setenv(k, v)
+    rclpy.init()
+    try:
+        node = CanBridgeNode()
+        got = []
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
+                                 lambda m: got.extend((s.level, s.message) for s in m.status), 10)
+        assert wait_until(lambda: rclpy.spin_once(node, timeout_sec=0.05) or
+                          node.pub_diag.get_subscription_count() > 0, timeout=10.0,
+                          what="the diagnostics subscription matched")
+        for level, text in ((OK, "safe stop cleared"), (ERROR, "SAFE_STOP: steer_timeout"),
+                            (OK, "safe stop cleared"), (ERROR, "SAFE_STOP: tilt")):
+            node.on_event(level, text)   # raised ValueError at the first ERROR before the fix
+        want = {"SAFE_STOP: steer_timeout", "SAFE_STOP: tilt", "safe stop cleared"}
+        deadline = time.monotonic() + 10.0
+        while not want <= {m for _l, m in got} and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        levels = {m: (lv[0] if isinstance(lv, bytes) else int(lv)) for lv, m in got}
+        assert levels.get("SAFE_STOP: tilt") == ERROR and levels.get("safe stop cleared") == OK, got
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
