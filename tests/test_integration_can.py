@@ -42,8 +42,8 @@ def test_can_path_rides_the_short_track_like_the_sim_path(tmp_path, ros_env):
     the short track and its MSE is at most 3x the sim path's with the same seed (measured
     up to 2.45x, see MSE_RATIO_MAX). Two real rides on 2 shared cores; skipped where SCHED_FIFO is
     refused (conftest.py). Two retries (``reruns=2``): both rides follow the shared host's
-    load (a pair at load 3.3 gave sim 0.012, 4x its quiet-host value); each failure is still reported
-    (``-raR``).
+    load (a pair at load 3.3 gave sim 0.012, 4x its quiet-host value); each failure is still
+    reported (``-raR``).
     """
     can = _ride(tmp_path / "can", "can", ros_env)
     sim = _ride(tmp_path / "sim", "sim", ros_env)
