@@ -106,12 +106,20 @@ class SupervisorConfig:
     #: ... of those, the ones whose ERROR is a stop reason: the bridge at ERROR is in
     #: SAFE_STOP (it has disabled the steer and stopped the drive), the ride is over
     diag_stop_nodes: tuple = ("can_bridge_node",)
+    #: ... once their ERROR has held this long [s] (seen by the ticks). The bridge's own steer
+    #: watchdog SAFE_STOP clears at the next command: a 50-100 ms gap of the balance commands
+    #: on a loaded host gives an ERROR of 10-50 ms that the bridge has already answered (it
+    #: stopped the drive, and runs again on the next command). Since its SAFE_STOP events reach
+    #: /diagnostics at once, such a trip ended CAN rides in STOPPING 2 s in (2 of 4 fault
+    #: rides); a bus-off or a lost driver holds its ERROR and still stops the ride.
+    diag_stop_hold_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
                      "converge_lean_std", "degraded_pos_std", "stop_lean_std", "recover_hold_s",
                      "degraded_max_s", "startup_timeout_s", "lean_limit_rate", "decel_degraded",
-                     "decel_stopping", "soft_start_lean_rate", "startup_stop_hold_s"):
+                     "decel_stopping", "soft_start_lean_rate", "startup_stop_hold_s",
+                     "diag_stop_hold_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SupervisorError(f"{name} must be finite and > 0, got {v!r}")
@@ -184,6 +192,7 @@ class Supervisor:
         self.plant_fallen = False
         self.gnss_fix = True
         self.diag_errors: dict[str, bool] = {}
+        self._diag_error_since: dict[str, float] = {}
         self.estop_requested = False
         self._converged_since: float | None = None
         self._startup_stop_since: float | None = None
@@ -340,8 +349,12 @@ class Supervisor:
             if fresh[k] and self._rate_low(k, now):
                 degrade.append(f"{k}_rate_low")
         for name, err in sorted(self.diag_errors.items()):
-            if err:
-                (stop if name in c.diag_stop_nodes else degrade).append(f"{name}_error")
+            if not err:
+                self._diag_error_since.pop(name, None)
+            elif name not in c.diag_stop_nodes:
+                degrade.append(f"{name}_error")
+            elif now - self._diag_error_since.setdefault(name, now) >= c.diag_stop_hold_s - 1e-9:
+                stop.append(f"{name}_error")
         return self._fatal(), stop, degrade
 
     def _ready(self, now: float) -> bool:

@@ -82,6 +82,8 @@ PARAMS = (
               1.0, 600.0),
     ParamSpec("startup_stop_hold_s", _D.startup_stop_hold_s, "in STARTUP a stop reason must "
               "hold this long before STOPPING [s]", 0.05, 60.0),
+    ParamSpec("diag_stop_hold_s", _D.diag_stop_hold_s, "an ERROR of the bridge's diagnostics "
+              "must hold this long before STOPPING [s]", 0.01, 5.0),
     ParamSpec("max_lean", _D.max_lean, "lean-setpoint limit in TRACKING [rad]", 0.0, 1.0),
     ParamSpec("degraded_lean", _D.degraded_lean, "lean-setpoint limit in DEGRADED [rad]",
               0.0, 1.0),
@@ -107,7 +109,7 @@ def _config(p: dict) -> SupervisorConfig:
                                                  "balance", "plant")}
     names = ("converge_pos_std", "converge_lean_std", "converge_hold_s", "degraded_pos_std",
              "stop_lean_std", "recover_hold_s", "degraded_max_s", "startup_timeout_s",
-             "startup_stop_hold_s",
+             "startup_stop_hold_s", "diag_stop_hold_s",
              "max_lean", "degraded_lean", "lean_limit_rate", "soft_start_s",
              "soft_start_lean_rate", "degraded_speed",
              "decel_degraded", "decel_stopping", "stopped_speed")

@@ -253,6 +253,23 @@ def test_node_errors_on_diagnostics_estimator_degrades_bridge_stops():
     snap = g.run(0.1)
     assert snap.mode == DEGRADED and "estimator_node_error" in snap.reasons
     g.sup.on_diagnostic("can_bridge_node", 2)
+    snap = g.run(0.15)   # held for diag_stop_hold_s (0.1 s) at the 20 Hz ticks
+    assert snap.mode == STOPPING and "can_bridge_node_error" in snap.reasons
+
+
+def test_a_bridge_error_that_clears_within_the_hold_does_not_end_the_ride():
+    """The bridge's steer watchdog trips on a 50-100 ms gap of the balance commands and clears
+    at the next one (an ERROR then an OK on /diagnostics): it answered the gap itself (drive
+    stopped, back on the next command), the ride goes on. One that holds 0.1 s stops it."""
+    g = Graph()
+    g.tracking()
+    for _ in range(5):               # five trips of 60 ms, 1 s apart
+        g.sup.on_diagnostic("can_bridge_node", 2)
+        g.run(0.06)
+        g.sup.on_diagnostic("can_bridge_node", 0)
+        assert g.run(0.94).mode == TRACKING, g.sup.reasons
+    g.sup.on_diagnostic("can_bridge_node", 2)
+    assert g.run(0.05).mode == TRACKING
     snap = g.run(0.1)
     assert snap.mode == STOPPING and "can_bridge_node_error" in snap.reasons
 
