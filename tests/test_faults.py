@@ -44,8 +44,12 @@ def test_fault_specs():
     assert plant_params(parse_fault("kill:supervisor"), 2.0) == {}
     assert ecu_faults(parse_fault("can-bus-off:0.5"), 2.0) == ["bus-off:2:0.5"]
     assert ecu_faults(parse_fault("ecu-silent"), 2.5) == ["silent:2.5"]
+    assert ecu_faults(parse_fault("imu-dropout:0.1"), 2.0) == ["imu-dropout:2:0.1"]
+    assert ecu_faults(parse_fault("gnss-loss:0"), 2.0) == ["gnss-loss:2"]    # for good
     assert needed_plant(parse_fault("kill:can_bridge_node")) == "can"
-    assert needed_plant(parse_fault("gnss-loss:1")) == "sim"
+    assert needed_plant(parse_fault("steer-encoder-loss")) == "sim"
+    assert needed_plant(parse_fault("gnss-loss:1")) is None      # sim plant node or ECU
+    assert needed_plant(parse_fault("imu-dropout:0.1")) is None
     assert needed_plant(parse_fault("disk-full")) is None
     for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full:3", "gnss-loss:-1",
                 "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus"):
@@ -149,8 +153,9 @@ def test_killed_chain_node_on_the_whipple_plant_gives_a_controlled_stop(tmp_path
 
 
 @ride_case
-def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
-    rep = _ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6")
+@pytest.mark.parametrize("plant", ["sim", "can"])   # can: the virtual ECU stops the frames
+def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env, plant):
+    rep = _ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6", "--plant", plant)
     modes = _modes(rep)
     assert modes[:2] == ["DEGRADED", "TRACKING"], rep["modes"]
     assert next(m[2] for m in rep["modes"] if m[1] == "DEGRADED") == "gnss_lost"
@@ -158,8 +163,9 @@ def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
 
 
 @ride_case
-def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env):
-    rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4")
+@pytest.mark.parametrize("plant", ["sim", "can"])
+def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env, plant):
+    rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4", "--plant", plant)
     assert "STOPPING" not in _modes(rep) and "ESTOP" not in _modes(rep), rep["modes"]
     assert not rep["fell"] and rep["reason"] == "fault-window", rep
 

@@ -5,11 +5,12 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
 * ``kill:NODE``: SIGKILL of one process of the graph at ride time T, by the orchestrator (by
   pid): ``mpc_node``, ``estimator_node``, ``balance_node``, ``supervisor``, ``recorder``, and
   on the CAN path ``can_bridge_node``;
-* ``gnss-loss:SECONDS`` (0 = for good), ``imu-dropout:SECONDS``: the sim plant stops publishing
-  that sensor; ``steer-encoder-loss[:SECONDS]``, ``wheel-encoder-loss[:SECONDS]`` (default for
-  good): that encoder reads NaN; ``clock-jump:SECONDS`` (either sign): the plant clock, every
-  stamp it publishes, steps once (``plant_node`` parameters ``fault_*``; the physics and the
-  ground truth go on);
+* ``gnss-loss:SECONDS`` (0 = for good), ``imu-dropout:SECONDS``: the plant stops publishing
+  that sensor (the sim plant node; on the CAN path the virtual ECU stops sending its frames);
+  sim path only: ``steer-encoder-loss[:SECONDS]``, ``wheel-encoder-loss[:SECONDS]`` (default
+  for good): that encoder reads NaN; ``clock-jump:SECONDS`` (either sign): the plant clock,
+  every stamp it publishes, steps once (``plant_node`` parameters ``fault_*``; the physics and
+  the ground truth go on);
 * ``can-bus-off:SECONDS`` and ``ecu-silent`` (CAN path): the virtual ECU neither sends nor
   takes a frame for that long / sends nothing from T on (its ``--fault``; the physics goes on
   inside it);
@@ -37,7 +38,7 @@ from pathlib import Path
 from bike_common import topics
 
 #: Fault kinds, and the plant (``--plant``) each needs (None: either).
-KINDS = {"kill": None, "gnss-loss": "sim", "imu-dropout": "sim",
+KINDS = {"kill": None, "gnss-loss": None, "imu-dropout": None,
          "steer-encoder-loss": "sim", "wheel-encoder-loss": "sim", "clock-jump": "sim",
          "can-bus-off": "can", "ecu-silent": "can", "disk-full": None}
 #: The process names a ``kill`` may name, and the plant a kill needs.
@@ -131,6 +132,8 @@ def ecu_faults(fault: Fault, at: float) -> list[str]:
         return [f"bus-off:{at:g}:{fault.seconds:g}"]
     if fault.kind == "ecu-silent":
         return [f"silent:{at:g}"]
+    if fault.kind in ("imu-dropout", "gnss-loss"):   # SECONDS 0: for good, as on plant_node
+        return [f"{fault.kind}:{at:g}" + (f":{fault.seconds:g}" if fault.seconds else "")]
     return []
 
 

@@ -39,7 +39,7 @@ def ecu_arguments(p: argparse.ArgumentParser) -> None:
 
 
 #: fault names of the virtual ECU (VirtualEcu, docs/safety.md)
-ECU_FAULTS = ("bus-off", "silent")
+ECU_FAULTS = ("bus-off", "silent", "imu-dropout", "gnss-loss")
 
 
 def ecu_fault(text: str):

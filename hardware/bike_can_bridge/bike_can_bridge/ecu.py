@@ -25,8 +25,10 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
   drive. An e-stop always stops the drive;
 * fault injection for ``bike faults run`` (``--fault NAME:AT[:SECONDS]``, ride time since the
   launch rig's release, :mod:`bike_common.fault_windows`): ``bus-off`` (no frame in or out
-  for SECONDS, as a driver whose CAN controller went bus-off) and ``silent`` (nothing sent
-  from AT on, for SECONDS or for good); the physics goes on.
+  for SECONDS, as a driver whose CAN controller went bus-off), ``silent`` (nothing sent
+  from AT on, for SECONDS or for good), ``imu-dropout`` and ``gnss-loss`` (that sensor's
+  frames are not sent, as ``plant_node``'s faults of the same names; counted in
+  ``sensor_fault_dropped``); the physics goes on.
 
 Use it in-process (``VirtualEcu(bus, ...)``, :meth:`VirtualEcu.start_thread`) or as the console
 script ``virtual_ecu`` / ``bike can ecu``.
@@ -112,7 +114,7 @@ class VirtualEcu:
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
             "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
             "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts",
-            "rx_fault_dropped", "tx_fault_dropped", "held_drive"), 0)
+            "rx_fault_dropped", "tx_fault_dropped", "held_drive", "sensor_fault_dropped"), 0)
         self.rejects: dict[str, int] = {}
         #: injected faults (``bus-off``, ``silent``: FaultWindow by name)
         self.faults_injected = FaultSchedule(
@@ -291,6 +293,10 @@ class VirtualEcu:
         round to sending (scheduling jitter of a Python loop on a loaded machine, up to tens of
         ms, which the estimator and the balance PID would see as sample-interval jitter)."""
         ts = self.wall_t0 + ev.t
+        if (ev.kind == "imu" and self._fault("imu-dropout")) or (
+                ev.kind == "gnss" and self._fault("gnss-loss")):
+            self.counters["sensor_fault_dropped"] += 1
+            return
         if ev.kind == "imu":
             self.send_lags.append(time.time() - ts)
             c = self._group_counter["imu"] = (self._group_counter["imu"] + 1) & 0x0F

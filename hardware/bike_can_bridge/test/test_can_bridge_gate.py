@@ -215,6 +215,46 @@ def test_virtual_ecu_waiting_for_the_bridge_starts_its_plant_at_the_first_bridge
     assert ecu.sim.plant.state[0] == pytest.approx(2.0, abs=0.02)   # rolled 4 m/s x 0.5 s
 
 
+@pytest.mark.parametrize("name, kind, frames", [("imu-dropout", "imu", ("IMU_GYRO", "IMU_ACCEL")),
+                                                ("gnss-loss", "gnss", ("GNSS_LAT", "GNSS_LON",
+                                                                       "GNSS_ACC"))])
+def test_virtual_ecu_sensor_faults_cut_that_sensors_frames_only(name, kind, frames):
+    """``bike faults run imu-dropout:S / gnss-loss:S --plant can``: from ride time 0.2 s for
+    0.3 s the ECU sends none of that sensor's frames (counted), every other frame goes on,
+    and the plant integrates throughout, as the sim plant node's faults of the same names."""
+    from bike_can_bridge.ecu import VirtualEcu
+    from bike_common.fault_windows import FaultWindow
+
+    clk = Clock(50.0)
+    bus = Bus()
+    ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False,
+                                              min_hold_s=0.0),
+                     clock=clk, faults={name: FaultWindow(0.2, 0.3)})
+    ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+               now=clk.t)
+    sent_at = []                     # (plant time after the step, frame name)
+    for _ in range(80):              # 0.8 s
+        clk.t = round(clk.t + 0.01, 6)
+        n = len(bus.sent)
+        ecu.handle(CODEC.encode("BRIDGE_HEARTBEAT", {"BridgeState": "ACTIVE"}), now=clk.t)
+        ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
+                   now=clk.t)
+        ecu.step(clk.t)
+        sent_at += [(ecu.sim.t, nm) for nm, _v in bus.sent[n:]]
+    t_rel = ecu.faults_injected.t_release      # ride time = plant time - t_rel
+    assert t_rel is not None
+    inside = [nm for t, nm in sent_at if 0.22 <= t - t_rel <= 0.48]
+    before = [nm for t, nm in sent_at if t - t_rel < 0.18]
+    after = [nm for t, nm in sent_at if t - t_rel > 0.52]
+    assert not set(frames) & set(inside), inside
+    assert "STEER_ENC" in inside and "DRIVER_STATUS" in inside      # the others go on
+    for part in (before, after):
+        assert set(frames) <= set(part), part
+    period = 0.01 if kind == "imu" else 0.1
+    assert ecu.counters["sensor_fault_dropped"] == pytest.approx(0.3 / period, abs=1)
+    assert ecu.sim.t == pytest.approx(0.8, abs=0.02)
+
+
 @pytest.mark.parametrize("name", ["bus-off", "silent"])
 def test_virtual_ecu_fault_windows_cut_its_frames_while_the_physics_goes_on(name):
     """``bike faults run``'s CAN faults (ecu --fault): from ride time 0.2 s for 0.3 s the ECU
