@@ -215,13 +215,9 @@ def test_virtual_ecu_waiting_for_the_bridge_starts_its_plant_at_the_first_bridge
     assert ecu.sim.plant.state[0] == pytest.approx(2.0, abs=0.02)   # rolled 4 m/s x 0.5 s
 
 
-@pytest.mark.parametrize("name, kind, frames", [("imu-dropout", "imu", ("IMU_GYRO", "IMU_ACCEL")),
-                                                ("gnss-loss", "gnss", ("GNSS_LAT", "GNSS_LON",
-                                                                       "GNSS_ACC"))])
-def test_virtual_ecu_sensor_faults_cut_that_sensors_frames_only(name, kind, frames):
-    """``bike faults run imu-dropout:S / gnss-loss:S --plant can``: from ride time 0.2 s for
-    0.3 s the ECU sends none of that sensor's frames (counted), every other frame goes on,
-    and the plant integrates throughout, as the sim plant node's faults of the same names."""
+def _ecu_with_fault(name: str):
+    """A virtual ECU (injected clock, recording bus) with fault ``name`` from ride time 0.2 s
+    for 0.3 s, released by a first enabled steer command (ride time 0 there)."""
     from bike_can_bridge.ecu import VirtualEcu
     from bike_common.fault_windows import FaultWindow
 
@@ -232,6 +228,17 @@ def test_virtual_ecu_sensor_faults_cut_that_sensors_frames_only(name, kind, fram
                      clock=clk, faults={name: FaultWindow(0.2, 0.3)})
     ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
                now=clk.t)
+    return ecu, bus, clk
+
+
+@pytest.mark.parametrize("name, kind, frames", [("imu-dropout", "imu", ("IMU_GYRO", "IMU_ACCEL")),
+                                                ("gnss-loss", "gnss", ("GNSS_LAT", "GNSS_LON",
+                                                                       "GNSS_ACC"))])
+def test_virtual_ecu_sensor_faults_cut_that_sensors_frames_only(name, kind, frames):
+    """``bike faults run imu-dropout:S / gnss-loss:S --plant can``: from ride time 0.2 s for
+    0.3 s the ECU sends none of that sensor's frames (counted), every other frame goes on,
+    and the plant integrates throughout, as the sim plant node's faults of the same names."""
+    ecu, bus, clk = _ecu_with_fault(name)
     sent_at = []                     # (plant time after the step, frame name)
     for _ in range(80):              # 0.8 s
         clk.t = round(clk.t + 0.01, 6)
@@ -260,17 +267,7 @@ def test_virtual_ecu_fault_windows_cut_its_frames_while_the_physics_goes_on(name
     """``bike faults run``'s CAN faults (ecu --fault): from ride time 0.2 s for 0.3 s the ECU
     sends nothing (bus-off and silent) and, bus-off only, takes no frame; before and after it
     sends its 100 Hz sensor frames; the plant integrates throughout."""
-    from bike_can_bridge.ecu import VirtualEcu
-    from bike_common.fault_windows import FaultWindow
-
-    clk = Clock(50.0)
-    bus = Bus()
-    ecu = VirtualEcu(bus, VirtualEcu.make_sim(track=None, speed=4.0, disturbance=False,
-                                              min_hold_s=0.0),
-                     clock=clk, faults={name: FaultWindow(0.2, 0.3)})
-    # the first enabled steer command releases the rig (ride time 0 there)
-    ecu.handle(CODEC.encode("STEER_CMD", {"SteerRateCmd": 0.0, "SteerEnable": "ENABLED"}),
-               now=clk.t)
+    ecu, bus, clk = _ecu_with_fault(name)
     t_rel = None
     sent_in, sent_out, applied_in = 0, 0, 0
     for k in range(1, 81):   # 0.8 s at 100 Hz
