@@ -54,6 +54,25 @@ def make_executor(kind: str | None = None, context=None) -> SingleThreadedExecut
     return SingleThreadedExecutor(context=context)
 
 
+#: what pybind11 raises when a Python exception interrupts its conversion of a C++ value to
+#: Python (the message that ``take_message`` hands over)
+_MASKED = "Unable to convert call argument"
+
+
+def take(sub):
+    """``sub``'s next message (``take_message``: None when there is none). A SIGINT that
+    arrives while pybind11 converts the message raises KeyboardInterrupt inside the
+    conversion, and pybind11 reports it as ``RuntimeError: Unable to convert call argument
+    '0' to Python object``: that is the interrupt, raised here as one, so that a node stopped
+    by SIGINT exits 0 (a CI run saw estimator_node exit 1 with that error at its SIGINT)."""
+    try:
+        return sub.handle.take_message(sub.msg_type, sub.raw)
+    except RuntimeError as exc:
+        if _MASKED in str(exc):
+            raise KeyboardInterrupt from exc
+        raise
+
+
 def _is_coroutine(cb) -> bool:
     return inspect.iscoroutinefunction(cb)
 
@@ -247,7 +266,7 @@ class LeanExecutor(SingleThreadedExecutor):
         if ready_subs:
             for sub in plan.subs:
                 if sub.handle.pointer in ready_subs:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    taken = take(sub)
                     if taken is None:
                         continue
                     worked = True

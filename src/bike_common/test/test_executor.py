@@ -184,3 +184,29 @@ def test_qos_events_reach_their_callbacks(rcl):
     assert ex.fallbacks > 0
     ex.shutdown()
     node.destroy_node()
+
+
+def test_an_interrupt_masked_by_the_message_conversion_is_an_interrupt():
+    """pybind11 turns a KeyboardInterrupt raised while it converts a taken message into a
+    RuntimeError (what SIGINT at the wrong instant gave in CI); ``take`` raises it as the
+    interrupt it was, and lets every other error through unchanged."""
+    from types import SimpleNamespace
+
+    from bike_common.executor import take
+
+    def sub_raising(exc):
+        def take_message(msg_type, raw):
+            raise exc
+        return SimpleNamespace(handle=SimpleNamespace(take_message=take_message),
+                               msg_type=object, raw=False)
+
+    masked = RuntimeError("Unable to convert call argument '0' to Python object (#define "
+                          "PYBIND11_DETAILED_ERROR_MESSAGES or compile in debug mode for "
+                          "details)")
+    with pytest.raises(KeyboardInterrupt):
+        take(sub_raising(masked))
+    with pytest.raises(RuntimeError, match="other"):
+        take(sub_raising(RuntimeError("other")))
+    ok = SimpleNamespace(handle=SimpleNamespace(take_message=lambda t, r: ("msg", "info")),
+                         msg_type=object, raw=False)
+    assert take(ok) == ("msg", "info")
