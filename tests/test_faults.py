@@ -17,15 +17,18 @@ import sys
 import pytest
 
 from bike_bringup.faults import (
+    LOCKSTEP_KILLS,
     Fault,
     FaultError,
     ecu_faults,
+    lockstep_takes,
     needed_plant,
     parse_fault,
     plant_params,
     run_fault,
     unjump,
 )
+from bike_sim.lockstep import DROPPABLE
 
 
 def test_fault_specs():
@@ -57,13 +60,20 @@ def test_fault_specs():
             parse_fault(bad)
 
 
-def test_lockstep_takes_only_the_sim_plants_own_faults():
-    """A killed node would stop a lockstep plant for good (it waits for its answer); the CAN
-    path has no lockstep; a clock step would move the lockstep graph's own clock."""
-    for fault, plant in (("kill:mpc_node", "sim"), ("disk-full", "sim"),
+def test_lockstep_takes_the_faults_it_can_go_on_without():
+    """Balance and the estimator answer every tick (a lockstep plant would wait for them for
+    good); the CAN path has no lockstep; a clock step would move the lockstep graph's own
+    clock. The MPC, the supervisor and the recorder can go: the plant holds while one is
+    killed and goes on without it (bike_sim.lockstep.DROPPABLE)."""
+    for fault, plant in (("kill:estimator_node", "sim"), ("kill:balance_node", "sim"),
                          ("gnss-loss:1", "can"), ("clock-jump:10", "sim")):
+        assert not lockstep_takes(parse_fault(fault), plant)
         with pytest.raises(FaultError, match="needs the wall clock"):
             run_fault(parse_fault(fault), 1.0, plant=plant, lockstep=True)
+    for fault in ("kill:mpc_node", "kill:supervisor", "kill:recorder", "disk-full",
+                  "gnss-loss:1", "imu-dropout:0.1", "steer-encoder-loss"):
+        assert lockstep_takes(parse_fault(fault)), fault
+    assert set(LOCKSTEP_KILLS) == set(DROPPABLE)
 
 
 def test_a_fault_on_the_wrong_plant_is_refused_before_any_process_starts():
@@ -135,15 +145,11 @@ def _modes(rep) -> list[str]:
     return after[1:] if after[:1] == ["TRACKING"] else after
 
 
-@ride_case
-@pytest.mark.parametrize("at", [2.0, 4.5])   # on the straight; at the first curve (29 m)
-@pytest.mark.parametrize("node, reason", [("mpc_node", "mpc_lost"),
-                                          ("estimator_node", "state_lost")])
-def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason, at):
-    """At 20 km/h, killed on the straight (2 s) or where the first curve begins (4.5 s: the
-    bike released at 4 m, at about 29 m; the curve is 30-43 m): a controlled stop within
-    25 m, no fall while faster than 1 m/s."""
-    rep = _ride(tmp_path, ros_env, f"kill:{node}", at, "--speed-kmh", "20")
+#: the marks of a real-time graph ride (ride_case), for one case of a parametrized test
+RIDE_MARKS = (pytest.mark.flaky(reruns=2), pytest.mark.ride)
+
+
+def _controlled_stop(rep, node: str, reason: str) -> None:
     assert rep["exit_codes"][node] == -9
     modes = _modes(rep)
     if modes[:1] == ["DEGRADED"]:
@@ -162,15 +168,39 @@ def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reas
     assert rep["max_lean_deg"] < 12.0, rep
 
 
+@lockstep_case
+@pytest.mark.parametrize("at", [2.0, 4.5])   # on the straight; at the first curve (29 m)
+def test_killed_mpc_gives_a_controlled_stop(tmp_path, ros_env, at):
+    """At 20 km/h, the MPC killed on the straight (2 s) or where the first curve begins
+    (4.5 s: the bike released at 4 m, at about 29 m; the curve is 30-43 m), in lockstep (the
+    plant holds while it is killed, then goes on without it): a controlled stop within 25 m,
+    no fall while faster than 1 m/s."""
+    rep = _ride(tmp_path, ros_env, "kill:mpc_node", at, "--speed-kmh", "20", "--lockstep")
+    _controlled_stop(rep, "mpc_node", "mpc_lost")
+
+
 @ride_case
-@pytest.mark.parametrize("node", ["mpc_node", "estimator_node"])
+@pytest.mark.parametrize("at", [2.0, 4.5])
+def test_killed_estimator_gives_a_controlled_stop(tmp_path, ros_env, at):
+    """As the MPC's, the estimator killed: real time (every lockstep tick waits for its
+    state); balance goes on on its IMU fallback."""
+    rep = _ride(tmp_path, ros_env, "kill:estimator_node", at, "--speed-kmh", "20")
+    _controlled_stop(rep, "estimator_node", "state_lost")
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.parametrize("node, extra", [
+    pytest.param("mpc_node", ("--lockstep",), id="mpc_node"),
+    pytest.param("estimator_node", (), marks=RIDE_MARKS, id="estimator_node")])
 def test_killed_chain_node_on_the_whipple_plant_gives_a_controlled_stop(tmp_path, ros_env,
-                                                                        node):
+                                                                        node, extra):
     """The MPC or the estimator killed on the Carvallo-Whipple plant at 14 km/h (the estimator
     with its Whipple roll model; without it, balance on its IMU fallback, driven by each IMU
     sample): a controlled stop within 25 m, no fall while faster than 1 m/s (measured 8.9 m and
-    12.7-13.6 m; at 20 km/h 18.3 m and 21.8-23.4 m, docs/safety.md)."""
-    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--plant-model", "whipple")
+    12.7-13.6 m; at 20 km/h 18.3 m and 21.8-23.4 m, docs/safety.md). The MPC's in lockstep,
+    the estimator's in real time."""
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--plant-model", "whipple", *extra)
     assert _modes(rep)[0] == "STOPPING", rep["modes"]
     assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
     if rep["fell"]:
@@ -217,11 +247,12 @@ def test_imu_dropout_of_100ms_on_the_can_path_keeps_riding(tmp_path, ros_env):
                        "--plant", "can"))
 
 
-@ride_case
+@lockstep_case
 def test_killed_supervisor_plant_and_balance_stop_on_their_own(tmp_path, ros_env):
-    """Supervisor silent for 200 ms: the plant ramps its drive down, balance's lean limit goes
-    to 0, the MPC stands by: a controlled stop without any supervisor mode after the fault."""
-    rep = _ride(tmp_path, ros_env, "kill:supervisor", 2.0, "--speed-kmh", "20")
+    """Supervisor silent for 200 ms (of plant time: in lockstep): the plant ramps its drive
+    down, balance's lean limit goes to 0, the MPC stands by: a controlled stop without any
+    supervisor mode after the fault."""
+    rep = _ride(tmp_path, ros_env, "kill:supervisor", 2.0, "--speed-kmh", "20", "--lockstep")
     assert rep["exit_codes"]["supervisor"] == -9 and _modes(rep) == []
     assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
     if rep["fell"]:
@@ -265,13 +296,14 @@ def _after(rep) -> list[str]:
     return [m[1] for m in rep["modes"] if m[0] >= 0.0]
 
 
-@ride_case
+@lockstep_case
 @pytest.mark.parametrize("fault", ["kill:recorder", "disk-full"])
 def test_recording_faults_leave_the_ride_alone(tmp_path, ros_env, fault):
-    """Recorder killed or its disk full at 2 s: the ride goes on untouched (outcome from the
+    """Recorder killed or its disk full at 2 s (lockstep: the plant holds while the recorder
+    writes what it holds, then the fault): the ride goes on untouched (outcome from the
     orchestrator's own subscriptions), what was written reads (directly or salvaged) up to
     within 1.5 s of the fault."""
-    rep = _ride(tmp_path, ros_env, fault, 2.0, "--window", "4")
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--window", "4", "--lockstep")
     assert rep["outcome_from"] == "orchestrator"
     assert not rep["fell"] and not {"STOPPING", "ESTOP", "DEGRADED"} & set(_after(rep)), rep
     assert rep["recording_ok"] and rep["recorded_until_s"] >= -1.5, rep

@@ -9,6 +9,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>bike_common</exec_depend>
   <exec_depend>bike_model</exec_depend>
   <exec_depend>bike_msgs</exec_depend>

@@ -28,6 +28,10 @@ class FaultHooks:
         self.cfg, self.group, self.mcap_path = cfg, group, mcap_path
         self.frozen = None
         self.thaw_at = math.inf
+        #: lockstep: the plant holds at the fault's tick (``lockstep_hold_at_s``) while the
+        #: fault is injected, and resumes once it is (a killed process reaped first)
+        self.lockstep_hold = bool(cfg.lockstep and (cfg.fault_kill or cfg.fault_disk_full))
+        self.of_recording = bool(cfg.fault_disk_full or cfg.fault_kill == "recorder")
 
     def _proc(self, name: str):
         return next(p for p in self.group.procs if p.name == name)
@@ -36,8 +40,11 @@ class FaultHooks:
         """Inject every configured fault now; what was done, for the progress line."""
         cfg, what = self.cfg, ""
         if cfg.fault_kill:
-            self._proc(cfg.fault_kill).popen.kill()   # SIGKILL, by pid; reaped by stop_all
+            proc = self._proc(cfg.fault_kill)
+            proc.popen.kill()   # SIGKILL, by pid; reaped by stop_all
             what = f": SIGKILL {cfg.fault_kill}"
+            if self.lockstep_hold:   # gone before the plant resumes: nothing more of it
+                proc.popen.wait(timeout=10.0)
         if cfg.fault_freeze:
             self.frozen = self._proc(cfg.fault_freeze)
             self.frozen.popen.send_signal(signal.SIGSTOP)   # by pid; SIGCONT in poll/close

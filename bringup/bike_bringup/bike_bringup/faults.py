@@ -18,11 +18,14 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
   file size limit, RLIMIT_FSIZE, to the file's size then: every later write fails as on a
   full disk).
 
-``lockstep`` (``bike faults run --lockstep``): the faults the sim plant injects itself into its
-samples (:data:`LOCKSTEP_FAULTS`) on a lockstep graph (docs/graph.md), so the ride is
-the same on any host; a killed or frozen process, a full disk, a clock step or a CAN fault
-needs the wall clock (a lockstep plant waits for the node that is gone; a clock step would
-move the lockstep graph's own clock) and is refused with that reason.
+``lockstep`` (``bike faults run --lockstep``): on a lockstep graph (docs/graph.md), so the
+ride is the same on any host: the faults the sim plant injects itself into its samples
+(:data:`LOCKSTEP_FAULTS`), and the kills of :data:`LOCKSTEP_KILLS` and ``disk-full``, which
+the orchestrator injects while the plant holds between two answered ticks
+(``lockstep_hold_at_s``); the plant then goes on without the killed node (``lockstep_drop``,
+bike_sim.lockstep). A kill of a node every tick waits for (balance, the estimator), a frozen
+process, a clock step or a CAN fault needs the wall clock (a clock step would move the
+lockstep graph's own clock) and is refused with that reason.
 
 Ride time is plant time since the launcher released the bike. The plant keeps running (a
 fault never stops the physics) until the bike has stopped or fallen, the goal, or 20 s after
@@ -56,6 +59,8 @@ RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: The faults a lockstep ride can take: those the sim plant injects into its own samples.
 #: (A clock step is not one: it would step the lockstep graph's own clock, /clock.)
 LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss")
+#: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
+LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder")
 #: Below this speed [m/s] the bike counts as stopped.
 STOPPED_SPEED = 0.1
 #: ``max_lean_deg`` is taken while the bike is at least this fast [m/s] (issue 16: "does not
@@ -116,6 +121,14 @@ def parse_fault(text: str) -> Fault:
     return Fault(kind, arg)
 
 
+def lockstep_takes(fault: Fault, plant: str = "sim") -> bool:
+    """True when a lockstep ride can take ``fault`` (see the module docstring)."""
+    if plant != "sim":
+        return False
+    return (fault.kind in LOCKSTEP_FAULTS or fault.kind == "disk-full"
+            or (fault.kind == "kill" and fault.arg in LOCKSTEP_KILLS))
+
+
 def needed_plant(fault: Fault) -> str | None:
     """``sim`` or ``can`` where the fault is injected by that plant only (None: either)."""
     return KILLABLE[fault.arg] if fault.kind == "kill" else KINDS[fault.kind]
@@ -157,10 +170,16 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
     need = needed_plant(fault)
     if need is not None and plant != need:
         raise FaultError(f"{fault.name} is injected on the {need} path: use --plant {need}")
-    if lockstep and (plant != "sim" or fault.kind not in LOCKSTEP_FAULTS):
+    if lockstep and not lockstep_takes(fault, plant):
         raise FaultError(f"{fault.name} on --plant {plant} needs the wall clock: --lockstep "
                          "takes the sim plant's own sensor faults "
-                         f"({', '.join(LOCKSTEP_FAULTS)})")
+                         f"({', '.join(LOCKSTEP_FAULTS)}), disk-full and kill:NODE of "
+                         f"{', '.join(LOCKSTEP_KILLS)}")
+    params = plant_params(fault, at)
+    if lockstep and fault.kind in ("kill", "disk-full"):   # injected while the plant holds
+        params["lockstep_hold_at_s"] = float(at)
+        if fault.kind == "kill":
+            params["lockstep_drop"] = fault.arg
     cfg = RunConfig(track=track, speed_kmh=speed_kmh, seed=seed, out_dir=out_dir, plant=plant,
                     plant_model=plant_model, whipple_params=whipple_params, mu=mu,
                     tyre=tyre, steer=steer, truth_perturb=truth_perturb,
@@ -169,7 +188,7 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
                     fault_disk_full=fault.kind == "disk-full",
                     fault_window_s=window_s, ecu_faults=ecu_faults(fault, at),
                     lockstep=lockstep, realtime=not lockstep,
-                    node_params={"plant": plant_params(fault, at)} if plant == "sim" else {})
+                    node_params={"plant": params} if plant == "sim" else {})
     result = run_graph(cfg)
     rep = fault_report(result.mcap, fault, at, live=result.live)
     rep["reason"] = result.reason

@@ -278,11 +278,21 @@ def run_graph(cfg: RunConfig) -> RunResult:
             monitor.spin(0.1)
             if cfg.fault_at_s is not None and fault_ride_t is None:
                 rt = monitor.ride_time()
-                if rt is not None and rt >= cfg.fault_at_s:
+                held = monitor.plant is not None and monitor.plant.lockstep_held
+                if rt is not None and (held if hooks.lockstep_hold else rt >= cfg.fault_at_s):
                     fault_ride_t = rt
                     result_fault_t = monitor.plant.sim_time
                     t_end = time.monotonic() + cfg.fault_window_s + 5.0
+                    if hooks.lockstep_hold and hooks.of_recording:
+                        # the recorder, on the wall clock, lags the lockstep plant: it
+                        # writes what it holds (its chunk period) before its fault
+                        monitor.spin(LOCKSTEP_RECORDER_CATCH_UP_S)
                     _say(cfg, f"FAULT at ride time {rt:.2f} s{hooks.inject()}")
+                    if hooks.lockstep_hold:   # the plant goes on without the killed node
+                        why = monitor.call_trigger("/plant_node/lockstep_resume",
+                                                   time.monotonic() + cfg.match_timeout_s)
+                        if why:
+                            raise RuntimeError(f"lockstep: the plant did not resume: {why}")
             thawed = hooks.poll()
             if thawed:
                 _say(cfg, thawed)
@@ -340,6 +350,9 @@ def run_graph(cfg: RunConfig) -> RunResult:
 
 #: lockstep: wall time the recorder gets after the goal before the graph is stopped [s]
 LOCKSTEP_DRAIN_S = 2.0
+#: lockstep: wall time the plant holds before a fault of the recording (kill:recorder,
+#: disk-full) so the recorder has written what it holds: its 1 s chunk period and slack [s]
+LOCKSTEP_RECORDER_CATCH_UP_S = 1.5
 
 #: lockstep: what the recorder must have subscribed before the plant's first tick (it polls the
 #: graph for topics: a tick published before would be missing from the recording)

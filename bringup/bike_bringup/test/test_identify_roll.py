@@ -123,6 +123,7 @@ def test_bad_recordings_are_named_not_fitted(tmp_path):
 
 
 @pytest.mark.ros
+@pytest.mark.ride   # the session's real-time ride (conftest.sim_short_ride)
 def test_on_the_graph_ride_the_nominal_comes_back(sim_short_ride, tmp_path):
     """The session's sim ride (tests/integration_graph.py --plant sim, real time: the
     Whipple plant, adams tyres, truth = the nominal paper set, 0.515 m). Measured: 0.527 m on

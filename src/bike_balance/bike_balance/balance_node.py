@@ -65,6 +65,7 @@ from bike_common.node import (
     DEFAULT_PUB_QOS,
     DEFAULT_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     SENSOR_QOS,
     WARN,
@@ -303,9 +304,14 @@ class BalanceNode(Node):
         self._pending: BikeState | None = None  # a grid state waiting for the MPC's answer
         self._sup_pending: list = []    # lockstep: supervisor statuses not applied yet
         self._ls_now = 0.0              # lockstep: stamp of the newest state
+        self._mpc_dropped = False   # lockstep: the ride goes on without the MPC (a kill)
         if self.lockstep:
+            from std_msgs.msg import String
+
             self.create_subscription(MpcStatus, topics.MPC_STATUS, self.on_mpc_status,
                                      CONTROL_QOS)
+            self.create_subscription(String, topics.LOCKSTEP_DROPPED, self.on_dropped,
+                                     LATCHED_QOS)
         self.gate = CommandGate(GateConfig(status_timeout_s=p["supervisor_timeout_s"],
                                            require_supervisor=p["require_supervisor"]),
                                 now=self._gate_now(), max_lean=cfg.max_lean_setpoint)
@@ -353,7 +359,7 @@ class BalanceNode(Node):
             # the MPC answers every state on its grid, from the first on (the graph's
             # contract, bike_common.lockstep): such a state waits for that answer
             ns = stamp_to_ns(msg.header.stamp)
-            if ns % self._mpc_ns == 0 and self._mpc_answered != ns:
+            if ns % self._mpc_ns == 0 and self._mpc_answered != ns and not self._mpc_dropped:
                 self._pending = msg    # the MPC answers it first (its new lean setpoint)
                 return
         self._on_state(msg)
@@ -365,6 +371,16 @@ class BalanceNode(Node):
         if msg is not None and stamp_to_ns(msg.header.stamp) == state_ns:
             self._pending = None
             self._on_state(msg)
+
+    def on_dropped(self, msg) -> None:
+        """Lockstep: the plant goes on without these nodes (bike_sim.lockstep): a state
+        waiting for the MPC's answer goes on (whenever this arrives: the wait only delays)."""
+        if "mpc_node" in msg.data.split(",") and not self._mpc_dropped:
+            self._mpc_dropped = True
+            self.get_logger().warn("lockstep: the ride goes on without mpc_node")
+            pending, self._pending = self._pending, None
+            if pending is not None:
+                self._on_state(pending)
 
     def on_mpc_status(self, msg: MpcStatus) -> None:
         if not lockstep_grid.mpc_commands(msg.status):   # nothing commanded: nothing will come

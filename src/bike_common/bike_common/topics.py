@@ -19,6 +19,9 @@ SUPERVISOR_STATUS = "/bike/supervisor/status"  # bike_msgs/SupervisorStatus, 20 
 GROUND_TRUTH = "/sim/ground_truth"     # bike_msgs/BikeState, 100 Hz (sim plant only)
 DIAGNOSTICS = "/diagnostics"           # diagnostic_msgs/DiagnosticArray, 1 Hz
 CLOCK = "/clock"                       # rosgraph_msgs/Clock (sim time)
+#: lockstep: the nodes no tick waits for any more (std_msgs/String, comma-separated names,
+#: latched; the lockstep plant publishes it when it resumes after a fault's hold)
+LOCKSTEP_DROPPED = "/bike/lockstep/dropped"
 TF = "/tf"                             # tf2_msgs/TFMessage: odom -> base_link, joints (viz_node)
 TF_STATIC = "/tf_static"               # tf2_msgs/TFMessage, latched: map -> odom, fixed joints
 ODOM = "/bike/odom"                    # nav_msgs/Odometry: the estimate, with covariance

@@ -342,6 +342,11 @@ class EstimatorNode(Node):
             self._ls_mpc_ns: int | None = None   # a grid state waiting for the MPC's answer
             self.create_subscription(MpcStatus, topics.MPC_STATUS, self._ls_mpc_status,
                                      CONTROL_QOS)
+            from std_msgs.msg import String
+
+            self._ls_mpc_dropped = False   # the ride goes on without the MPC (a kill)
+            self.create_subscription(String, topics.LOCKSTEP_DROPPED, self._ls_dropped,
+                                     LATCHED_QOS)
         else:
             imu_cb, joints_cb, gnss_cb = self.on_imu, self.on_joints, self.on_gnss
         self.create_subscription(Imu, topics.IMU, self._guarded(imu_cb), SENSOR_QOS)
@@ -482,11 +487,21 @@ class EstimatorNode(Node):
             # only once an answer had come raced the first answer against the next tick)
             if self._valid_published and self.p["use_commands"]:
                 self._ls_answer_ns = ns
-            if self.p["use_commands"] and lockstep_grid.on_mpc_grid(ns):
+            if (self.p["use_commands"] and lockstep_grid.on_mpc_grid(ns)
+                    and not self._ls_mpc_dropped):
                 self._ls_mpc_ns = ns   # (without commands its tracking command is not heard)
 
     def _ls_mpc_answer(self, ns: int) -> None:
         if self._ls_mpc_ns is not None and ns >= self._ls_mpc_ns:
+            self._ls_mpc_ns = None
+            self._ls_drain()
+
+    def _ls_dropped(self, msg) -> None:
+        """The plant goes on without these nodes (bike_sim.lockstep): no grid state waits
+        for the MPC any more (whenever this arrives: the wait only delays)."""
+        if "mpc_node" in msg.data.split(",") and not self._ls_mpc_dropped:
+            self._ls_mpc_dropped = True
+            self.get_logger().warn("lockstep: the ride goes on without mpc_node")
             self._ls_mpc_ns = None
             self._ls_drain()
 

@@ -17,13 +17,21 @@ A tick without an IMU sample (an IMU fault) has no state, so nothing answers it
 
 So every input a node uses at tick ``i`` (a command, a status) has arrived before the plant
 publishes tick ``i + 1``.
+
+A node the ride goes on without (a ``kill`` fault in lockstep, ``bike faults run
+--lockstep``) is dropped (:meth:`Lockstep.drop`) while the plant holds between two answered
+ticks: from then on no tick waits for what only it would send (``mpc_node``: the MPC's
+answers; ``supervisor``: its statuses; ``recorder``: nothing waited for it).
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["Lockstep", "SILENT"]
+__all__ = ["DROPPABLE", "Lockstep", "SILENT"]
+
+#: the nodes a lockstep ride can go on without (:meth:`Lockstep.drop`)
+DROPPABLE = ("mpc_node", "supervisor", "recorder")
 
 #: what is waited for -> (topic, the node that publishes it)
 SILENT = {"command": ("/bike/cmd/steer_rate", "balance_node"),
@@ -59,12 +67,22 @@ class Lockstep:
         self._need_sup = False
         self._sup = False
         self._early_sup: set[int] = set()
+        self.dropped: frozenset[str] = frozenset()
+
+    def drop(self, names) -> None:
+        """Wait no more for what only these nodes send (each one of :data:`DROPPABLE`)."""
+        names = frozenset(names)
+        bad = sorted(names - set(DROPPABLE))
+        if bad:
+            raise ValueError(f"lockstep cannot go on without {', '.join(bad)} (it can "
+                             f"without {', '.join(DROPPABLE)})")
+        self.dropped = self.dropped | names
 
     def wait_for(self, stamp_ns: int, by_command: bool, wall: float, mpc: bool = False,
                  supervisor: bool = False) -> None:
         self.stamp_ns, self.by_command, self.since = int(stamp_ns), bool(by_command), wall
-        self._need_mpc = bool(mpc)
-        self._need_sup = bool(supervisor)
+        self._need_mpc = bool(mpc) and "mpc_node" not in self.dropped
+        self._need_sup = bool(supervisor) and "supervisor" not in self.dropped
         self._sup = self.stamp_ns in self._early_sup
         self._early_sup.clear()
         self._answered = False

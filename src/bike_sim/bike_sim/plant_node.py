@@ -55,6 +55,7 @@ from bike_common.node import (
     DEFAULT_PUB_QOS,
     DEFAULT_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     SENSOR_QOS,
     ParameterError,
@@ -140,6 +141,12 @@ PARAMS = (
               "~/start once every subscription of the graph has matched, so the bike is "
               "released at the same place on a loaded host as on a quiet one",
               0.0, 600.0, read_only=True),
+    ParamSpec("lockstep_hold_at_s", -1.0, "lockstep: hold at this ride time [s] (-1: never), "
+              "between two answered ticks, until ~/lockstep_resume (std_srvs/Trigger): bike "
+              "faults run --lockstep kills a process there", -1.0, 1e6, read_only=True),
+    ParamSpec("lockstep_drop", "", "lockstep: the nodes (comma-separated: mpc_node, "
+              "supervisor, recorder) no tick waits for after the hold; published on "
+              f"{topics.LOCKSTEP_DROPPED} at the resume", read_only=True),
     ParamSpec("lockstep_timeout_s", 10.0, "lockstep: wall time an answer may take before the "
               "ride ends with an error naming the silent node [s]", 0.1, 600.0,
               read_only=True),
@@ -303,6 +310,21 @@ class PlantNode(Node):
             from bike_sim.lockstep import Lockstep
 
             self.lockstep = Lockstep(p["lockstep_timeout_s"])
+            self._drop = tuple(n.strip() for n in p["lockstep_drop"].split(",") if n.strip())
+            try:
+                Lockstep(1.0).drop(self._drop)
+            except ValueError as exc:
+                raise ParameterError(f"parameter 'lockstep_drop' refused: {exc}") from None
+            self._held = False        # holding at lockstep_hold_at_s until ~/lockstep_resume
+            self._hold_done = p["lockstep_hold_at_s"] < 0.0
+            if not self._hold_done:
+                from std_msgs.msg import String
+                from std_srvs.srv import Trigger
+
+                self._dropped_msg = String
+                self.pub_dropped = self.create_publisher(String, topics.LOCKSTEP_DROPPED,
+                                                         LATCHED_QOS)
+                self.create_service(Trigger, "~/lockstep_resume", self._on_lockstep_resume)
             self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
             self.create_subscription(MpcStatus, topics.MPC_STATUS, self.on_mpc_status,
                                      DEFAULT_QOS)
@@ -411,7 +433,7 @@ class PlantNode(Node):
         self.lockstep.unanswerable()
         return False
 
-    def _lockstep_step(self) -> None:
+    def _lockstep_step(self, advance: bool = True) -> None:
         """The tick is answered: integrate it with the commands held, publish the next (until
         ``LOCKSTEP_END_S`` after the goal or a fall: then the plant stands still, as the batch
         loop ends there, and the orchestrator stops the graph). Ticks without an IMU sample
@@ -423,12 +445,46 @@ class PlantNode(Node):
                     self.get_logger().info(f"lockstep: the ride has ended; the plant stops "
                                            f"at t = {self.sim_t:.2f} s")
                 return
-            self.sim_t += self.tick_period
+            if advance:
+                self.sim_t += self.tick_period
+            advance = True
+            if self._hold_due():
+                return
             waits = self._lockstep_publish()
             if self._report_fall(""):
                 self._end(self.sim_t)
             if waits:
                 return
+
+    def _hold_due(self) -> bool:
+        """At ``lockstep_hold_at_s`` of ride time (the sensor faults' clock): hold before
+        publishing the next tick, every tick before it answered, and say so in a status."""
+        if self._hold_done or self._held:
+            return self._held
+        rt = self.faults.ride_time(self.sim.t, self.sim.held)
+        if rt is None or rt < self.p["lockstep_hold_at_s"] - 1e-9:
+            return False
+        self._held = True
+        self.get_logger().warn(f"lockstep: holding at ride time {rt:.2f} s (plant time "
+                               f"{self.sim.t:.2f} s) until ~/lockstep_resume")
+        self.on_status()
+        return True
+
+    def _on_lockstep_resume(self, request, response):
+        if not self._held:
+            response.success = False
+            response.message = "not holding" + (" (resumed before)" if self._hold_done else "")
+            return response
+        self._held, self._hold_done = False, True
+        self.lockstep.drop(self._drop)
+        msg = self._dropped_msg()
+        msg.data = ",".join(self._drop)
+        self.pub_dropped.publish(msg)
+        self.get_logger().warn("lockstep: resumed" + (f"; no tick waits for {msg.data} any more"
+                                                      if self._drop else ""))
+        response.success, response.message = True, f"resumed; dropped: {msg.data or 'none'}"
+        self._lockstep_step(advance=False)
+        return response
 
     def _end(self, t: float) -> None:
         if self._end_at is None:
@@ -668,6 +724,7 @@ class PlantNode(Node):
         m.actuation_latency = self.last_latency
         m.commands_received = self.commands
         m.commands_rejected = self.rejected + self.clamped
+        m.lockstep_held = bool(self.lockstep is not None and self._held)
         self._publish(self.pub_status, m)
 
     def on_diag(self) -> None:

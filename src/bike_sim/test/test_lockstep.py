@@ -69,3 +69,18 @@ def test_a_tick_without_its_imu_sample_waits_for_nothing():
     assert not ls.on_command(G) and ls.late == 1
     ls.unanswerable()                  # no tick waited for: nothing to count
     assert ls.unanswered == 1
+
+
+def test_a_dropped_node_is_waited_for_no_more():
+    """A kill in lockstep (bike faults run --lockstep): once the MPC and the supervisor are
+    dropped, a grid tick is answered by balance's command alone."""
+    ls = Lockstep(1.0)
+    ls.wait_for(G, by_command=True, wall=0.0, mpc=True, supervisor=True)
+    assert not ls.on_command(G)                      # both still waited for
+    ls.drop(["mpc_node", "supervisor"])
+    ls.wait_for(G + 100_000_000, by_command=True, wall=0.0, mpc=True, supervisor=True)
+    assert ls.on_command(G + 100_000_000)
+    ls.drop(["recorder"])                            # nothing waited for it anyway
+    for bad in (["balance_node"], ["estimator_node"], ["bogus"]):
+        with pytest.raises(ValueError, match="cannot go on without"):
+            ls.drop(bad)
