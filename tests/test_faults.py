@@ -61,16 +61,17 @@ def test_fault_specs():
 
 
 def test_lockstep_takes_the_faults_it_can_go_on_without():
-    """Balance and the estimator answer every tick (a lockstep plant would wait for them for
-    good); the CAN path has no lockstep; a clock step would move the lockstep graph's own
-    clock. The MPC, the supervisor and the recorder can go: the plant holds while one is
+    """Balance answers every tick (a lockstep plant would wait for it for good); the CAN
+    path has no lockstep; a clock step would move the lockstep graph's own clock. The MPC,
+    the supervisor, the recorder and the estimator can go: the plant holds while one is
     killed and goes on without it (bike_sim.lockstep.DROPPABLE)."""
-    for fault, plant in (("kill:estimator_node", "sim"), ("kill:balance_node", "sim"),
+    for fault, plant in (("kill:balance_node", "sim"), ("kill:mpc_node", "can"),
                          ("gnss-loss:1", "can"), ("clock-jump:10", "sim")):
         assert not lockstep_takes(parse_fault(fault), plant)
         with pytest.raises(FaultError, match="needs the wall clock"):
             run_fault(parse_fault(fault), 1.0, plant=plant, lockstep=True)
-    for fault in ("kill:mpc_node", "kill:supervisor", "kill:recorder", "disk-full",
+    for fault in ("kill:mpc_node", "kill:supervisor", "kill:recorder",
+                  "kill:estimator_node", "disk-full",
                   "gnss-loss:1", "imu-dropout:0.1", "steer-encoder-loss"):
         assert lockstep_takes(parse_fault(fault)), fault
     assert set(LOCKSTEP_KILLS) == set(DROPPABLE)
@@ -145,10 +146,6 @@ def _modes(rep) -> list[str]:
     return after[1:] if after[:1] == ["TRACKING"] else after
 
 
-#: the marks of a real-time graph ride (ride_case), for one case of a parametrized test
-RIDE_MARKS = (pytest.mark.flaky(reruns=2), pytest.mark.ride)
-
-
 def _controlled_stop(rep, node: str, reason: str) -> None:
     assert rep["exit_codes"][node] == -9
     modes = _modes(rep)
@@ -170,37 +167,27 @@ def _controlled_stop(rep, node: str, reason: str) -> None:
 
 @lockstep_case
 @pytest.mark.parametrize("at", [2.0, 4.5])   # on the straight; at the first curve (29 m)
-def test_killed_mpc_gives_a_controlled_stop(tmp_path, ros_env, at):
-    """At 20 km/h, the MPC killed on the straight (2 s) or where the first curve begins
-    (4.5 s: the bike released at 4 m, at about 29 m; the curve is 30-43 m), in lockstep (the
-    plant holds while it is killed, then goes on without it): a controlled stop within 25 m,
-    no fall while faster than 1 m/s."""
-    rep = _ride(tmp_path, ros_env, "kill:mpc_node", at, "--speed-kmh", "20", "--lockstep")
-    _controlled_stop(rep, "mpc_node", "mpc_lost")
+@pytest.mark.parametrize("node, reason", [("mpc_node", "mpc_lost"),
+                                          ("estimator_node", "state_lost")])
+def test_killed_chain_node_gives_a_controlled_stop(tmp_path, ros_env, node, reason, at):
+    """At 20 km/h, killed on the straight (2 s) or where the first curve begins (4.5 s: the
+    bike released at 4 m, at about 29 m; the curve is 30-43 m), in lockstep (the plant holds
+    while it is killed, then goes on without it; without the estimator balance rides on its
+    IMU fallback): a controlled stop within 25 m, no fall while faster than 1 m/s."""
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", at, "--speed-kmh", "20", "--lockstep")
+    _controlled_stop(rep, node, reason)
 
 
-@ride_case
-@pytest.mark.parametrize("at", [2.0, 4.5])
-def test_killed_estimator_gives_a_controlled_stop(tmp_path, ros_env, at):
-    """As the MPC's, the estimator killed: real time (every lockstep tick waits for its
-    state); balance goes on on its IMU fallback."""
-    rep = _ride(tmp_path, ros_env, "kill:estimator_node", at, "--speed-kmh", "20")
-    _controlled_stop(rep, "estimator_node", "state_lost")
-
-
-@pytest.mark.slow
-@pytest.mark.ros
-@pytest.mark.parametrize("node, extra", [
-    pytest.param("mpc_node", ("--lockstep",), id="mpc_node"),
-    pytest.param("estimator_node", (), marks=RIDE_MARKS, id="estimator_node")])
+@lockstep_case
+@pytest.mark.parametrize("node", ["mpc_node", "estimator_node"])
 def test_killed_chain_node_on_the_whipple_plant_gives_a_controlled_stop(tmp_path, ros_env,
-                                                                        node, extra):
+                                                                        node):
     """The MPC or the estimator killed on the Carvallo-Whipple plant at 14 km/h (the estimator
     with its Whipple roll model; without it, balance on its IMU fallback, driven by each IMU
     sample): a controlled stop within 25 m, no fall while faster than 1 m/s (measured 8.9 m and
-    12.7-13.6 m; at 20 km/h 18.3 m and 21.8-23.4 m, docs/safety.md). The MPC's in lockstep,
-    the estimator's in real time."""
-    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--plant-model", "whipple", *extra)
+    12.7-13.6 m; at 20 km/h 18.3 m and 21.8-23.4 m, docs/safety.md), in lockstep."""
+    rep = _ride(tmp_path, ros_env, f"kill:{node}", 2.0, "--plant-model", "whipple",
+                "--lockstep")
     assert _modes(rep)[0] == "STOPPING", rep["modes"]
     assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
     if rep["fell"]:

@@ -30,7 +30,9 @@ class FaultHooks:
         self.thaw_at = math.inf
         #: lockstep: the plant holds at the fault's tick (``lockstep_hold_at_s``) while the
         #: fault is injected, and resumes once it is (a killed process reaped first)
-        self.lockstep_hold = bool(cfg.lockstep and (cfg.fault_kill or cfg.fault_disk_full))
+        hold_at = (cfg.node_params or {}).get("plant", {}).get("lockstep_hold_at_s", -1.0)
+        self.lockstep_hold = bool(cfg.lockstep and hold_at >= 0.0
+                                  and (cfg.fault_kill or cfg.fault_disk_full))
         self.of_recording = bool(cfg.fault_disk_full or cfg.fault_kill == "recorder")
 
     def _proc(self, name: str):

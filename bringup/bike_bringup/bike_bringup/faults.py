@@ -23,7 +23,7 @@ ride is the same on any host: the faults the sim plant injects itself into its s
 (:data:`LOCKSTEP_FAULTS`), and the kills of :data:`LOCKSTEP_KILLS` and ``disk-full``, which
 the orchestrator injects while the plant holds between two answered ticks
 (``lockstep_hold_at_s``); the plant then goes on without the killed node (``lockstep_drop``,
-bike_sim.lockstep). A kill of a node every tick waits for (balance, the estimator), a frozen
+bike_sim.lockstep). A kill of balance (every tick waits for its command), a frozen
 process, a clock step or a CAN fault needs the wall clock (a clock step would move the
 lockstep graph's own clock) and is refused with that reason.
 
@@ -60,7 +60,7 @@ RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: (A clock step is not one: it would step the lockstep graph's own clock, /clock.)
 LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss")
 #: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
-LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder")
+LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
 #: Below this speed [m/s] the bike counts as stopped.
 STOPPED_SPEED = 0.1
 #: ``max_lean_deg`` is taken while the bike is at least this fast [m/s] (issue 16: "does not

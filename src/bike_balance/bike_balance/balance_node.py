@@ -305,6 +305,9 @@ class BalanceNode(Node):
         self._sup_pending: list = []    # lockstep: supervisor statuses not applied yet
         self._ls_now = 0.0              # lockstep: stamp of the newest state
         self._mpc_dropped = False   # lockstep: the ride goes on without the MPC (a kill)
+        self._state_dropped = False  # ... without the estimator: each IMU sample answered
+        self._imu_unanswered: int | None = None   # ... the newest such sample's stamp
+        self._answered_ns = 0        # the newest state stamp a command answered
         if self.lockstep:
             from std_msgs.msg import String
 
@@ -374,13 +377,21 @@ class BalanceNode(Node):
 
     def on_dropped(self, msg) -> None:
         """Lockstep: the plant goes on without these nodes (bike_sim.lockstep): a state
-        waiting for the MPC's answer goes on (whenever this arrives: the wait only delays)."""
-        if "mpc_node" in msg.data.split(",") and not self._mpc_dropped:
+        waiting for the MPC's answer goes on; without the estimator each IMU sample is
+        answered, from the first after the hold (whenever this arrives: a wait only delays)."""
+        names = msg.data.split(",")
+        if ("mpc_node" in names or "estimator_node" in names) and not self._mpc_dropped:
             self._mpc_dropped = True
             self.get_logger().warn("lockstep: the ride goes on without mpc_node")
             pending, self._pending = self._pending, None
             if pending is not None:
                 self._on_state(pending)
+        if "estimator_node" in names and not self._state_dropped:
+            self._state_dropped = True
+            self.get_logger().warn("lockstep: the ride goes on without estimator_node: each "
+                                   "IMU sample is answered")
+            if self._imu_unanswered is not None and self._imu_unanswered > self._answered_ns:
+                self._answer_imu(self._imu_unanswered, time.perf_counter())
 
     def on_mpc_status(self, msg: MpcStatus) -> None:
         if not lockstep_grid.mpc_commands(msg.status):   # nothing commanded: nothing will come
@@ -448,11 +459,32 @@ class BalanceNode(Node):
                                 st.sec * 1_000_000_000 + st.nanosec, now, mono):
             self.get_logger().warn("IMU sample with NaN/Inf rejected", throttle_duration_sec=1.0)
             return
+        if self.lockstep:
+            self._imu_unanswered = st.sec * 1_000_000_000 + st.nanosec
+            if self._state_dropped:
+                self._answer_imu(self._imu_unanswered, t0)
+                return
         # in the fallback, the command answers the sample at once (BalanceLoop.on_imu_sample)
         self.loop.lean_limit = self.gate.lean_limit_now(self._gate_now())
         cmd = self.loop.on_imu_sample(now, mono)
         if cmd is not None:
             self.publish_command(cmd, t0)
+
+    def _answer_imu(self, stamp_ns: int, t0: float) -> None:
+        """Lockstep without the estimator: the IMU sample stamped ``stamp_ns`` answered on its
+        own stamp (the fallback's command once the state is stale, else the command held),
+        as the plant waits for it (bike_sim.lockstep)."""
+        self._imu_unanswered = None
+        self._ls_now = stamp_ns * 1e-9
+        self._sup_before(stamp_ns)
+        self.loop.lean_limit = self.gate.lean_limit_now(self._gate_now())
+        cmd = self.loop.on_imu_sample(stamp_ns, None)
+        if cmd is None:
+            cmd = self._last_cmd
+            if cmd is None:
+                return
+            self.held_answers += 1
+        self.publish_command(replace(cmd, state_stamp_ns=stamp_ns), t0)
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
         if self.lockstep:
@@ -471,6 +503,8 @@ class BalanceNode(Node):
                                    throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
+        if self._state_dropped:
+            return   # lockstep without the estimator: the IMU samples drive it (_answer_imu)
         t0 = time.perf_counter()
         mono = self._mono_ns()
         self.loop.lean_limit = self.gate.lean_limit_now(self._gate_now())
@@ -487,6 +521,7 @@ class BalanceNode(Node):
         m.state_stamp.sec, m.state_stamp.nanosec = divmod(cmd.state_stamp_ns, 1_000_000_000)
         self.pub_cmd.publish(m)
         self._last_cmd = cmd
+        self._answered_ns = max(self._answered_ns, cmd.state_stamp_ns)
         compute = time.perf_counter() - t0
         if cmd.state_stamp_ns > 0:
             self.age_publish.add((now_ns - cmd.state_stamp_ns) * 1e-6, cmd.state_stamp_ns)

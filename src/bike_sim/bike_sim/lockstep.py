@@ -21,7 +21,9 @@ publishes tick ``i + 1``.
 A node the ride goes on without (a ``kill`` fault in lockstep, ``bike faults run
 --lockstep``) is dropped (:meth:`Lockstep.drop`) while the plant holds between two answered
 ticks: from then on no tick waits for what only it would send (``mpc_node``: the MPC's
-answers; ``supervisor``: its statuses; ``recorder``: nothing waited for it).
+answers; ``supervisor``: its statuses; ``recorder``: nothing waited for it;
+``estimator_node``: its states, and the MPC's answers to them: balance then answers each
+tick's IMU sample with a command of that stamp, the supervisor the samples on its grid).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import math
 __all__ = ["DROPPABLE", "Lockstep", "SILENT"]
 
 #: the nodes a lockstep ride can go on without (:meth:`Lockstep.drop`)
-DROPPABLE = ("mpc_node", "supervisor", "recorder")
+DROPPABLE = ("mpc_node", "supervisor", "recorder", "estimator_node")
 
 #: what is waited for -> (topic, the node that publishes it)
 SILENT = {"command": ("/bike/cmd/steer_rate", "balance_node"),
@@ -80,8 +82,10 @@ class Lockstep:
 
     def wait_for(self, stamp_ns: int, by_command: bool, wall: float, mpc: bool = False,
                  supervisor: bool = False) -> None:
-        self.stamp_ns, self.by_command, self.since = int(stamp_ns), bool(by_command), wall
-        self._need_mpc = bool(mpc) and "mpc_node" not in self.dropped
+        no_state = "estimator_node" in self.dropped
+        self.stamp_ns, self.since = int(stamp_ns), wall
+        self.by_command = bool(by_command) or no_state
+        self._need_mpc = bool(mpc) and "mpc_node" not in self.dropped and not no_state
         self._need_sup = bool(supervisor) and "supervisor" not in self.dropped
         self._sup = self.stamp_ns in self._early_sup
         self._early_sup.clear()

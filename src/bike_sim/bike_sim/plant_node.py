@@ -145,8 +145,8 @@ PARAMS = (
               "between two answered ticks, until ~/lockstep_resume (std_srvs/Trigger): bike "
               "faults run --lockstep kills a process there", -1.0, 1e6, read_only=True),
     ParamSpec("lockstep_drop", "", "lockstep: the nodes (comma-separated: mpc_node, "
-              "supervisor, recorder) no tick waits for after the hold; published on "
-              f"{topics.LOCKSTEP_DROPPED} at the resume", read_only=True),
+              "supervisor, recorder, estimator_node) no tick waits for after the hold; "
+              f"published on {topics.LOCKSTEP_DROPPED} at the resume", read_only=True),
     ParamSpec("lockstep_timeout_s", 10.0, "lockstep: wall time an answer may take before the "
               "ride ends with an error naming the silent node [s]", 0.1, 600.0,
               read_only=True),

@@ -81,6 +81,11 @@ def test_a_dropped_node_is_waited_for_no_more():
     ls.wait_for(G + 100_000_000, by_command=True, wall=0.0, mpc=True, supervisor=True)
     assert ls.on_command(G + 100_000_000)
     ls.drop(["recorder"])                            # nothing waited for it anyway
-    for bad in (["balance_node"], ["estimator_node"], ["bogus"]):
+    ls = Lockstep(1.0)
+    ls.drop(["estimator_node"])   # balance answers each IMU sample; no state, no MPC answer
+    ls.wait_for(G, by_command=False, wall=0.0, mpc=True)
+    assert not ls.on_state(G) and not ls.on_command(G - 10_000_000)
+    assert ls.on_command(G)
+    for bad in (["balance_node"], ["bogus"]):
         with pytest.raises(ValueError, match="cannot go on without"):
             ls.drop(bad)

@@ -30,6 +30,7 @@ from bike_common.node import (
     DEFAULT_PUB_QOS,
     DEFAULT_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     SENSOR_QOS,
     WARN,
@@ -172,8 +173,18 @@ class SupervisorNode(Node):
         c = self.core
         # IMU and encoders: only their arrival matters here, so they are taken raw (no
         # deserialisation: it was most of this node's CPU at 100 Hz each)
-        self.create_subscription(Imu, topics.IMU, lambda m: c.on_imu(now()), SENSOR_QOS,
-                                 raw=True)
+        self._state_dropped = False     # lockstep: the ride goes on without the estimator
+        self._imu_grid: int | None = None   # lockstep: the newest IMU stamp on the grid
+        self._answered = 0                  # lockstep: the newest stamp a status answered
+        if p["lockstep"]:   # its stamps: without the estimator they pace the statuses
+            from std_msgs.msg import String
+
+            self.create_subscription(Imu, topics.IMU, self.on_imu, SENSOR_QOS)
+            self.create_subscription(String, topics.LOCKSTEP_DROPPED, self.on_dropped,
+                                     LATCHED_QOS)
+        else:
+            self.create_subscription(Imu, topics.IMU, lambda m: c.on_imu(now()), SENSOR_QOS,
+                                     raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, lambda m: c.on_joints(now()),
                                  SENSOR_QOS, raw=True)
         self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
@@ -215,6 +226,30 @@ class SupervisorNode(Node):
             if ns % self._grid_ns == 0:    # a status answers each state on the rate's grid
                 self.on_tick(msg.header.stamp)
 
+    def on_imu(self, msg: Imu) -> None:
+        """Lockstep: an IMU sample; without the estimator one on the grid gets the status
+        that a state of its stamp would have had (bike_sim.lockstep)."""
+        self.core.on_imu(self._now())
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if ns % self._grid_ns == 0:
+            self._imu_grid = ns
+            if self._state_dropped:
+                self.on_tick(msg.header.stamp)
+
+    def on_dropped(self, msg) -> None:
+        """Lockstep: the plant goes on without these nodes: without the estimator the IMU
+        samples on the grid are answered (from the first after the hold, whenever this
+        arrives: the plant waits for it)."""
+        if "estimator_node" in msg.data.split(",") and not self._state_dropped:
+            self._state_dropped = True
+            self.get_logger().warn("lockstep: the ride goes on without estimator_node: the "
+                                   "IMU samples on the grid are answered")
+            if self._imu_grid is not None and self._imu_grid > self._answered:
+                from builtin_interfaces.msg import Time as TimeMsg
+
+                sec, nsec = divmod(self._imu_grid, 1_000_000_000)
+                self.on_tick(TimeMsg(sec=sec, nanosec=nsec))
+
     def on_diag(self, msg: DiagnosticArray) -> None:
         now = None if self.p["lockstep"] else self._now()   # see diag_timeout_s
         for s in msg.status:
@@ -245,6 +280,7 @@ class SupervisorNode(Node):
             stamp = self.get_clock().now().to_msg()
         else:
             snap = self.core.tick(stamp.sec + stamp.nanosec * 1e-9)
+            self._answered = stamp.sec * 1_000_000_000 + stamp.nanosec
         m = self._msg
         m.header.stamp = stamp
         m.mode = snap.mode
