@@ -46,6 +46,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     timeout_s=args.timeout,
                     realtime=not args.no_realtime, plant_model=args.plant_model,
                     whipple_params=args.whipple_params, mu=args.mu, viz=not args.no_viz,
+                    arm=not args.no_arm,
                     view=args.view, view_host=args.view_host, view_port=args.view_port,
                     **plant_options(args, dest="plant_model"))
     t0 = time.monotonic()
@@ -166,6 +167,46 @@ def _register_faults(subparsers) -> None:
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
+def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
+    """One std_srvs/Trigger call on this shell's ROS domain: (success, message); (False, why)
+    when no server answers within ``timeout`` [s]."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_srvs.srv import Trigger
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = Node("bike_cli_trigger", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        client = node.create_client(Trigger, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return False, f"no service {service} within {timeout:g} s"
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        if not future.done():
+            return False, f"{service} did not answer within {timeout:g} s"
+        res = future.result()
+        return bool(res.success), res.message
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def _cmd_arm(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        print(f"error: --timeout must be > 0, got {args.timeout:g}", file=sys.stderr)
+        return 2
+    ok, message = call_trigger_once("/supervisor/arm", args.timeout)
+    print(f"/supervisor/arm: {message}", file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 1
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the node graph (each node its own process) and record it to MCAP",
@@ -198,6 +239,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-realtime", action="store_true",
                    help="run the control chain with normal scheduling (default: plant, "
                    "estimator, balance and MPC at SCHED_FIFO where permitted)")
+    p.add_argument("--no-arm", action="store_true",
+                   help="leave the supervisor's arm to the operator (bike arm): the ride starts "
+                   "only then (default: bike run arms once the graph is up)")
     p.add_argument("--no-viz", action="store_true",
                    help="without viz_node (/tf, /tf_static, /bike/odom, "
                    "/sim/ground_truth/odom, /robot_description, /bike/markers)")
@@ -210,6 +254,16 @@ def register(subparsers) -> None:
                    help="port of the live view (default 8765)")
     p.set_defaults(func=_cmd_run)
     _register_faults(subparsers)
+    a = subparsers.add_parser(
+        "arm", help="the operator's arm of the running graph's supervisor (/supervisor/arm)",
+        description="Call /supervisor/arm (std_srvs/Trigger) on this shell's ROS_DOMAIN_ID: "
+        "in STARTUP the ride starts once the estimate has converged; after STOPPED a new ride "
+        "starts; a stop latched in balance, the plant and the CAN bridge ends only at an arm "
+        "made after it (docs/safety.md, \"Latch and arm\"). Exit 0 when armed, 1 when refused "
+        "or no supervisor answers.")
+    a.add_argument("--timeout", type=float, default=10.0,
+                   help="wait this long for the supervisor [s] (default: %(default)s)")
+    a.set_defaults(func=_cmd_arm)
     from bike_bringup import identify, preflight_node, report, track_cli
 
     identify.register(subparsers)

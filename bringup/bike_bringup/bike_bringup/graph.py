@@ -258,6 +258,12 @@ def run_graph(cfg: RunConfig) -> RunResult:
         if missing:
             raise RuntimeError("graph not matched after "
                                f"{cfg.match_timeout_s:.0f} s: " + "; ".join(missing))
+        if cfg.arm:   # before the plant's first tick: the same ride on any host
+            why = monitor.call_trigger("/supervisor/arm", time.monotonic() + cfg.match_timeout_s)
+            if why:
+                raise RuntimeError(f"the supervisor did not arm: {why}")
+        else:
+            _say(cfg, "the supervisor waits for the operator's arm: bike arm")
         if cfg.lockstep:
             _start_lockstep(monitor, group, cfg, time.monotonic() + cfg.match_timeout_s)
         elif cfg.plant == "sim":

@@ -94,6 +94,8 @@ class RunConfig:
     progress: Callable[[str], None] | None = print
     node_params: dict = field(default_factory=dict)   # name -> extra params
     realtime: bool = True         # control chain at SCHED_FIFO (RT_PRIORITIES) when permitted
+    #: bike run arms the supervisor once the graph is up (False: the operator, ``bike arm``)
+    arm: bool = True
     executor: str | None = None   # $BIKE_EXECUTOR of every node (None: inherited, default lean)
     viz: bool = True              # viz_node: /tf, odometry, robot description, markers
     view: bool = False            # live_view: Foxglove WebSocket server (bike run --view)
@@ -165,6 +167,9 @@ PLANT_WAIT_FOR_START_S = 60.0
 #: mpc_node in ``bike run``: it acts only once the supervisor says TRACKING (the estimate has
 #: converged), so the ride starts without a command jump (docs/safety.md).
 GRAPH_MPC_PARAMS = {"require_supervisor": True}
+#: the supervisor in ``bike run``: the ride starts (TRACKING) only after the operator's arm,
+#: which bike run gives once the graph is up (``--no-arm``: the operator, ``bike arm``)
+GRAPH_SUPERVISOR_PARAMS = {"require_arm": True}
 
 
 #: SCHED_FIFO priorities of the control chain with ``RunConfig.realtime`` (``bike run`` default;
@@ -223,7 +228,7 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                     {"host": cfg.view_host, "port": cfg.view_port})] if cfg.view else []),
         NodeSpec("path_publisher", "bike_sim", "path_publisher",
                  {"track": cfg.track, "speed_kmh": cfg.speed_kmh, **setup}),
-        NodeSpec("supervisor", "bike_supervisor", "supervisor"),
+        NodeSpec("supervisor", "bike_supervisor", "supervisor", dict(GRAPH_SUPERVISOR_PARAMS)),
         NodeSpec("mpc_node", "bike_mpc", "mpc_node",
                  {**setup, "speed_kmh": cfg.speed_kmh, **common, **GRAPH_MPC_PARAMS}),
         NodeSpec("estimator_node", "bike_estimation", "estimator_node",

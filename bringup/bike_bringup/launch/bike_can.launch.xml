@@ -12,6 +12,8 @@
   <arg name="setup" default="improved"
        description="controller setup (share/bike_model/config/setup_NAME.yaml: paper, paper-literal, improved) or a setup YAML file, as bike sim / bike run --config"/>
   <arg name="output" default="run.mcap" description="the recording"/>
+  <arg name="require_arm" default="true"
+       description="the ride starts only at the operator's arm (bike arm; docs/safety.md)"/>
   <arg name="interface" default="socketcan" description="python-can interface"/>
   <arg name="channel" default="can0" description="python-can channel"/>
 
@@ -27,6 +29,7 @@
     <param name="setup" value="$(var setup)"/>
   </node>
   <node pkg="bike_supervisor" exec="supervisor">
+    <param name="require_arm" value="$(var require_arm)"/>
     <env name="BIKE_RT_PRIORITY" value="22"/>
   </node>
   <node pkg="bike_mpc" exec="mpc_node">

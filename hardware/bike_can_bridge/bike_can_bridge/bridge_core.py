@@ -359,12 +359,13 @@ class BridgeCore(can.Listener):
             return result
 
     def on_supervisor(self, mode: int, speed_limit: float, lean_limit: float,
-                      now: float | None = None) -> bool:
+                      now: float | None = None, session: int | None = None,
+                      arm_seq: int = 0) -> bool:
         """A ``/bike/supervisor/status``: its speed limit gates the drive; False (counted)
-        for a bad mode or limit."""
+        for a bad mode or limit, or another supervisor's (bike_common.command_gate)."""
         with self.lock:
             ok = self.gate.on_status(mode, speed_limit, lean_limit,
-                                     self.clock() if now is None else now)
+                                     self.clock() if now is None else now, session, arm_seq)
             if not ok:
                 self.counters["supervisor_rejected"] += 1
             return ok

@@ -264,9 +264,10 @@ class CanBridgeNode(LifecycleNode):
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
         if self.core is not None and not self.core.on_supervisor(
-                msg.mode, msg.speed_limit, msg.lean_setpoint_limit):
-            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
-                                   throttle_duration_sec=1.0)
+                msg.mode, msg.speed_limit, msg.lean_setpoint_limit, session=msg.session,
+                arm_seq=msg.arm_seq):
+            self.get_logger().warn("supervisor status with a bad mode or limit, or of another "
+                                   "supervisor session, rejected", throttle_duration_sec=1.0)
 
     def on_reset_estop(self, request, response):
         if self.core is None:

@@ -498,8 +498,10 @@ class BalanceNode(Node):
             self._apply_supervisor(m, stamp_to_ns(m.header.stamp) * 1e-9)
 
     def _apply_supervisor(self, msg: SupervisorStatus, now: float) -> None:
-        if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit, now):
-            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
+        if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit, now,
+                                   msg.session, msg.arm_seq):
+            self.get_logger().warn("supervisor status with a bad mode or limit, or of "
+                                   "another supervisor session, rejected",
                                    throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
@@ -638,6 +640,7 @@ class BalanceNode(Node):
                    "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,
                    "stale_tracking": lp.stale_tracking,
                    "params_refused": self.params_refused,
+                   "gate_foreign": self.gate.foreign, "gate_unarmed": self.gate.unarmed,
                    "fallbacks_entered": lp.fallbacks_entered,
                    "fallback_cycles": lp.fallback_cycles,
                    "release_age_s": lp.cfg.release_age_s,

@@ -14,6 +14,19 @@ CAN bridge) applies them with :class:`CommandGate`, and acts as STOPPING on its 
 Every age is on the caller's monotonic clock (seconds, injected: ``now`` arguments), never on a
 message stamp, so a sim-time or wall-clock step neither trips nor blinds the watchdogs.
 Non-finite or negative inputs are refused and counted (``rejected``).
+
+One supervisor, latched stops (docs/safety.md, "Latch and arm"): each status carries the
+supervisor's ``session`` (drawn at its start) and ``arm_seq`` (the operator's arms so far).
+
+* The gate follows one session: the first it sees. A status of another session (a second
+  publisher, a restarted supervisor, ``bike bag play`` into the live domain) is refused and
+  counted (``foreign``), until that session shows an arm made while the gate watched it (its
+  ``arm_seq`` higher than when the gate first saw it): the operator armed the new supervisor,
+  and the gate follows it from then on.
+* A stop mode (STOPPING, STOPPED, ESTOP) latches: until a status shows an arm made after the
+  latch (a higher ``arm_seq`` of the session), a status of a milder mode keeps the stop mode
+  and can only lower the limits (``unarmed`` counts them). A supervisor never leaves a stop
+  mode by itself; so only an operator's arm ends a stop.
 """
 
 from __future__ import annotations
@@ -21,12 +34,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["MODE_NAMES", "STARTUP", "TRACKING", "DEGRADED", "STOPPING", "STOPPED", "ESTOP",
-           "CommandGate", "GateConfig"]
+__all__ = ["MODE_NAMES", "STOP_MODES", "STARTUP", "TRACKING", "DEGRADED", "STOPPING", "STOPPED",
+           "ESTOP", "CommandGate", "GateConfig"]
 
 #: Mode numbers, the same as ``bike_msgs/SupervisorStatus`` MODE_*.
 STARTUP, TRACKING, DEGRADED, STOPPING, STOPPED, ESTOP = range(6)
 MODE_NAMES = ("STARTUP", "TRACKING", "DEGRADED", "STOPPING", "STOPPED", "ESTOP")
+#: the modes that latch in the consumers until the operator's arm
+STOP_MODES = frozenset((STOPPING, STOPPED, ESTOP))
 
 
 @dataclass(frozen=True)
@@ -65,6 +80,10 @@ class CommandGate:
         ``"speed_timeout"`` (acting as STOPPING on its own).
     rejected, own_stops : int
         Refused inputs; entries into an own stop.
+    foreign, unarmed : int
+        Statuses of another supervisor session refused; milder statuses held at a latched stop.
+    latched : bool
+        A stop mode holds until an arm (see the module docstring).
     """
 
     def __init__(self, config: GateConfig | None = None, now: float = 0.0,
@@ -80,6 +99,12 @@ class CommandGate:
         self.t_speed: float | None = None
         self.rejected = 0
         self.own_stops = 0
+        self.foreign = 0
+        self.unarmed = 0
+        self.session: int | None = None       # the supervisor session followed
+        self.latched = False
+        self._latch_seq = 0                   # that session's arm_seq at the latch
+        self._other_seq: dict[int, int] = {}  # other sessions: arm_seq when first seen
         self.reason = ""
         self.last_speed: float | None = None  # last speed handed out
         self.last_lean_limit = self.max_lean
@@ -88,15 +113,41 @@ class CommandGate:
         self._ramp_l0 = 0.0
 
     # ------------------------------------------------------------------ inputs
-    def on_status(self, mode: int, speed_limit: float, lean_limit: float, now: float) -> bool:
-        """A supervisor status; False (counted) for an unknown mode or bad limits."""
+    def on_status(self, mode: int, speed_limit: float, lean_limit: float, now: float,
+                  session: int | None = None, arm_seq: int = 0) -> bool:
+        """A supervisor status; False (counted) for an unknown mode or bad limits
+        (``rejected``) or another supervisor's (``foreign``: see the module docstring).
+        ``session`` None: no session check (a caller without one)."""
         if (int(mode) not in range(6) or math.isnan(speed_limit) or speed_limit < 0.0
                 or not math.isfinite(lean_limit) or lean_limit < 0.0):
             self.rejected += 1
             return False
-        self.mode = int(mode)
+        mode, arm_seq = int(mode), int(arm_seq)
+        if session is not None:
+            if self.session is None:
+                self.session = int(session)
+            elif int(session) != self.session:
+                first = self._other_seq.setdefault(int(session), arm_seq)
+                if arm_seq <= first:
+                    self.foreign += 1
+                    return False
+                # the operator armed this supervisor while the gate watched: follow it
+                self.session, self._other_seq = int(session), {}
+                self.latched = False
+            elif self.latched and arm_seq > self._latch_seq:
+                self.latched = False   # the operator's arm after the stop
+        limit = min(float(lean_limit), self.max_lean)
+        if self.latched and mode not in STOP_MODES:
+            self.unarmed += 1   # a stop holds: the limits only go down
+            self.speed_limit = min(self.speed_limit, float(speed_limit))
+            self.lean_limit = min(self.lean_limit, limit)
+            self.t_status = float(now)
+            return True
+        if mode in STOP_MODES and not self.latched:
+            self.latched, self._latch_seq = True, arm_seq
+        self.mode = mode
         self.speed_limit = float(speed_limit)
-        self.lean_limit = min(float(lean_limit), self.max_lean)
+        self.lean_limit = limit
         self.t_status = float(now)
         return True
 

@@ -9,6 +9,8 @@ import math
 import pytest
 
 from bike_common.command_gate import (
+    STARTUP,
+    STOPPED,
     STOPPING,
     TRACKING,
     CommandGate,
@@ -73,3 +75,32 @@ def test_bad_inputs_are_counted():
     assert g.rejected == 4 and g.speed(0.1) is None
     with pytest.raises(ValueError):
         GateConfig(decel_m_s2=0.0)
+
+
+def test_a_stop_latches_until_the_operators_arm():
+    """Issue 25 item 2: a milder status after a stop keeps the stop (limits only go down)
+    until the session's arm_seq shows an arm made after the stop."""
+    g = CommandGate(now=0.0)
+    assert g.on_status(TRACKING, math.inf, 0.3, 0.0, session=7, arm_seq=1)
+    assert g.on_status(STOPPING, 2.0, 0.1, 0.1, session=7, arm_seq=1) and g.latched
+    assert g.on_status(TRACKING, math.inf, 0.3, 0.2, session=7, arm_seq=1)   # no new arm
+    assert (g.mode, g.speed_limit, g.lean_limit, g.unarmed) == (STOPPING, 2.0, 0.1, 1)
+    assert not g.status_lost(0.3)          # the supervisor is alive: no own stop on top
+    assert g.on_status(STOPPED, 0.0, 0.0, 0.3, session=7, arm_seq=1) and g.mode == STOPPED
+    assert g.on_status(STARTUP, math.inf, 0.0, 0.4, session=7, arm_seq=2)     # armed
+    assert not g.latched and g.mode == STARTUP
+    assert g.on_status(TRACKING, math.inf, 0.3, 0.5, session=7, arm_seq=2)
+    assert (g.mode, g.lean_limit) == (TRACKING, 0.3)
+
+
+def test_only_one_supervisor_is_followed_until_the_operator_arms_another():
+    """A second publisher (bike bag play, a restarted supervisor) is refused and counted; a
+    session whose arm the gate saw happen is followed from then on."""
+    g = CommandGate(now=0.0)
+    assert g.on_status(STOPPED, 0.0, 0.0, 0.0, session=1, arm_seq=3)
+    for t, seq in ((0.1, 5), (0.2, 5)):    # a replayed ride's statuses: an old arm
+        assert not g.on_status(TRACKING, math.inf, 0.5, t, session=2, arm_seq=seq)
+    assert g.foreign == 2 and g.mode == STOPPED and g.latched
+    assert g.on_status(STARTUP, math.inf, 0.0, 0.3, session=2, arm_seq=6)      # armed now
+    assert g.session == 2 and not g.latched and g.mode == STARTUP
+    assert not g.on_status(TRACKING, math.inf, 0.5, 0.4, session=1, arm_seq=3)  # the old one

@@ -22,3 +22,5 @@ uint32 transitions            # [-] mode changes since start
 uint32 degraded_entries       # [-] entries into DEGRADED
 uint32 inputs_stale           # [-] input-freshness violations seen (counted per onset)
 uint32 rejected_inputs        # [-] input messages rejected (NaN/Inf, out of range)
+uint32 session                # [-] this supervisor's, drawn at its start: consumers follow one
+uint32 arm_seq                # [-] operator arms so far (~/arm): a stop latches until a newer one

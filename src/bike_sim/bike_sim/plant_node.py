@@ -692,9 +692,9 @@ class PlantNode(Node):
 
     def on_supervisor_status(self, msg: SupervisorStatus) -> None:
         if not self.gate.on_status(msg.mode, msg.speed_limit, msg.lean_setpoint_limit,
-                                   self._gate_now()):
-            self.get_logger().warn("supervisor status with a bad mode or limit rejected",
-                                   throttle_duration_sec=1)
+                                   self._gate_now(), msg.session, msg.arm_seq):
+            self.get_logger().warn("supervisor status with a bad mode or limit, or of another "
+                                   "supervisor session, rejected", throttle_duration_sec=1)
 
     def apply_gate(self) -> None:
         """The drive speed through the command gate (see the module docstring); not while
@@ -745,6 +745,7 @@ class PlantNode(Node):
                    "clamped": self.clamped, "own_stops": self.gate.own_stops,
                    "fault_dropped": self.faults.counts,
                    "gate_rejected": self.gate.rejected,
+                   "gate_foreign": self.gate.foreign, "gate_unarmed": self.gate.unarmed,
                    "imu_publish_lag": self.publish_lag.summary(),
                    "imu_publish_done": self.publish_done.summary(),
                    "actuation_latency": self.latencies.summary(),

@@ -23,7 +23,11 @@ the inputs into reasons and the reasons into a mode:
   lean setpoint it holds until ``mpc_lost``, and a lost recording does not make the bike
   less safe (docs/safety.md, "Modes and transitions");
 * STARTUP -> TRACKING once every input is present, no reason is active and the estimate has
-  converged (position and lean std below the ``converge_*`` bounds) for ``converge_hold_s``.
+  converged (position and lean std below the ``converge_*`` bounds) for ``converge_hold_s``;
+  with ``require_arm`` also only once the operator has armed (:meth:`Supervisor.arm`; the
+  reason ``waiting_for_arm`` until then). An arm counts (``arm_seq``, in every status: the
+  consumers' latched stops end only at an arm made after them, bike_common.command_gate);
+  from STOPPED it starts a new ride (STARTUP); a stop mode disarms.
 
 The command gate's limits (published in the status, applied by the consumers with
 :class:`bike_common.command_gate.CommandGate`) follow the mode: the lean-setpoint limit moves
@@ -138,6 +142,8 @@ class SupervisorConfig:
     diag_timeout_s: float = 5.0
     #: nodes whose /diagnostics at ERROR is an advisory reason
     advisory_diag_nodes: tuple = ("recorder",)
+    #: STARTUP -> TRACKING needs the operator's arm (:meth:`Supervisor.arm`)
+    require_arm: bool = False
 
     def __post_init__(self) -> None:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
@@ -181,6 +187,7 @@ class Snapshot:
     degraded_entries: int
     inputs_stale: int
     rejected_inputs: int
+    arm_seq: int = 0
 
 
 class _Input:
@@ -233,6 +240,8 @@ class Supervisor:
         self.speed_limit = math.inf
         self.lean_limit = 0.0
         self.t_first_tracking: float | None = None
+        self.armed = False
+        self.arm_seq = 0
 
     # ------------------------------------------------------------------ inputs
     def _arrive(self, name: str, now: float) -> None:
@@ -319,6 +328,29 @@ class Supervisor:
             return False
         self._enter(STOPPED, "operator_release", self.t_last_tick or self.t0)
         return True
+
+    def arm(self, now: float) -> tuple[bool, str]:
+        """The operator's arm: in STARTUP it lets the ride start (TRACKING once ready); in
+        STOPPED it starts a new ride (STARTUP, its time-out from now). Refused while riding
+        (already armed), stopping, or in ESTOP (release it first). (ok, what happened)."""
+        m = self.mode
+        if m == STARTUP:
+            already = self.armed
+            self.armed = True
+            if not already:
+                self.arm_seq += 1
+            return True, "armed" + (" already" if already else "") + ": TRACKING once ready"
+        if m == STOPPED:
+            self.armed = True
+            self.arm_seq += 1
+            self.t0 = float(now)   # the start-up time-out of the new ride
+            self._converged_since = None
+            self._startup_stop_since = None
+            self._enter(STARTUP, "armed", now)
+            return True, "armed: a new ride (STARTUP)"
+        why = {ESTOP: "in ESTOP: release it first", STOPPING: "still STOPPING"}.get(
+            m, f"already armed ({MODE_NAMES[m]})")
+        return False, f"not armed: {why}"
 
     # ------------------------------------------------------------------ evaluation
     def _fresh(self, name: str, now: float) -> bool:
@@ -443,6 +475,8 @@ class Supervisor:
             self.degraded_entries += 1
         if mode == TRACKING and self.t_first_tracking is None:
             self.t_first_tracking = now
+        if mode in (STOPPING, STOPPED, ESTOP):
+            self.armed = False   # a new ride needs a new arm
         self.mode = mode
         self.t_mode = now
         self.transitions += 1
@@ -470,7 +504,8 @@ class Supervisor:
             elif not stop and not degrade and self._ready(now):
                 if self._converged_since is None:
                     self._converged_since = now
-                if now - self._converged_since >= self.cfg.converge_hold_s:
+                if (now - self._converged_since >= self.cfg.converge_hold_s
+                        and (self.armed or not self.cfg.require_arm)):
                     self._enter(TRACKING, "converged", now)
             else:
                 self._converged_since = None
@@ -497,8 +532,11 @@ class Supervisor:
             elif self.speed_limit <= 0.0:
                 self._enter(STOPPED, "stopped", now)
         if self.mode == STARTUP:
-            self.reasons = tuple(stop + degrade + self.advisory) or (
-                ("converging",) if self.inputs["state"].seen else ("waiting_for_inputs",))
+            waiting = ("waiting_for_inputs",)
+            if self.inputs["state"].seen:
+                waiting = (("waiting_for_arm",) if self._converged_since is not None
+                           and self.cfg.require_arm and not self.armed else ("converging",))
+            self.reasons = tuple(stop + degrade + self.advisory) or waiting
         else:
             self.reasons = tuple(fatal + stop + degrade + self.advisory)
         self._move_limits(dt, now)
@@ -534,4 +572,5 @@ class Supervisor:
     def snapshot(self, now: float) -> Snapshot:
         return Snapshot(self.mode, MODE_NAMES[self.mode], self.reasons, self.speed_limit,
                         self.lean_limit, now - self.t_mode, self.transitions,
-                        self.degraded_entries, self.inputs_stale, self.rejected_inputs)
+                        self.degraded_entries, self.inputs_stale, self.rejected_inputs,
+                        self.arm_seq)

@@ -8,7 +8,10 @@ steps do not move the watchdogs; in lockstep (``lockstep`` true) on the node clo
 which the lockstep plant moves, so the watchdogs and ramps count plant time. Services:
 ``~/estop`` (std_srvs/Trigger, any node may ask for the e-stop) and, only with
 ``operator_release: true``, ``~/release_estop`` (the explicit operator action; without it
-the e-stop stays latched until the supervisor is restarted).
+the e-stop stays latched until the supervisor is restarted), and ``~/arm`` (the operator's
+arm, ``bike arm``: with ``require_arm`` the ride starts only then; after STOPPED it starts a
+new ride). Each status carries this process's ``session`` and the ``arm_seq``: the consumers
+follow one supervisor and hold a stop until an arm made after it (bike_common.command_gate).
 The exit summary prints the mode history (``supervisor summary {...}``). docs/safety.md.
 """
 
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 
@@ -122,6 +126,8 @@ PARAMS = (
               "clock and their age is not watched) [s]", 1.5, 60.0),
     ParamSpec("operator_release", False, "offer ~/release_estop (the operator's e-stop "
               "release); false: the e-stop stays latched"),
+    ParamSpec("require_arm", False, "STARTUP -> TRACKING only after the operator's arm "
+              "(~/arm, std_srvs/Trigger; bike arm; bike run arms once the graph is up)"),
 )
 
 
@@ -137,7 +143,7 @@ def _config(p: dict) -> SupervisorConfig:
              "max_cross_track_m", "overspeed_factor", "overspeed_hold_s", "mpc_period_s",
              "mpc_late_cycles", "diag_timeout_s")
     return SupervisorConfig(timeouts=timeouts, max_speed=p["max_speed"] or math.inf,
-                            **{k: p[k] for k in names})
+                            require_arm=p["require_arm"], **{k: p[k] for k in names})
 
 
 def _std(cov, i: int) -> float:
@@ -198,11 +204,15 @@ class SupervisorNode(Node):
                                  lambda m: c.on_plant_status(now(), m.fallen), DEFAULT_QOS)
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diag, DEFAULT_QOS)
         self.create_service(Trigger, "~/estop", self.on_estop)
+        self.create_service(Trigger, "~/arm", self.on_arm)
+        # this supervisor's session: the consumers follow one (bike_common.command_gate)
+        self.session = int.from_bytes(os.urandom(4), "little") or 1
         if p["operator_release"]:
             self.create_service(Trigger, "~/release_estop", self.on_release)
         self._msg = SupervisorStatus()
         self._msg.header.frame_id = topics.BASE_FRAME
         self._logged_mode = STARTUP
+        self._said_waiting = False
         self._grid_ns = int(round(1e9 / p["rate_hz"]))
         if not p["lockstep"]:
             self.create_timer(1.0 / p["rate_hz"], self.on_tick)
@@ -263,6 +273,15 @@ class SupervisorNode(Node):
         response.success, response.message = True, "e-stop requested"
         return response
 
+    def on_arm(self, request, response):
+        ok, what = self.core.arm(self._now())
+        if ok:   # (one severity per logging call site: rclpy refuses a change)
+            self.get_logger().warn(f"operator arm: {what}")
+        else:
+            self.get_logger().error(f"operator arm: {what}")
+        response.success, response.message = ok, what
+        return response
+
     def on_release(self, request, response):
         ok = self.core.release_estop()
         response.success = ok
@@ -293,7 +312,13 @@ class SupervisorNode(Node):
         m.degraded_entries = snap.degraded_entries
         m.inputs_stale = snap.inputs_stale
         m.rejected_inputs = snap.rejected_inputs
+        m.session = self.session
+        m.arm_seq = snap.arm_seq
         self.pub_status.publish(m)
+        waiting = "waiting_for_arm" in snap.reasons
+        if waiting and not self._said_waiting:
+            self.get_logger().warn("ready: waiting for the operator's arm (~/arm, bike arm)")
+        self._said_waiting = waiting
         if snap.mode != self._logged_mode:
             self._logged_mode = snap.mode
             t, name, reason = self.core.history[-1]

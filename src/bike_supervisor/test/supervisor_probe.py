@@ -43,7 +43,7 @@ def main():
         now = time.monotonic()
         stamps.append(now)
         last.update(speed_limit=m.speed_limit, lean_limit=m.lean_setpoint_limit,
-                    reasons=list(m.reasons))
+                    reasons=list(m.reasons), session=m.session, arm_seq=m.arm_seq)
         if not modes or modes[-1][1] != m.mode_name:
             modes.append([now, m.mode_name, list(m.reasons)])
         if m.mode_name == "TRACKING" and t_tracking is None:

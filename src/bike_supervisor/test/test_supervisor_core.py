@@ -437,3 +437,40 @@ def test_diagnostics_that_stop_coming_degrade_and_no_longer_count():
     snap = g.run(5.2)
     assert snap.mode == TRACKING and "recorder_diagnostics_stale" in snap.reasons
     assert "recorder_error" not in snap.reasons       # an aged ERROR no longer counts
+
+
+def test_with_require_arm_the_ride_starts_only_at_the_operators_arm():
+    """Issue 25 item 2: STARTUP -> TRACKING needs the arm; a stop disarms; from STOPPED an arm
+    starts a new ride; every arm counts (arm_seq: the consumers' latches end only at a newer
+    one, bike_common.command_gate)."""
+    g = Graph(SupervisorConfig(require_arm=True))
+    snap = g.run(2.0)
+    assert snap.mode == STARTUP and snap.reasons == ("waiting_for_arm",) and snap.arm_seq == 0
+    ok, what = g.sup.arm(g.t)
+    assert ok and "TRACKING once ready" in what
+    snap = g.run(0.1)
+    assert snap.mode == TRACKING and snap.arm_seq == 1
+    assert g.sup.arm(g.t) == (False, "not armed: already armed (TRACKING)")
+    g.on["balance"] = False
+    snap = g.run(0.6)
+    assert snap.mode == STOPPING and not g.sup.armed
+    assert g.sup.arm(g.t) == (False, "not armed: still STOPPING")
+    g.v = 0.1
+    assert g.run(0.2).mode == STOPPED
+    g.on["balance"] = True
+    assert g.run(2.0).mode == STOPPED          # no way back without the operator
+    assert g.sup.arm(g.t)[0]
+    snap = g.run(0.1)
+    assert snap.mode == STARTUP and snap.arm_seq == 2
+    snap = g.run(1.0)                           # converged again for converge_hold_s
+    assert snap.mode == TRACKING
+    assert [h[1:] for h in g.sup.history[-2:]] == [("STARTUP", "armed"),
+                                                   ("TRACKING", "converged")]
+
+
+def test_without_require_arm_the_start_is_as_before_and_estop_refuses_an_arm():
+    g = Graph()
+    assert g.tracking().mode == TRACKING and g.sup.arm_seq == 0
+    g.fallen = True
+    assert g.run(0.1).mode == ESTOP
+    assert g.sup.arm(g.t) == (False, "not armed: in ESTOP: release it first")

@@ -7,6 +7,7 @@ a bad parameter is refused with exit code 2.
 """
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -42,3 +43,24 @@ def test_refuses_a_bad_parameter(procs, ros_env):
                                    "-p", "decel_stopping:=0.0"], env=ros_env)
     assert p.popen.wait(timeout=30) == 2
     assert "decel_stopping" in p.log_text()
+
+
+def test_with_require_arm_the_ride_starts_at_bike_arm(procs, ros_env):
+    """Issue 25 item 2: STARTUP holds (waiting_for_arm) until the operator's arm; ``bike
+    arm`` arms (exit 0), a second arm while riding is refused (exit 1); the statuses carry
+    the session and the arm count the consumers latch on (bike_common.command_gate)."""
+    sup = procs.start("supervisor", [executable("bike_supervisor", "supervisor"), "--ros-args",
+                                     "-p", "require_arm:=true"], env=ros_env)
+    probe = procs.start("probe", [sys.executable, str(PROBE), "100.0", "8.0"], env=ros_env)
+    assert sup.wait_for_log("waiting for the operator's arm", timeout=30.0), sup.log_text()
+    arm = [sys.executable, "-m", "bike_common.cli", "arm", "--timeout", "10"]
+    first = subprocess.run(arm, capture_output=True, text=True, timeout=60, env=ros_env)
+    assert first.returncode == 0 and "armed" in first.stdout, first.stdout + first.stderr
+    assert sup.wait_for_log("mode TRACKING", timeout=10.0), sup.log_text()
+    again = subprocess.run(arm, capture_output=True, text=True, timeout=60, env=ros_env)
+    assert again.returncode == 1 and "already armed (TRACKING)" in again.stderr, again.stderr
+    probe.popen.wait(timeout=60)
+    out = json.loads(probe.log_text().strip().splitlines()[-1])
+    assert [m[1] for m in out["modes"]][:2] == ["STARTUP", "TRACKING"], out["modes"]
+    assert out["last"]["arm_seq"] == 1 and out["last"]["session"] != 0, out["last"]
+    assert sup.stop() == 0, sup.log_text()
