@@ -140,8 +140,7 @@ def _register_faults(subparsers) -> None:
         "launcher released the bike), keep the plant running until the bike has stopped or "
         "fallen (or 20 s after the fault) and print, from the MCAP and the ground truth: "
         "fault, completed, fell, fell_at_speed_mps, stop_distance_m, max_lean_deg, modes, "
-        "recording_ok. Faults: kill:NODE (mpc_node, estimator_node, balance_node, "
-        "supervisor), gnss-loss:SECONDS (0 = for good), imu-dropout:SECONDS.")
+        "recording_ok. Faults: see --fault and docs/safety.md.")
     r.add_argument("--fault", required=True,
                    help="kill:NODE (mpc_node, estimator_node, balance_node, supervisor, "
                    "recorder, can_bridge_node), gnss-loss:S (0: for good), imu-dropout:S, "
@@ -161,47 +160,20 @@ def _register_faults(subparsers) -> None:
     r.add_argument("--lockstep", action="store_true",
                    help="ride a lockstep graph (as bike run --lockstep): the same ride on any "
                    "host; for the faults the sim plant injects into its samples (gnss-loss, "
-                   "imu-dropout, steer-encoder-loss, wheel-encoder-loss)")
+                   "imu-dropout, steer-encoder-loss, wheel-encoder-loss), disk-full and "
+                   "kill:NODE of mpc_node, estimator_node, supervisor, recorder (the plant "
+                   "holds while the fault is injected, then goes on without the node)")
     r.add_argument("--json", action="store_true", help="one JSON line, no progress")
     r.set_defaults(func=_cmd_faults_run)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-
-
-def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
-    """One std_srvs/Trigger call on this shell's ROS domain: (success, message); (False, why)
-    when no server answers within ``timeout`` [s]."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from std_srvs.srv import Trigger
-
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = Node("bike_cli_trigger", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        client = node.create_client(Trigger, service)
-        if not client.wait_for_service(timeout_sec=timeout):
-            return False, f"no service {service} within {timeout:g} s"
-        future = client.call_async(Trigger.Request())
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        if not future.done():
-            return False, f"{service} did not answer within {timeout:g} s"
-        res = future.result()
-        return bool(res.success), res.message
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def _cmd_arm(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         print(f"error: --timeout must be > 0, got {args.timeout:g}", file=sys.stderr)
         return 2
+    from bike_bringup.graph import call_trigger_once
+
     ok, message = call_trigger_once("/supervisor/arm", args.timeout)
     print(f"/supervisor/arm: {message}", file=sys.stdout if ok else sys.stderr)
     return 0 if ok else 1

@@ -174,6 +174,37 @@ class _Monitor:
         self.rclpy.try_shutdown(context=self.context)
 
 
+def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
+    """One std_srvs/Trigger call on this shell's ROS domain: (success, message); (False, why)
+    when no server answers within ``timeout`` [s]."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_srvs.srv import Trigger
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = Node("bike_cli_trigger", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        client = node.create_client(Trigger, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return False, f"no service {service} within {timeout:g} s"
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        if not future.done():
+            return False, f"{service} did not answer within {timeout:g} s"
+        res = future.result()
+        return bool(res.success), res.message
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 def _sec(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
