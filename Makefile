@@ -62,13 +62,13 @@ lint: setup
 	$(ENV) && ruff check .
 
 # the tests that spawn no process on both cores (pytest-xdist), then those that start nodes
-# but ride no real-time graph (marker ros, not ride: lockstep rides, single nodes) on both
-# cores, then the real-time rides (marker ride: they need the cores to themselves) one at a
-# time (docs/decisions.md)
+# but assert no wall-clock timing (lockstep rides, parameter and launch checks) on both
+# cores, then the real-time rides and the nodes' rate and timing tests (markers ride,
+# realtime: they need the cores to themselves) one at a time (docs/decisions.md)
 test: setup
 	$(ENV) && ruff check . && python -m pytest -m "not ros" -n 2 $(PYTEST_ARGS) \
-	  && python -m pytest -m "ros and not ride" -n 2 $(PYTEST_ARGS) \
-	  && python -m pytest -m "ros and ride" $(PYTEST_ARGS)
+	  && python -m pytest -m "ros and not ride and not realtime" -n 2 $(PYTEST_ARGS) \
+	  && python -m pytest -m "ros and (ride or realtime)" $(PYTEST_ARGS)
 
 # Only the real-time rides of the whole graph (integration, replay, interop, CAN end to end),
 # also where SCHED_FIFO is refused (`make test` skips them there: docs/graph.md).

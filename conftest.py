@@ -20,12 +20,49 @@ import pytest
 from bike_common.procs import ProcessGroup
 from bike_common.rosenv import dds_env, install_dir, pick_domain_id, release_domain_id
 
+#: Node test modules that assert wall-clock rates, latencies or timeouts of real-time nodes:
+#: marker ``realtime``, so ``make test`` runs them one at a time, never beside another test
+#: (on two workers beside lockstep rides, 2026-12-24: an estimator at 79 Hz of 100, a plant
+#: at 61 Hz, a supervisor that saw its state rate low: the host's load, not the nodes).
+REALTIME_MODULES = (
+    "src/bike_balance/test/test_balance_node.py",
+    "src/bike_balance/test/test_balance_node_bad_input.py",
+    "src/bike_balance/test/test_balance_node_bench.py",
+    "src/bike_balance/test/test_balance_node_release.py",
+    "src/bike_balance/test/test_balance_node_fallback.py",
+    "src/bike_sim/test/test_plant_node.py",
+    "src/bike_estimation/test/test_estimator_node.py",
+    "src/bike_common/test/test_ros2_shim.py",
+    "src/bike_common/test/test_executor.py",
+    "hardware/bike_can_bridge/test/test_can_bridge_node.py",
+    "src/bike_bag/test/test_bag_recorder.py",
+    "src/bike_bag/test/test_bag_replay.py",
+    "src/bike_bag/test/test_bag_live_view.py",
+    "src/bike_supervisor/test/test_supervisor_node.py",
+    "src/bike_mpc/test/test_mpc_node.py",
+    "bringup/bike_bringup/test/test_preflight.py",
+)
+
 
 def pytest_collection_modifyitems(config, items):
-    """Graph rides (marker ``ride``) run in the default selection where the control chain can
+    """Markers by place: ``realtime`` for :data:`REALTIME_MODULES`, ``ride`` for every test
+    that uses the session's real-time graph ride (``sim_short_ride``). Then the slow tests
+    (marker ``slow``: whole-graph rides) first, so on several workers (``make test``:
+    pytest-xdist) the longest ones do not start last and leave one worker idle at the end;
+    otherwise the order is kept (every test stands alone).
+
+    Graph rides (marker ``ride``) run in the default selection where the control chain can
     get SCHED_FIFO (as ``bike run`` gives it); without it they are skipped with the reason:
     on 2 shared cores without real-time scheduling about 1 ride in 3 fell (docs/graph.md).
     ``BIKE_RIDE_TESTS=always`` (``make test-ride``) runs them regardless."""
+    root = Path(__file__).parent
+    for item in items:
+        rel = Path(str(item.fspath)).resolve().relative_to(root).as_posix()
+        if rel in REALTIME_MODULES:
+            item.add_marker(pytest.mark.realtime)
+        if "sim_short_ride" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ride)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)   # stable
     ride = [item for item in items if item.get_closest_marker("ride") is not None]
     if not ride or os.environ.get("BIKE_RIDE_TESTS", "") == "always":
         return

@@ -11,8 +11,6 @@ every channel ``cdr``, every message decodes, the control and sensor topics at t
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from collections import Counter
 
@@ -68,32 +66,24 @@ def check_recording(path) -> dict:
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.ride
-def test_graph_recording_reads_with_mcap_ros2(tmp_path, ros_env):
-    """A graph recording reads with the ``mcap`` reader and ``mcap_ros2``.
-
-    No rerun marker: its failures on 2026-12-24 were a too-short ride once the plant's clock
-    started at the match (fixed: 12 s), not the host.
-    """
+def test_graph_recording_reads_with_mcap_ros2(sim_short_ride):
+    """The session's graph recording (conftest.sim_short_ride: the short track at 14 km/h,
+    viz_node on) reads with the ``mcap`` reader and ``mcap_ros2``."""
     t0 = time.monotonic()
-    out = tmp_path / "run"
-    # the whole graph for 12 s from the match (plant time 0 then; the estimator's start, the
-    # launcher's hold: 9 s gave 460 /tf of the 480 asked for below); a timeout exits 1
-    proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "run", "--track", "short",
-                           "--speed-kmh", "14", "--timeout", "12", "--out", str(out)],
-                          capture_output=True, text=True, timeout=180, env=ros_env)
+    _code, _report, stderr, out = sim_short_ride
     mcap = out / "run.mcap"
-    assert mcap.exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert mcap.exists(), stderr[-3000:]
     try:
         counts = check_recording(mcap)
-    except AssertionError as exc:  # say how the ride went, and what the nodes logged
+    except AssertionError as exc:  # say what the nodes logged
         logs = "".join(f"\n--- {p.name}\n" + p.read_text(errors="replace")[-1500:]
                        for p in sorted((out / "logs").glob("*.log")))
-        raise AssertionError(f"{exc}\nbike run:\n{proc.stderr[-2000:]}{logs}") from exc
+        raise AssertionError(f"{exc}{logs}") from exc
     print(f"{sum(counts.values())} messages on {len(counts)} topics decode "
           f"({time.monotonic() - t0:.0f} s)")
     assert counts.get("/bike/reference_path", 0) >= 1  # latched, published before the ride
-    assert (out / "report.html").exists(), proc.stderr[-2000:]   # bike run writes it
-    # the bike as ROS tools see it (viz_node): frames, odometry, description, markers
+    # the bike as ROS tools see it (viz_node): frames, odometry, description, markers (the
+    # ride lasts ~40 s: at least 6 s of each at its rate)
     assert counts.get("/tf_static", 0) >= 1 and counts.get("/robot_description", 0) >= 1
     for topic in ("/tf", "/bike/odom", "/sim/ground_truth/odom"):
         assert counts.get(topic, 0) > 0.8 * 100 * 6, (topic, counts.get(topic))

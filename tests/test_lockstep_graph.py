@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def _ride(out_dir, **kw):
