@@ -93,3 +93,21 @@ def test_a_silent_node_ends_the_ride_with_its_name(tmp_path):
     # the recording holds the ride up to the tick the plant waited at
     run = read_run(readable_recording(result))
     assert run.counts.get("/sim/ground_truth", 0) >= 300
+
+
+def test_bike_run_json_prints_only_the_metrics_on_stdout(tmp_path, ros_env):
+    """``bike run --json`` (issue 26 item 7): stdout is one JSON object, the ride's metrics,
+    for ``| jq``; progress and the files written go to stderr. A short lockstep ride (4 s:
+    it ends by its timeout, exit 1, the metrics still printed)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "run", "--lockstep",
+                           "--no-viz", "--timeout", "4", "--json", "--out", str(out)],
+                          capture_output=True, text=True, timeout=180, env=ros_env)
+    assert proc.returncode in (0, 1), proc.stderr[-3000:]
+    metrics = json.loads(proc.stdout)          # the whole of stdout: nothing else
+    assert "mse" in metrics and "completed" in metrics, metrics
+    assert "graph matched after" in proc.stderr and "wrote " in proc.stderr, proc.stderr
+    assert (out / "metrics.json").exists()

@@ -47,6 +47,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     realtime=not args.no_realtime, plant_model=args.plant_model,
                     whipple_params=args.whipple_params, mu=args.mu, viz=not args.no_viz,
                     arm=not args.no_arm,
+                    progress=(lambda line: print(line, file=sys.stderr)) if args.json else print,
                     view=args.view, view_host=args.view_host, view_port=args.view_port,
                     **plant_options(args, dest="plant_model"))
     t0 = time.monotonic()
@@ -75,8 +76,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         extra = ", report.html"
     except (ValueError, OSError) as exc:   # the ride's figures stand without the page
         print(f"warning: no report.html: {exc}", file=sys.stderr)
-    print(json.dumps(metrics, indent=2))
-    print(f"wrote {result.out_dir}/run.mcap, metrics.json, trajectory.png{extra}")
+    wrote = f"wrote {result.out_dir}/run.mcap, metrics.json, trajectory.png{extra}"
+    if args.json:
+        print(json.dumps(metrics))
+        print(wrote, file=sys.stderr)
+    else:
+        print(json.dumps(metrics, indent=2))
+        print(wrote)
     ok = (result.reason == "goal" and metrics["completed"]
           and all(c == 0 for c in result.exit_codes.values()))
     return 0 if ok else 1
@@ -211,6 +217,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-realtime", action="store_true",
                    help="run the control chain with normal scheduling (default: plant, "
                    "estimator, balance and MPC at SCHED_FIFO where permitted)")
+    p.add_argument("--json", action="store_true",
+                   help="stdout: only the metrics as one JSON object (progress, warnings and "
+                   "the files written on stderr), for `| jq`")
     p.add_argument("--no-arm", action="store_true",
                    help="leave the supervisor's arm to the operator (bike arm): the ride starts "
                    "only then (default: bike run arms once the graph is up)")

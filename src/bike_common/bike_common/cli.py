@@ -67,10 +67,36 @@ def _cmd_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def version_text() -> str:
+    """``bike <version>``, the installed bike_* packages' versions after it (ament's, from
+    each package's metadata; a source tree without install metadata: "unknown")."""
+    from importlib.metadata import PackageNotFoundError, distributions, version
+
+    try:
+        own = version("bike_common")
+    except PackageNotFoundError:
+        own = "unknown"
+    found = {(d.metadata["Name"] or "").replace("-", "_"): d.version for d in distributions()}
+    others = ", ".join(f"{n} {v}" for n, v in sorted(found.items())
+                       if n.startswith("bike_") and n != "bike_common")
+    return f"bike {own}" + (f" ({others})" if others else "")
+
+
+class _Version(argparse.Action):
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the version of bike and its packages, then exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bike", description="Riderless-bicycle control stack: models, controllers, "
         "simulation, recording and the CAN bridge.")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     env = sub.add_parser("env", help="show the ROS/DDS environment this shell runs with")
     env.set_defaults(func=_cmd_env)
