@@ -54,8 +54,15 @@ def test_fault_specs():
     assert needed_plant(parse_fault("gnss-loss:1")) is None      # sim plant node or ECU
     assert needed_plant(parse_fault("imu-dropout:0.1")) is None
     assert needed_plant(parse_fault("disk-full")) is None
+    assert plant_params(parse_fault("gnss-jump:20"), 2.0) == {
+        "fault_gnss_jump_at_s": 2.0, "fault_gnss_jump_m": 20.0, "fault_gnss_jump_s": 0.099}
+    assert plant_params(parse_fault("gyro-bias:0.05"), 2.0) == {
+        "fault_gyro_step_at_s": 2.0, "fault_gyro_step_rad_s": 0.05}
+    assert needed_plant(parse_fault("imu-stuck:1")) == "sim"
     for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full:3", "gnss-loss:-1",
-                "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus"):
+                "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus",
+                "imu-stuck:0", "gyro-bias:0", "gyro-bias:2", "gnss-jump:20:-1", "gnss-jump:x",
+                "gnss-drift:nan", "steer-encoder-offset:1.5", "wheel-encoder-stuck:-1"):
         with pytest.raises(FaultError):
             parse_fault(bad)
 
@@ -311,6 +318,31 @@ def test_lost_encoder_degrades_the_ride(tmp_path, ros_env, fault):
     degraded = [m for m in rep["modes"] if m[0] >= 0.0 and m[1] == "DEGRADED"]
     assert degraded and degraded[0][2] == "estimator_node_error" and degraded[0][0] < 2.0, rep
     assert not rep["fell"] and rep["max_lean_deg"] < 15.0, rep
+
+
+@lockstep_case
+@pytest.mark.parametrize("fault", ["gyro-bias:0.05", "gnss-jump:20", "gnss-drift:0.5",
+                                   "wheel-encoder-stuck:1", "steer-encoder-offset:0.05"])
+def test_value_faults_leave_the_ride_going(tmp_path, ros_env, fault):
+    """Issue 25 item 6, at 20 km/h from 2 s for 6 s (lockstep): a gyro bias step of 0.05
+    rad/s, one GNSS fix 20 m off, the fixes drifting at 0.5 m/s, the wheel encoder stuck for
+    1 s, the steer encoder 0.05 rad off: no mode change, no fall (docs/safety.md has each
+    measured). None of them is detected: the rides say what the bike does meanwhile."""
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--speed-kmh", "20", "--window", "6",
+                "--lockstep")
+    assert not rep["fell"] and rep["reason"] == "fault-window", rep
+    assert _after(rep) == [], rep["modes"]
+    assert rep["max_lean_deg"] < 20.0, rep   # measured 14.5-18.8 deg (the first curve)
+
+
+@lockstep_case
+def test_a_run_of_gnss_fixes_20_m_off_degrades_the_ride(tmp_path, ros_env):
+    """Five seconds of fixes 20 m east: the estimate follows them (no outlier gate yet), the
+    MPC sees the bike 16-17 m off the path: DEGRADED (off_path), no fall."""
+    rep = _ride(tmp_path, ros_env, "gnss-jump:20:5", 2.0, "--speed-kmh", "20", "--window",
+                "6", "--lockstep")
+    assert not rep["fell"], rep
+    assert [m[1:] for m in rep["modes"] if m[0] >= 0.0][:1] == [["DEGRADED", "off_path"]], rep
 
 
 @ride_case

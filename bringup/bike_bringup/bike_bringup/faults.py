@@ -16,7 +16,13 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
   inside it);
 * ``disk-full``: the recorder's file system fills up at T (the orchestrator sets the recorder's
   file size limit, RLIMIT_FSIZE, to the file's size then: every later write fails as on a
-  full disk).
+  full disk);
+* value faults (sim path; bike_sim.value_faults: the samples keep coming, their values are
+  wrong): ``imu-stuck:SECONDS`` (the IMU repeats its last values), ``gyro-bias:RAD_S`` (a
+  gyro bias step on every axis, for good), ``gnss-jump:M[:SECONDS]`` (the fixes lie M metres
+  east: one fix, or for SECONDS), ``gnss-drift:M_S`` (the fixes drift east at M_S, for
+  good), ``wheel-encoder-stuck:SECONDS`` (0: for good), ``steer-encoder-offset:RAD`` (for
+  good).
 
 ``lockstep`` (``bike faults run --lockstep``): on a lockstep graph (docs/graph.md), so the
 ride is the same on any host: the faults the sim plant injects itself into its samples
@@ -49,7 +55,18 @@ from bike_common import topics
 #: Fault kinds, and the plant (``--plant``) each needs (None: either).
 KINDS = {"kill": None, "gnss-loss": None, "imu-dropout": None,
          "steer-encoder-loss": "sim", "wheel-encoder-loss": "sim", "clock-jump": "sim",
-         "can-bus-off": "can", "ecu-silent": "can", "disk-full": None}
+         "can-bus-off": "can", "ecu-silent": "can", "disk-full": None,
+         "imu-stuck": "sim", "gyro-bias": "sim", "gnss-jump": "sim", "gnss-drift": "sim",
+         "wheel-encoder-stuck": "sim", "steer-encoder-offset": "sim"}
+#: the value faults: kind -> (plant_node parameter prefix, what the number is, its bound)
+VALUE_FAULTS = {"imu-stuck": ("fault_imu_stuck", "SECONDS", 1e6),
+                "gyro-bias": ("fault_gyro_step", "RAD_S", 1.0),
+                "gnss-jump": ("fault_gnss_jump", "M", 1e4),
+                "gnss-drift": ("fault_gnss_drift", "M_S", 100.0),
+                "wheel-encoder-stuck": ("fault_wheel_stuck", "SECONDS", 1e6),
+                "steer-encoder-offset": ("fault_steer_offset", "RAD", 1.0)}
+#: gnss-jump without SECONDS: one fix (a window just shorter than the 10 Hz GNSS period)
+ONE_FIX_S = 0.099
 #: The process names a ``kill`` may name, and the plant a kill needs.
 KILLABLE = {"mpc_node": None, "estimator_node": None, "balance_node": None,
             "supervisor": None, "recorder": None, "can_bridge_node": "can"}
@@ -58,7 +75,8 @@ KILLABLE = {"mpc_node": None, "estimator_node": None, "balance_node": None,
 RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: The faults a lockstep ride can take: those the sim plant injects into its own samples.
 #: (A clock step is not one: it would step the lockstep graph's own clock, /clock.)
-LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss")
+LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss",
+                   *VALUE_FAULTS)
 #: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
 LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
 #: Below this speed [m/s] the bike counts as stopped.
@@ -105,6 +123,8 @@ def parse_fault(text: str) -> Fault:
         return Fault(kind)
     if kind in ("steer-encoder-loss", "wheel-encoder-loss") and not arg:
         return Fault(kind, "0")
+    if kind in VALUE_FAULTS:
+        return _parse_value_fault(text, kind, arg)
     try:
         secs = float(arg)
     except ValueError:
@@ -119,6 +139,46 @@ def parse_fault(text: str) -> Fault:
     if kind in ("imu-dropout", "can-bus-off") and secs == 0.0:
         raise FaultError(f"fault {text!r}: {kind} needs a duration > 0")
     return Fault(kind, arg)
+
+
+def _parse_value_fault(text: str, kind: str, arg: str) -> Fault:
+    _prefix, what, bound = VALUE_FAULTS[kind]
+    parts = arg.split(":") if arg else []
+    extra = kind == "gnss-jump"   # M[:SECONDS]
+    try:
+        if not parts or len(parts) > (2 if extra else 1):
+            raise ValueError
+        nums = [float(x) for x in parts]
+    except ValueError:
+        form = f"{kind}:{what}" + ("[:SECONDS]" if extra else "")
+        raise FaultError(f"fault {text!r}: {form} with a number") from None
+    v = nums[0]
+    if what == "SECONDS":
+        ok = math.isfinite(v) and 0.0 <= v <= bound and (v > 0 or kind != "imu-stuck")
+        rule = f"SECONDS in {'(0' if kind == 'imu-stuck' else '[0'}, {bound:g}]"
+    else:
+        ok = math.isfinite(v) and v != 0.0 and abs(v) <= bound
+        rule = f"{what} non-zero, |{what}| <= {bound:g}"
+    if extra and len(nums) == 2 and not (math.isfinite(nums[1]) and nums[1] >= 0.0):
+        ok, rule = False, "SECONDS >= 0"
+    if not ok:
+        raise FaultError(f"fault {text!r}: {rule}")
+    return Fault(kind, arg)
+
+
+def _value_params(fault: Fault, at: float) -> dict:
+    """The plant_node parameters of a value fault."""
+    prefix, what, _bound = VALUE_FAULTS[fault.kind]
+    nums = [float(x) for x in fault.arg.split(":")]
+    out = {f"{prefix}_at_s": float(at)}
+    if what == "SECONDS":
+        out[f"{prefix}_s"] = nums[0]
+    else:
+        unit = {"RAD_S": "rad_s", "M": "m", "M_S": "m_s", "RAD": "rad"}[what]
+        out[f"{prefix}_{unit}"] = nums[0]
+    if fault.kind == "gnss-jump":
+        out[f"{prefix}_s"] = nums[1] if len(nums) == 2 and nums[1] > 0 else ONE_FIX_S
+    return out
 
 
 def lockstep_takes(fault: Fault, plant: str = "sim") -> bool:
@@ -142,6 +202,8 @@ _PLANT_FAULT = {"gnss-loss": "fault_gnss_loss", "imu-dropout": "fault_imu_dropou
 
 def plant_params(fault: Fault, at: float) -> dict:
     """The ``plant_node`` parameters that inject a sensor fault (empty for the others)."""
+    if fault.kind in VALUE_FAULTS:
+        return _value_params(fault, at)
     prefix = _PLANT_FAULT.get(fault.kind)
     if prefix is None:
         return {}

@@ -13,10 +13,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+#: ride times are sums of sample periods: compared with the window's ends within this [s]
+#: (a fix at ride time 2.0 computed as 1.9999999999999996 is inside a window from 2.0)
+EDGE_S = 1e-9
+
 
 def in_fault_window(at: float, duration: float, t: float) -> bool:
     """A fault window starting at ``at`` (< 0: none) lasting ``duration`` (0: for good)."""
-    return 0.0 <= at <= t and (duration == 0.0 or t < at + duration)
+    return 0.0 <= at <= t + EDGE_S and (duration == 0.0 or t < at + duration - EDGE_S)
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,7 @@ from bike_msgs.msg import (
     SupervisorStatus,
     TrackingCommand,
 )
+from bike_sim.value_faults import ValueFaultConfig, ValueFaults
 
 #: lockstep: /clock (and every stamp) starts at 1 s: every stamp > 0 (0 means "none" in
 #: the command messages), the 10 ms ticks and the MPC's 100 ms on whole stamps
@@ -192,6 +193,28 @@ PARAMS = (
               "and /clock) steps by fault_clock_jump_s at this ride time [s] (-1: none)",
               -1.0, 1e6),
     ParamSpec("fault_clock_jump_s", 0.0, "... by this much [s] (< 0: backwards)", -1e6, 1e6),
+    # value faults (bike_sim.value_faults): the samples keep coming, their values are wrong
+    ParamSpec("fault_imu_stuck_at_s", -1.0, "fault injection: the IMU repeats its last values "
+              "from this ride time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_imu_stuck_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_gyro_step_at_s", -1.0, "fault injection: a gyro bias step on every axis "
+              "from this ride time on, for good [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_gyro_step_rad_s", 0.0, "... of this much [rad/s]", -1.0, 1.0),
+    ParamSpec("fault_gnss_jump_at_s", -1.0, "fault injection: the GNSS fixes lie "
+              "fault_gnss_jump_m east from this ride time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_gnss_jump_s", 0.0, "... for this long [s] (less than the GNSS period: "
+              "one fix)", 0.0, 1e6),
+    ParamSpec("fault_gnss_jump_m", 0.0, "... by this much [m]", -1e4, 1e4),
+    ParamSpec("fault_gnss_drift_at_s", -1.0, "fault injection: the GNSS fixes drift east from "
+              "this ride time on, for good [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_gnss_drift_m_s", 0.0, "... at this speed [m/s]", -100.0, 100.0),
+    ParamSpec("fault_wheel_stuck_at_s", -1.0, "fault injection: the wheel encoder repeats its "
+              "last angle and rate from this ride time on [s] (-1: none)", -1.0, 1e6),
+    ParamSpec("fault_wheel_stuck_s", 0.0, "... for this long [s] (0: for good)", 0.0, 1e6),
+    ParamSpec("fault_steer_offset_at_s", -1.0, "fault injection: the steer encoder reads "
+              "fault_steer_offset_rad more from this ride time on, for good [s] (-1: none)",
+              -1.0, 1e6),
+    ParamSpec("fault_steer_offset_rad", 0.0, "... this much [rad]", -1.0, 1.0),
 )
 
 
@@ -263,7 +286,18 @@ class PlantNode(Node):
             "gnss": FaultWindow(p["fault_gnss_loss_at_s"], p["fault_gnss_loss_s"]),
             "steer": FaultWindow(p["fault_steer_loss_at_s"], p["fault_steer_loss_s"]),
             "wheel": FaultWindow(p["fault_wheel_loss_at_s"], p["fault_wheel_loss_s"]),
-            "clock": FaultWindow(p["fault_clock_jump_at_s"], 0.0)}, on_start=self._fault_log)
+            "clock": FaultWindow(p["fault_clock_jump_at_s"], 0.0),
+            "imu_stuck": FaultWindow(p["fault_imu_stuck_at_s"], p["fault_imu_stuck_s"]),
+            "gyro_step": FaultWindow(p["fault_gyro_step_at_s"], 0.0),
+            "gnss_jump": FaultWindow(p["fault_gnss_jump_at_s"], p["fault_gnss_jump_s"]),
+            "gnss_drift": FaultWindow(p["fault_gnss_drift_at_s"], 0.0),
+            "wheel_stuck": FaultWindow(p["fault_wheel_stuck_at_s"], p["fault_wheel_stuck_s"]),
+            "steer_offset": FaultWindow(p["fault_steer_offset_at_s"], 0.0)},
+            on_start=self._fault_log)
+        self.values = ValueFaults(self.faults, ValueFaultConfig(
+            gyro_step_rad_s=p["fault_gyro_step_rad_s"], gnss_jump_m=p["fault_gnss_jump_m"],
+            gnss_drift_m_s=p["fault_gnss_drift_m_s"],
+            steer_offset_rad=p["fault_steer_offset_rad"]))
         self.clock_jump_ns = 0   # added to every stamp once the clock fault has applied
 
         self.commands = 0
@@ -607,7 +641,8 @@ class PlantNode(Node):
                 ride = not held  # the ride: after the launcher's release
                 if ride:
                     self.publish_lag.add((self.plant_now() - ev.t) * 1e3, ns)
-                self._publish(self.pub_imu, msgconv.imu_msg(st, ev.data.gyro, ev.data.accel,
+                gyro, accel = self.values.imu(ev.t, held, ev.data.gyro, ev.data.accel)
+                self._publish(self.pub_imu, msgconv.imu_msg(st, gyro, accel,
                                                             self.gyro_var, self.accel_var))
                 n_imu += 1
                 if ride:
@@ -622,17 +657,28 @@ class PlantNode(Node):
                 wheel_angle, wheel_rate = d["wheel_angle"], d["wheel_rate"]
                 if faults.active("wheel", ev.t, held):
                     wheel_angle = wheel_rate = math.nan
+                steer, steer_rate, wheel_angle, wheel_rate = self.values.joints(
+                    ev.t, held, steer, steer_rate, wheel_angle, wheel_rate)
                 self._publish(self.pub_joints, msgconv.joint_msg(
                     st, steer, steer_rate, wheel_angle, wheel_rate))
             elif ev.kind == "gnss":
-                self._publish(self.pub_gnss, msgconv.gnss_msg(st, ev.data.lat, ev.data.lon,
+                lat, lon = self.values.gnss(ev.t, held, ev.data.lat, ev.data.lon)
+                self._publish(self.pub_gnss, msgconv.gnss_msg(st, lat, lon,
                                                               ev.data.alt, ev.data.cov_enu))
         return n_imu
 
     def _fault_log(self, name: str, t: float, w) -> None:
+        p = self.p
         what = {"imu": "no /bike/imu", "gnss": "no /bike/gnss",
                 "steer": "the steer encoder reads NaN", "wheel": "the wheel encoder reads NaN",
-                "clock": f"the plant clock steps by {self.p['fault_clock_jump_s']:+g} s"}[name]
+                "clock": f"the plant clock steps by {p['fault_clock_jump_s']:+g} s",
+                "imu_stuck": "the IMU repeats its last values",
+                "gyro_step": f"the gyro reads {p['fault_gyro_step_rad_s']:+g} rad/s more",
+                "gnss_jump": f"the GNSS fixes lie {p['fault_gnss_jump_m']:g} m east",
+                "gnss_drift": f"the GNSS fixes drift east at {p['fault_gnss_drift_m_s']:g} m/s",
+                "wheel_stuck": "the wheel encoder repeats its last values",
+                "steer_offset": f"the steer encoder reads {p['fault_steer_offset_rad']:+g} rad "
+                                "more"}[name]
         span = "" if name == "clock" else (f" for {w.duration:g} s" if w.duration
                                            else " from now on")
         self.get_logger().warn(f"FAULT injected at ride time {t:.2f} s: {what}{span}")
