@@ -151,7 +151,9 @@ def _register_faults(subparsers) -> None:
                    help="kill:NODE (mpc_node, estimator_node, balance_node, supervisor, "
                    "recorder, can_bridge_node), gnss-loss:S (0: for good), imu-dropout:S, "
                    "steer-encoder-loss[:S], wheel-encoder-loss[:S], clock-jump:S, "
-                   "can-bus-off:S, ecu-silent, disk-full (docs/safety.md)")
+                   "can-bus-off:S, ecu-silent, disk-full; value faults (sim): imu-stuck:S, "
+                   "gyro-bias:RAD_S, gnss-jump:M[:S], gnss-drift:M_S, wheel-encoder-stuck:S, "
+                   "steer-encoder-offset:RAD (docs/safety.md)")
     r.add_argument("--at", type=float, required=True, help="ride time of the fault [s]")
     r.add_argument("--track", default="short", help="built-in track name or a track file")
     r.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
@@ -166,7 +168,8 @@ def _register_faults(subparsers) -> None:
     r.add_argument("--lockstep", action="store_true",
                    help="ride a lockstep graph (as bike run --lockstep): the same ride on any "
                    "host; for the faults the sim plant injects into its samples (gnss-loss, "
-                   "imu-dropout, steer-encoder-loss, wheel-encoder-loss), disk-full and "
+                   "imu-dropout, steer-encoder-loss, wheel-encoder-loss, the value faults), "
+                   "disk-full and "
                    "kill:NODE of mpc_node, estimator_node, supervisor, recorder (the plant "
                    "holds while the fault is injected, then goes on without the node)")
     r.add_argument("--json", action="store_true", help="one JSON line, no progress")
