@@ -59,10 +59,15 @@ def test_fault_specs():
     assert plant_params(parse_fault("gyro-bias:0.05"), 2.0) == {
         "fault_gyro_step_at_s": 2.0, "fault_gyro_step_rad_s": 0.05}
     assert needed_plant(parse_fault("imu-stuck:1")) == "sim"
+    assert parse_fault("freeze:mpc_node:1.5") == Fault("freeze", "mpc_node:1.5")
+    assert needed_plant(parse_fault("freeze:can_bridge_node:1")) == "can"
+    assert not lockstep_takes(parse_fault("freeze:mpc_node:1"))   # it would hold the plant
     for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full:3", "gnss-loss:-1",
                 "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus",
                 "imu-stuck:0", "gyro-bias:0", "gyro-bias:2", "gnss-jump:20:-1", "gnss-jump:x",
-                "gnss-drift:nan", "steer-encoder-offset:1.5", "wheel-encoder-stuck:-1"):
+                "gnss-drift:nan", "steer-encoder-offset:1.5", "wheel-encoder-stuck:-1",
+                "freeze:mpc_node", "freeze:mpc_node:-1", "freeze:mpc_node:0",
+                "freeze:mpc_node:61", "freeze:plant:1"):
         with pytest.raises(FaultError):
             parse_fault(bad)
 
@@ -343,6 +348,24 @@ def test_a_run_of_gnss_fixes_20_m_off_degrades_the_ride(tmp_path, ros_env):
                 "6", "--lockstep")
     assert not rep["fell"], rep
     assert [m[1:] for m in rep["modes"] if m[0] >= 0.0][:1] == [["DEGRADED", "off_path"]], rep
+
+
+@pytest.mark.ride
+@pytest.mark.slow
+@pytest.mark.ros
+def test_a_frozen_mpc_gives_a_controlled_stop(tmp_path, ros_env):
+    """Issue 25 item 6: the MPC SIGSTOPped for 1 s at 2 s (real time: a lockstep plant would
+    wait for it): STOPPING (mpc_lost) after its 0.5 s timeout, and the stop holds after the
+    MPC thaws; a controlled stop within 25 m, no fall while riding. At 14 km/h (at 20 km/h
+    it stopped in 21.0-23.1 m in 3 rides, docs/safety.md: too close to 25 m for a test)."""
+    rep = _ride(tmp_path, ros_env, "freeze:mpc_node:1", 2.0, "--window", "10")
+    assert rep["exit_codes"]["mpc_node"] == 0, rep["exit_codes"]   # thawed, exited cleanly
+    after = [m for m in rep["modes"] if m[0] >= 0.0]
+    assert after[0][1:] == ["STOPPING", "mpc_lost"], rep["modes"]
+    assert "TRACKING" not in [m[1] for m in after], rep["modes"]   # the stop is latched
+    assert rep["stop_distance_m"] is not None and rep["stop_distance_m"] <= 25.0, rep
+    if rep["fell"]:
+        assert rep["fell_after_stop"] or abs(rep["fell_at_speed_mps"]) < 1.0, rep
 
 
 @ride_case

@@ -149,7 +149,8 @@ def _register_faults(subparsers) -> None:
         "recording_ok. Faults: see --fault and docs/safety.md.")
     r.add_argument("--fault", required=True,
                    help="kill:NODE (mpc_node, estimator_node, balance_node, supervisor, "
-                   "recorder, can_bridge_node), gnss-loss:S (0: for good), imu-dropout:S, "
+                   "recorder, can_bridge_node), freeze:NODE:S (SIGSTOP, SIGCONT after S), "
+                   "gnss-loss:S (0: for good), imu-dropout:S, "
                    "steer-encoder-loss[:S], wheel-encoder-loss[:S], clock-jump:S, "
                    "can-bus-off:S, ecu-silent, disk-full; value faults (sim): imu-stuck:S, "
                    "gyro-bias:RAD_S, gnss-jump:M[:S], gnss-drift:M_S, wheel-encoder-stuck:S, "

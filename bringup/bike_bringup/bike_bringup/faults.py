@@ -5,6 +5,8 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
 * ``kill:NODE``: SIGKILL of one process of the graph at ride time T, by the orchestrator (by
   pid): ``mpc_node``, ``estimator_node``, ``balance_node``, ``supervisor``, ``recorder``, and
   on the CAN path ``can_bridge_node``;
+* ``freeze:NODE:SECONDS``: SIGSTOP of that process at T, SIGCONT SECONDS later (a hung node,
+  a host stall of one process; wall clock only: a lockstep plant waits for a frozen node);
 * ``gnss-loss:SECONDS`` (0 = for good), ``imu-dropout:SECONDS``: the plant stops publishing
   that sensor (the sim plant node; on the CAN path the virtual ECU stops sending its frames);
   sim path only: ``steer-encoder-loss[:SECONDS]``, ``wheel-encoder-loss[:SECONDS]`` (default
@@ -53,7 +55,7 @@ from pathlib import Path
 from bike_common import topics
 
 #: Fault kinds, and the plant (``--plant``) each needs (None: either).
-KINDS = {"kill": None, "gnss-loss": None, "imu-dropout": None,
+KINDS = {"kill": None, "freeze": None, "gnss-loss": None, "imu-dropout": None,
          "steer-encoder-loss": "sim", "wheel-encoder-loss": "sim", "clock-jump": "sim",
          "can-bus-off": "can", "ecu-silent": "can", "disk-full": None,
          "imu-stuck": "sim", "gyro-bias": "sim", "gnss-jump": "sim", "gnss-drift": "sim",
@@ -79,6 +81,8 @@ LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-enco
                    *VALUE_FAULTS)
 #: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
 LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
+#: The longest freeze:NODE:SECONDS [s] (a ride's fault window is 20 s)
+MAX_FREEZE_S = 60.0
 #: Below this speed [m/s] the bike counts as stopped.
 STOPPED_SPEED = 0.1
 #: ``max_lean_deg`` is taken while the bike is at least this fast [m/s] (issue 16: "does not
@@ -116,6 +120,16 @@ def parse_fault(text: str) -> Fault:
         if arg not in KILLABLE:
             raise FaultError(f"fault {text!r}: kill:NODE with NODE one of "
                              f"{', '.join(KILLABLE)}")
+        return Fault(kind, arg)
+    if kind == "freeze":
+        node, _, secs = arg.partition(":")
+        try:
+            v = float(secs)
+        except ValueError:
+            v = math.nan
+        if node not in KILLABLE or not (math.isfinite(v) and 0.0 < v <= MAX_FREEZE_S):
+            raise FaultError(f"fault {text!r}: freeze:NODE:SECONDS with NODE one of "
+                             f"{', '.join(KILLABLE)} and 0 < SECONDS <= {MAX_FREEZE_S:g}")
         return Fault(kind, arg)
     if kind in ("ecu-silent", "disk-full"):
         if arg:
@@ -191,7 +205,9 @@ def lockstep_takes(fault: Fault, plant: str = "sim") -> bool:
 
 def needed_plant(fault: Fault) -> str | None:
     """``sim`` or ``can`` where the fault is injected by that plant only (None: either)."""
-    return KILLABLE[fault.arg] if fault.kind == "kill" else KINDS[fault.kind]
+    if fault.kind in ("kill", "freeze"):
+        return KILLABLE[fault.arg.partition(":")[0]]
+    return KINDS[fault.kind]
 
 
 #: plant_node parameter prefix of each sensor fault
@@ -247,6 +263,9 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
                     tyre=tyre, steer=steer, truth_perturb=truth_perturb,
                     progress=progress, fault_at_s=float(at),
                     fault_kill=fault.arg if fault.kind == "kill" else None,
+                    fault_freeze=fault.arg.partition(":")[0] if fault.kind == "freeze" else None,
+                    fault_freeze_s=(float(fault.arg.partition(":")[2])
+                                    if fault.kind == "freeze" else 1.0),
                     fault_disk_full=fault.kind == "disk-full",
                     fault_window_s=window_s, ecu_faults=ecu_faults(fault, at),
                     lockstep=lockstep, realtime=not lockstep,
