@@ -49,19 +49,27 @@ def _read_params(env: dict, node_names, timeout: float = 30.0) -> dict:
         executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
 
-        def wait(future):
+        def call(request):
+            """The answer to ``request()`` (a future), asked again when none comes within 3 s:
+            Fast DDS drops a response whose reader the server has not matched yet ("failed
+            to send response (timeout)", seen on two busy workers); asking again is safe
+            here, the calls only read."""
             end = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-            assert future.done(), "no answer from a parameter service"
-            return future.result()
+            while time.monotonic() < end:
+                future = request()
+                ask_again = time.monotonic() + 3.0
+                while not future.done() and time.monotonic() < min(end, ask_again):
+                    executor.spin_once(timeout_sec=0.05)
+                if future.done():
+                    return future.result()
+            raise AssertionError(f"no answer from a parameter service in {timeout:g} s")
 
         out = {}
         for name in node_names:
             client = AsyncParameterClient(node, name)
             assert client.wait_for_services(timeout_sec=timeout), f"{name}: no parameter services"
-            names = list(wait(client.list_parameters([], 0)).result.names)
-            values = wait(client.get_parameters(names)).values
+            names = list(call(lambda c=client: c.list_parameters([], 0)).result.names)
+            values = call(lambda c=client, n=names: c.get_parameters(n)).values
             out[name] = {n: rclpy.parameter.parameter_value_to_python(v)
                          for n, v in zip(names, values, strict=True)}
         executor.shutdown()

@@ -176,7 +176,9 @@ class _Monitor:
 
 def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
     """One std_srvs/Trigger call on this shell's ROS domain: (success, message); (False, why)
-    when no server answers within ``timeout`` [s]."""
+    when no server answers within ``timeout`` [s]. A refusal is final; a response that does
+    not come within 2 s is asked for again (Fast DDS drops a response whose reader the server
+    has not matched yet: the arm is idempotent, a second arm says "armed already")."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -191,14 +193,16 @@ def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
         client = node.create_client(Trigger, service)
         if not client.wait_for_service(timeout_sec=timeout):
             return False, f"no service {service} within {timeout:g} s"
-        future = client.call_async(Trigger.Request())
         end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        if not future.done():
-            return False, f"{service} did not answer within {timeout:g} s"
-        res = future.result()
-        return bool(res.success), res.message
+        while time.monotonic() < end:
+            future = client.call_async(Trigger.Request())
+            ask_again = time.monotonic() + 2.0
+            while not future.done() and time.monotonic() < min(end, ask_again):
+                executor.spin_once(timeout_sec=0.05)
+            if future.done():
+                res = future.result()
+                return bool(res.success), res.message
+        return False, f"{service} did not answer within {timeout:g} s"
     finally:
         executor.shutdown()
         node.destroy_node()
