@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -146,9 +147,26 @@ def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
                           env=ros_env)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     rep = json.loads(proc.stdout.strip().splitlines()[-1])
+    # the ride ended for a reason of the ride (not a process that died, a lockstep plant that
+    # waited in vain, a graph that never reached the fault): else the logs say why
+    assert rep["reason"] in RIDE_ENDS, _why(rep)
     # an unfinished file (the recorder's own flake under load) still gives the figures
     assert rep["recording_ok"] or rep.get("salvaged"), rep
     return rep
+
+
+#: how a fault ride ends (bike_bringup.graph.run_graph's reasons)
+RIDE_ENDS = ("stopped", "fall", "goal", "fault-window")
+
+
+def _why(rep: dict) -> str:
+    """The report's end, exit codes and each process log's warnings and errors (its last 15)."""
+    lines = [f"ride ended: {rep['reason']}; exit codes {rep['exit_codes']}"]
+    for log in sorted(Path(rep["out_dir"], "logs").glob("*.log")):
+        said = [ln for ln in log.read_text(errors="replace").splitlines()
+                if "[WARN]" in ln or "[ERROR]" in ln or "[FATAL]" in ln or "Traceback" in ln]
+        lines += [f"--- {log.name}"] + said[-15:]
+    return "\n".join(lines)
 
 
 def _modes(rep) -> list[str]:

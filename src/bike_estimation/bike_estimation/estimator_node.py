@@ -326,6 +326,7 @@ class EstimatorNode(Node):
             self._imu_ns = -1                    # stamp of the newest tick fused
             self._gnss_ns = -1                   # ... GNSS fix fused
             self.ls_repeats = 0                  # samples the plant sent again (dropped)
+            self.ls_republished = 0              # ... that had the last state published again
             self._ls_pending: list = []          # samples not fused yet: (kind, ns, msg)
             self._ls_answer_ns: int | None = None   # a valid state waiting for its command
 
@@ -440,8 +441,13 @@ class EstimatorNode(Node):
         if ns <= (self._gnss_ns if kind == "gnss" else self._imu_ns) or any(
                 k == kind and n == ns for k, n, _ in self._ls_pending):
             self.ls_repeats += 1   # the plant sent a tick again: fused once
-            if kind == "imu" and ns == self._imu_ns and self._last_state is not None:
-                # ... but its state may be what was lost (a reader matched late): again
+            waiting = self._ls_answer_ns is not None or self._ls_mpc_ns is not None
+            if kind == "imu" and self._last_state is not None and (
+                    ns == self._imu_ns or (ns > self._imu_ns and waiting)):
+                # ... but what was lost (a reader that matched late) may be its state, or
+                # the answer to the last state that the next tick waits behind: that state
+                # again (balance and the MPC answer a state again with the same answer)
+                self.ls_republished += 1
                 self.pub_state.publish(self._last_state)
             return
         self._ls_pending.append((kind, ns, msg))
@@ -847,6 +853,9 @@ class EstimatorNode(Node):
                    "node": {k: {"received": c.received, "malformed": c.malformed,
                                 "rejected_stamp": c.rejected_stamp}
                             for k, c in self.counts.items()}}
+        if self.p["lockstep"]:
+            summary["lockstep"] = {"repeats": self.ls_repeats,
+                                   "republished": self.ls_republished}
         print("estimator_node summary " + json.dumps(summary, default=str), flush=True)
         write_trace("estimator_node", {"imu_age_at_entry": self.age_entry,
                                        "state_age_at_publish": self.age_publish})

@@ -101,3 +101,26 @@ def test_initial_heading_parameter_and_refused_parameter(procs, ros_env):
                     path=False)
     assert out["diag"]["heading_source"] == "parameter", out
     assert out["max_psi_deg"] < 3.0 and out["max_pos_m"] < 0.5, out
+
+
+LOCKSTEP_PROBE = Path(__file__).with_name("estimator_lockstep_probe.py")
+
+
+def test_lockstep_a_lost_answer_is_asked_again_by_the_resent_tick(procs, ros_env):
+    """Lockstep: the answer to the estimator's last state lost (a reader that matched late),
+    the plant's resent tick has that state published again (so the MPC and balance answer it
+    again) instead of the graph waiting for good; the answer then lets the next tick through.
+    In one CI run a lockstep ride waited its 10 s timeout before the fault; the state of the
+    tick waited behind a lost answer was not published again."""
+    procs.start("estimator", [executable("bike_estimation", "estimator_node"), "--ros-args",
+                              "-p", "lockstep:=true", "-p", "use_reference_path:=false"],
+                env=ros_env)
+    probe = procs.start("probe", [sys.executable, LOCKSTEP_PROBE, "30"], env=ros_env)
+    probe.popen.wait(timeout=60)
+    out = json.loads(probe.log_text().strip().splitlines()[-1])
+    assert "error" not in out, (out, procs.procs[0].log_text()[-3000:])
+    t0, t1 = out["base_ns"], out["base_ns"] + out["tick_ns"]
+    assert set(out["after_tick0"]) == {t0}, out
+    # tick 1 waited behind the answer to tick 0: the resend brought tick 0's state again
+    assert t1 not in out["after_resend"] and out["after_resend"].count(t0) >= 2, out
+    assert out["after_answer"][-1] == t1, out
