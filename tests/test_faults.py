@@ -140,7 +140,7 @@ def lockstep_case(test):
     return test
 
 
-def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
+def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str, ends=None) -> dict:
     proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run",
                            "--fault", fault, "--at", str(at), "--out", str(tmp_path / "run"),
                            "--json", *extra], capture_output=True, text=True, timeout=240,
@@ -149,7 +149,7 @@ def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str) -> dict:
     rep = json.loads(proc.stdout.strip().splitlines()[-1])
     # the ride ended for a reason of the ride (not a process that died, a lockstep plant that
     # waited in vain, a graph that never reached the fault): else the logs say why
-    assert rep["reason"] in RIDE_ENDS, _why(rep)
+    assert rep["reason"] in (ends or RIDE_ENDS), _why(rep)
     # an unfinished file (the recorder's own flake under load) still gives the figures
     assert rep["recording_ok"] or rep.get("salvaged"), rep
     return rep
@@ -413,7 +413,10 @@ def test_can_path_faults(tmp_path, ros_env, fault, falls):
     IMU (ERROR: zero steer), the supervisor STOPPING; the bike falls (expected: nothing
     balances it). A 0.2 s bus-off: the same reactions, then a controlled stop with the bus
     back, no fall while faster than 1 m/s."""
-    rep = _ride(tmp_path, ros_env, fault, 2.0, "--plant", "can", "--window", "6")
+    # with the bridge gone nothing carries the ECU's truth to bike run: the ride ends at the
+    # window's timeout
+    rep = _ride(tmp_path, ros_env, fault, 2.0, "--plant", "can", "--window", "6",
+                ends=RIDE_ENDS + ("timeout",) if fault == "kill:can_bridge_node" else None)
     ecu = rep["ecu"]
     assert ecu is not None, rep
     assert _after(rep)[:1] == ["STOPPING"], rep["modes"]
