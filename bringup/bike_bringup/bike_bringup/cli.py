@@ -11,6 +11,7 @@ import math
 import sys
 import time
 
+from bike_common.cli import number_at_least
 from bike_sim.plant_args import add_plant_arguments, check_plant_args, plant_options
 
 
@@ -204,7 +205,7 @@ def register(subparsers) -> None:
                    help="sim plant node, or CAN bridge + virtual ECU")
     p.add_argument("--params", default=None, help="bike parameter YAML (default Table I)")
     add_plant_arguments(p, "--plant-model")
-    p.add_argument("--timeout", type=float, default=None,
+    p.add_argument("--timeout", type=number_at_least(0.0, strict=True), default=None,
                    help="give up after this many seconds of riding")
     p.add_argument("--config", default="improved",
                    help="controller setup, the one `bike sim --config` runs: paper, "
@@ -246,7 +247,7 @@ def register(subparsers) -> None:
         "starts; a stop latched in balance, the plant and the CAN bridge ends only at an arm "
         "made after it (docs/safety.md, \"Latch and arm\"). Exit 0 when armed, 1 when refused "
         "or no supervisor answers.")
-    a.add_argument("--timeout", type=float, default=10.0,
+    a.add_argument("--timeout", type=number_at_least(0.0, strict=True), default=10.0,
                    help="wait this long for the supervisor [s] (default: %(default)s)")
     a.set_defaults(func=_cmd_arm)
     from bike_bringup import identify, preflight_node, report, track_cli
@@ -259,12 +260,14 @@ def register(subparsers) -> None:
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``bike bench graph`` and ``bench/bench_graph.py``."""
-    p.add_argument("--runs", type=int, default=3, help="graph runs (medians over them)")
+    p.add_argument("--runs", type=number_at_least(1, int), default=3,
+                   help="graph runs (medians over them)")
     p.add_argument("--track", default="short", help="built-in track name or a track file")
     p.add_argument("--speed-kmh", type=float, default=14.0, help="nominal speed [km/h]")
     p.add_argument("--seed", type=int, default=0, help="plant seed of the first run (+1 each)")
     p.add_argument("--out", default=None, help="output directory (default runs/bench-graph-*)")
-    p.add_argument("--timeout", type=float, default=None, help="ride at most this long [s]")
+    p.add_argument("--timeout", type=number_at_least(0.0, strict=True), default=None,
+                   help="ride at most this long [s]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--scheduling", choices=("realtime", "normal", "both"), default="realtime",
                    help="control chain at SCHED_FIFO (default, as bike run), normal, or both "

@@ -136,8 +136,8 @@ def evaluate(d: dict, steer_test: bool, can: bool, out_dir: str, ride_s: float) 
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    if not (args.seconds > 0 and args.ride_s > 0):
-        print("error: --seconds and --ride-s must be > 0", file=sys.stderr)
+    if not (0 < args.seconds < math.inf and 0 < args.ride_s < math.inf):
+        print("error: --seconds and --ride-s must be finite and > 0", file=sys.stderr)
         return 2
     d = collect(args.seconds, args.steer_test)
     checks = evaluate(d, args.steer_test, args.can, args.out, args.ride_s)

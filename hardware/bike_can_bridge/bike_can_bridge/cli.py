@@ -13,9 +13,38 @@ import time
 from bike_can_bridge.args import bus_arguments, ecu_arguments
 
 
+def _one_line(handler):
+    """The handler with bad input (an unknown interface or channel, a missing or malformed
+    log, an unknown track) answered by one ``error:`` line and exit 2, not a traceback."""
+    import functools
+
+    @functools.wraps(handler)
+    def run(args) -> int:
+        import can
+
+        try:
+            return handler(args)
+        except (can.CanError, OSError, ValueError) as exc:   # CanInterfaceNotImplemented...
+            what = " ".join(str(exc).split())
+            if isinstance(exc, can.CanError) and getattr(args, "interface", None):
+                what = f"CAN interface {args.interface!r} channel {args.channel!r}: {what}"
+            print(f"error: {what}", file=sys.stderr)
+            return 2
+    return run
+
+
+def _check_track(args) -> None:
+    """An unknown track is refused before a bus or a process is opened (TrackError)."""
+    if getattr(args, "track", None):
+        from bike_model.track import load_track
+
+        load_track(args.track)
+
+
 def _cmd_ecu(args) -> int:
     from bike_can_bridge.ecu import run_from_args
 
+    _check_track(args)
     return run_from_args(args)
 
 
@@ -98,6 +127,7 @@ def _cmd_plant(args) -> int:
     from bike_common.procs import ProcessGroup
     from bike_common.rosenv import dds_env, pick_domain_id
 
+    _check_track(args)
     domain = int(os.environ.get("ROS_DOMAIN_ID") or pick_domain_id())
     env = dds_env(domain)
     with ProcessGroup(log_dir=args.log_dir) as procs:
@@ -127,7 +157,7 @@ def register(subparsers) -> None:
 
     ecu = sub.add_parser("ecu", help="run the virtual bike ECU (plant + driver firmware)")
     ecu_arguments(ecu)
-    ecu.set_defaults(func=_cmd_ecu)
+    ecu.set_defaults(func=_one_line(_cmd_ecu))
 
     dump = sub.add_parser("dump", help="print frames decoded with the DBC")
     bus_arguments(dump)
@@ -135,7 +165,7 @@ def register(subparsers) -> None:
     dump.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     dump.add_argument("--only", nargs="*", help="only these frame names")
     dump.add_argument("--dbc", default="", help="DBC file (default: the package's)")
-    dump.set_defaults(func=_cmd_dump)
+    dump.set_defaults(func=_one_line(_cmd_dump))
 
     rep = sub.add_parser("replay", help="replay a log (.log candump, .asc, .blf) onto a bus, "
                          "or --decode it through the bridge's receive path")
@@ -143,7 +173,7 @@ def register(subparsers) -> None:
     bus_arguments(rep, "virtual", "bike")
     rep.add_argument("--no-timing", action="store_true", help="as fast as possible")
     rep.add_argument("--decode", action="store_true", help="decode and count, no bus")
-    rep.set_defaults(func=_cmd_replay)
+    rep.set_defaults(func=_one_line(_cmd_replay))
 
     plant = sub.add_parser("plant", help="start server + virtual ECU + bridge node (CAN "
                            "plant side of bike run --plant can) until Ctrl-C")
@@ -151,14 +181,18 @@ def register(subparsers) -> None:
     plant.add_argument("--speed-kmh", type=float, default=14.0)
     plant.add_argument("--seed", type=int, default=0)
     plant.add_argument("--log-dir", default="runs/can_plant")
-    plant.set_defaults(func=_cmd_plant)
+    plant.set_defaults(func=_one_line(_cmd_plant))
 
 
 def register_bench(bench_subparsers) -> None:
     b = bench_subparsers.add_parser("can", help="CAN receive-path throughput and watchdog "
                                     "latency")
-    b.add_argument("--frames", type=int, default=20000)
-    b.add_argument("--trials", type=int, default=20)
+    from bike_common.cli import number_at_least
+
+    b.add_argument("--frames", type=number_at_least(1, int), default=20000,
+                   help="frames per throughput trial")
+    b.add_argument("--trials", type=number_at_least(1, int), default=20,
+                   help="watchdog latency trials")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=_cmd_bench)
 

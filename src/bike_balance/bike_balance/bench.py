@@ -176,8 +176,12 @@ def handle(args) -> int:
 
 def add_arguments(p) -> None:
     """The options of the benchmark (shared by the CLI and the bench script)."""
-    p.add_argument("--duration", type=float, default=60.0, help="measured seconds (60)")
-    p.add_argument("--warmup", type=float, default=2.0, help="seconds sent first, not counted")
+    from bike_common.cli import number_at_least
+
+    p.add_argument("--duration", type=number_at_least(0.0, strict=True), default=60.0,
+                   help="measured seconds")
+    p.add_argument("--warmup", type=number_at_least(0.0), default=2.0,
+                   help="seconds sent first, not counted")
     p.add_argument("--trigger", choices=("event", "timer"), default="event",
                    help="balance_node timing design (event: default)")
     p.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime",

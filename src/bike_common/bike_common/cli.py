@@ -14,6 +14,7 @@ that are not installed have no entry point, so ``bike --help`` lists exactly wha
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 #: the entry-point group of the packages' subcommand modules
@@ -92,8 +93,76 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+def finite_float(text: str) -> float:
+    """argparse type: a finite float (``nan``, ``inf`` refused); ``bike``'s parsers use it
+    for every ``type=float`` option."""
+    value = float(text)   # ValueError: argparse's "invalid float value"
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def number_at_least(minimum: float, kind=float, strict: bool = False):
+    """argparse type: a finite number of ``kind`` >= ``minimum`` (> with ``strict``)."""
+    def parse(text: str):
+        value = kind(text)   # ValueError: argparse's "invalid ... value"
+        if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if strict else '>='} {minimum:g}, got {text!r}")
+        return value
+    parse.__name__ = kind.__name__
+    return parse
+
+
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Each option's help ends with its default (argparse's ArgumentDefaultsHelpFormatter
+    without ``(default: None)`` on options that have none, nor on flags)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if (not action.option_strings or d is None or d is argparse.SUPPRESS
+                or action.nargs == 0 or d == [] or "%(default)" in text
+                or "default" in text.lower()):
+            return text
+        return text + " (default: %(default)s)"
+
+
+class BikeArgumentParser(argparse.ArgumentParser):
+    """``bike``'s parser and every subcommand's (argparse hands the class on to each
+    ``add_parser``): a usage error is one line on stderr naming the command and the
+    argument, exit 2, as the handlers' own errors are; each help shows the defaults."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
+        super().__init__(*args, **kwargs)
+        # every ``type=float`` option (and its argument groups') refuses NaN and infinity
+        self.register("type", float, finite_float)
+
+    _innermost = None   # the last (sub)parser that began parsing: the command named
+
+    def parse_known_args(self, args=None, namespace=None):
+        BikeArgumentParser._innermost = self
+        return super().parse_known_args(args, namespace)
+
+    def parse_args(self, args=None, namespace=None):
+        args, extras = self.parse_known_args(args, namespace)
+        if extras:   # named by the subcommand that was parsing, not by ``bike``
+            (BikeArgumentParser._innermost or self).error(
+                "unrecognized arguments: " + " ".join(extras))
+        return args
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} "
+                     f"(see {self.prog} --help)\n")
+
+
+#: set to 1 for a handler's traceback instead of its one-line error (bugs, not bad input)
+DEBUG_ENV = "BIKE_DEBUG"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = BikeArgumentParser(
         prog="bike", description="Riderless-bicycle control stack: models, controllers, "
         "simulation, recording and the CAN bridge.")
     parser.add_argument("--version", action=_Version)
@@ -121,10 +190,19 @@ def main(argv: list[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return 2
+    import os
+
     try:
         return int(func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:   # a handler's bug: one line, never a traceback at the user
+        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+            raise
+        what = " ".join(str(exc).split()) or "(no message)"
+        print(f"{parser.prog} {args.command}: error: {type(exc).__name__}: {what} (a bug "
+              f"in bike, not your input: {DEBUG_ENV}=1 shows where)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -19,8 +19,12 @@ def register_bench(bench_subparsers) -> None:
     """Add ``estimator`` to ``bike bench``."""
     p = bench_subparsers.add_parser(
         "estimator", help="EKF cost per IMU message (p50/p99 ms) and share of the 10 ms cycle")
-    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (30)")
-    p.add_argument("--repeats", type=int, default=3, help="replays of the recorded run (3)")
+    from bike_common.cli import number_at_least
+
+    p.add_argument("--duration", type=number_at_least(0.0, strict=True), default=30.0,
+                   help="simulated seconds")
+    p.add_argument("--repeats", type=number_at_least(1, int), default=3,
+                   help="replays of the recorded run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_handler)

@@ -269,10 +269,13 @@ def run_benchmark(hps=(10, 50), repeats: int = 3, kmh: float = 14.0, track: str 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bike_common.cli import number_at_least
+
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--hp", type=int, nargs="+", default=[10, 50],
+    parser.add_argument("--hp", type=number_at_least(1, int), nargs="+", default=[10, 50],
                         help="prediction horizons (default 10 50)")
-    parser.add_argument("--repeats", type=int, default=3, help="timed passes (default 3)")
+    parser.add_argument("--repeats", type=number_at_least(1, int), default=3,
+                        help="timed passes")
     parser.add_argument("--bound-steps", type=int, default=BOUND_STEPS,
                         help="output bounds over the first K steps (default 10; 0: all)")
     parser.add_argument("--extra", action="store_true",
