@@ -29,10 +29,18 @@ _positive_int = _int_at_least(1)
 
 
 def _cmd_tune_pid(args: argparse.Namespace) -> int:
+    from bike_common.progress import progress_bar
+
     from .tuning import tune_pid
 
-    res = tune_pid(seed=args.seed, iterations=args.iterations, swarm=args.swarm,
-                   v_kmh=args.speed_kmh, stall_iterations=args.stall)
+    with progress_bar(total=args.iterations, unit="it", desc="PSO") as bar:
+        def on_iteration(it, best):
+            bar.update(1)
+            bar.set_postfix_str(f"cost {best:.4e}", refresh=False)
+
+        res = tune_pid(seed=args.seed, iterations=args.iterations, swarm=args.swarm,
+                       v_kmh=args.speed_kmh, stall_iterations=args.stall,
+                       on_iteration=on_iteration)
     if args.json:
         print(json.dumps(res.summary()))
         return 0

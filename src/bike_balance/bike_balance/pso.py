@@ -88,7 +88,8 @@ class PsoResult:
 def pso_minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, swarm_size: int = 40,
                  max_iterations: int = 1000, seed: int = 0, phi1: float = 2.05,
                  phi2: float = 2.05, kappa: float = 1.0, stall_iterations: int = 60,
-                 tol: float = 1e-9, initial: np.ndarray | None = None) -> PsoResult:
+                 tol: float = 1e-9, initial: np.ndarray | None = None,
+                 on_iteration: Callable[[int, float], None] | None = None) -> PsoResult:
     """Minimise a vectorised objective over a box with constriction PSO (Eq. 16).
 
     Parameters
@@ -111,6 +112,9 @@ def pso_minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, swarm
     initial : ndarray, optional
         Positions ``(k, dim)``, ``k <= swarm_size``, that replace the first random particles
         (clipped to the box).
+    on_iteration : callable, optional
+        ``on_iteration(it, best)`` after each iteration (a progress bar); it does not change
+        the result.
 
     Returns
     -------
@@ -165,6 +169,8 @@ def pso_minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, swarm
         if p_f[g] < g_f:
             g_x, g_f = p_x[g].copy(), float(p_f[g])
         history.append(g_f)
+        if on_iteration is not None:
+            on_iteration(it, g_f)
         if last_improvement_f - g_f > tol * (1.0 + abs(g_f)):
             last_improvement_f = g_f
             stall = 0

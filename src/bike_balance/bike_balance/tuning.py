@@ -316,7 +316,8 @@ class TuneResult:
 
 
 def tune_pid(seed: int = 0, iterations: int = 1000, swarm: int = 40, v_kmh: float = 14.0,
-             stall_iterations: int = 60, tol: float = 1e-9, params=None) -> TuneResult:
+             stall_iterations: int = 60, tol: float = 1e-9, params=None,
+             on_iteration=None) -> TuneResult:
     """Solve Eq. 15 by constriction PSO (Eq. 16) and compare with Table II.
 
     Parameters
@@ -332,6 +333,8 @@ def tune_pid(seed: int = 0, iterations: int = 1000, swarm: int = 40, v_kmh: floa
     stall_iterations, tol : int, float
         Stopping rule of :func:`bike_balance.pso.pso_minimize`.
     params : BikeParams, optional
+    on_iteration : callable, optional
+        Passed to :func:`bike_balance.pso.pso_minimize` (a progress bar).
 
     Returns
     -------
@@ -344,7 +347,7 @@ def tune_pid(seed: int = 0, iterations: int = 1000, swarm: int = 40, v_kmh: floa
     cost = PidCost(params=params, v=kmh_to_ms(v_kmh))
     res = pso_minimize(cost, BOUNDS_LOWER, BOUNDS_UPPER, swarm_size=swarm,
                        max_iterations=iterations, seed=seed, stall_iterations=stall_iterations,
-                       tol=tol)
+                       tol=tol, on_iteration=on_iteration)
     best = cost.evaluate(res.x[None])
     t2 = cost.evaluate(_as_gain_array(TABLE2_GAINS))
     return TuneResult(

@@ -150,54 +150,36 @@ def _expected_cost(spec: RunSpec) -> float:
     return length / (spec.speed_kmh / 3.6) * (6.0 if spec.estimator else 1.0)
 
 
-class _Progress:
-    def __init__(self, specs, enabled=True, stream=None):
-        self.total = len(specs)
-        self.cost_total = sum(_expected_cost(s) for s in specs)
-        self.cost_done = 0.0
-        self.done = 0
-        self.t0 = time.monotonic()
-        self.enabled = enabled
-        self.stream = stream or sys.stderr
-
-    def update(self, spec):
-        self.done += 1
-        self.cost_done += _expected_cost(spec)
-        if not self.enabled:
-            return
-        el = time.monotonic() - self.t0
-        frac = self.cost_done / self.cost_total if self.cost_total else 1.0
-        eta = el * (1.0 - frac) / frac if frac > 0 else math.nan
-        width = 30
-        bar = "#" * int(round(width * self.done / self.total))
-        self.stream.write(f"\r[{bar:<{width}}] {self.done}/{self.total} runs, "
-                          f"{el:5.1f} s elapsed, ~{eta:5.1f} s left ")
-        if self.done == self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def run_sweep(specs, jobs: int | None = None, progress: bool = True) -> list[dict]:
     """Run every spec (in a process pool when ``jobs > 1``); rows in the order of ``specs``."""
+    from bike_common.progress import progress_bar
+
     jobs = jobs or os.cpu_count() or 1
-    prog = _Progress(specs, progress)
     rows: list[dict | None] = [None] * len(specs)
     # longest runs first, so the pool does not end on one long gokart run
     order = sorted(range(len(specs)), key=lambda i: -_expected_cost(specs[i]))
-    if jobs <= 1:
-        for i in order:
-            rows[i] = run_one(specs[i])
-            prog.update(specs[i])
-    else:
-        import multiprocessing as mp
+    # the bar counts the runs' expected cost (simulated seconds), so its ETA weighs a gokart
+    # run as the long one it is
+    total = round(sum(_expected_cost(s) for s in specs), 1)
+    with progress_bar(total=total, unit="sim-s", desc=f"{len(specs)} runs", enabled=progress,
+                      unit_scale=True) as bar:
+        def done(i: int) -> None:
+            bar.update(round(_expected_cost(specs[i]), 1))
 
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futs = {pool.submit(run_one, specs[i]): i for i in order}
-            for f in as_completed(futs):
-                i = futs[f]
-                rows[i] = f.result()
-                prog.update(specs[i])
+        if jobs <= 1:
+            for i in order:
+                rows[i] = run_one(specs[i])
+                done(i)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                futs = {pool.submit(run_one, specs[i]): i for i in order}
+                for f in as_completed(futs):
+                    i = futs[f]
+                    rows[i] = f.result()
+                    done(i)
     return rows  # type: ignore[return-value]
 
 

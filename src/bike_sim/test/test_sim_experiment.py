@@ -33,7 +33,8 @@ def test_short_sweep_writes_outputs(tmp_path, capsys):
     assert "1 of 10" in report and "0 of 10" in report  # the paper's reported results
     for f in ("paths_paper_short.png", "mse_paper.png", "hausdorff_paper.png"):
         assert (out / f).stat().st_size > 10_000
-    assert "runs" in capsys.readouterr().err  # progress bar
+    # the progress bar is drawn on a terminal only (bike_common.progress): none in a log
+    assert "sim-s" not in capsys.readouterr().err
 
 
 def test_results_do_not_depend_on_the_number_of_workers():

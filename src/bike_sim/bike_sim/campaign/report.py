@@ -61,6 +61,12 @@ def envelope(rows, ykey):
     return slabels, ylabels, frac, count
 
 
+#: the heatmaps' colour map: cividis reads the same with red-green colour blindness (the
+#: red-yellow-green map it replaces put the failing and the passing cells on the two colours
+#: a deuteranope confuses); dark = none completed, yellow = all
+HEATMAP_CMAP = "cividis"
+
+
 def _heatmap(rows, ykey, ylabel, title, png):
     import matplotlib
 
@@ -69,11 +75,12 @@ def _heatmap(rows, ykey, ylabel, title, png):
 
     xl, yl, frac, count = envelope(rows, ykey)
     fig, ax = plt.subplots(figsize=(1.2 + 0.8 * len(xl), 1.2 + 0.6 * len(yl)))
-    im = ax.imshow(frac, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    im = ax.imshow(frac, origin="lower", cmap=HEATMAP_CMAP, vmin=0, vmax=1, aspect="auto")
     for i in range(len(yl)):
         for j in range(len(xl)):
-            if count[i, j]:
-                ax.text(j, i, f"{frac[i, j]:.2f}", ha="center", va="center", fontsize=8)
+            if count[i, j]:   # light text on the dark half of the map, dark on the light
+                ax.text(j, i, f"{frac[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                        color="white" if frac[i, j] < 0.5 else "black")
     ax.set_xticks(range(len(xl)), xl)
     ax.set_yticks(range(len(yl)), yl)
     ax.set_xlabel("speed [km/h]")

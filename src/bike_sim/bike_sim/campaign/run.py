@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -32,11 +31,10 @@ def run_campaign(spec: CampaignSpec, out, backend, resume: bool = False,
     skipped = len(cases) - len(todo)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from bike_common.progress import progress_bar
 
-        tqdm.monitor_interval = 0  # no monitor thread (the local pool forks)
-        bar = tqdm(total=len(cases), initial=skipped, unit="case", file=sys.stderr,
-                   desc=spec.name, smoothing=0.1, dynamic_ncols=True)
+        bar = progress_bar(total=len(cases), unit="case", desc=spec.name, initial=skipped,
+                           smoothing=0.1)
 
     def on_result(row):
         if store.put(row) and bar is not None:
