@@ -2,9 +2,10 @@
 :mod:`bike_common.frames`, the joints from :mod:`bike_model.urdf`.
 
 * ``/tf``: ``odom -> base_link`` (the estimate) and the movable joints of the description
-  (``base_link -> rear_wheel``, ``base_link -> fork``) from ``/bike/joint_states``.
+  (``base_link -> rear_wheel_link``, ``base_link -> fork_link``) from ``/bike/joint_states``.
 * ``/tf_static``: ``map -> odom`` (identity: the estimator fuses GNSS in ``map``; REP 105) and
-  the fixed joints (``fork -> front_wheel``, ``base_link -> imu_link``, ``gnss_link``).
+  the fixed joints (``fork_link -> front_wheel_link``, ``base_link -> rear_frame_link``,
+  ``imu_link``, ``gnss_link``).
 * ``nav_msgs/Odometry``: pose in ``odom`` (estimate) or ``map`` (truth), twist in ``base_link``.
 """
 

@@ -58,7 +58,7 @@ from bike_common.node import (
     run_node,
 )
 from bike_model.params import BikeParams, ParamsError, load_params
-from bike_model.urdf import bike_joints, bike_urdf
+from bike_model.urdf import bike_joints, bike_urdf, default_imu_xyz
 from bike_msgs.msg import BikeState, SupervisorStatus, TrackingCommand
 from bike_viz import markers, messages
 
@@ -66,7 +66,9 @@ PARAMS = (
     ParamSpec("params_file", "", "bike parameter YAML (empty: Table I)", read_only=True),
     ParamSpec("wheel_radius", topics.WHEEL_RADIUS_M, "wheel radius of the description [m]",
               0.05, 2.0, read_only=True),
-    ParamSpec("imu_xyz", [0.0, 0.0, 0.0], "imu_link in base_link [m]", read_only=True),
+    ParamSpec("imu_xyz", list(default_imu_xyz()), "imu_link in base_link [m] (default: the "
+              "nominal bike's mount, where the plant and the estimator have it)",
+              read_only=True),
     ParamSpec("gnss_xyz", [0.0, 0.0, 0.0], "gnss_link (antenna) in base_link [m]",
               read_only=True),
     ParamSpec("path_ahead_m", 20.0, "length of the reference shown ahead of the bike [m]",

@@ -26,7 +26,8 @@ def test_static_transforms_map_odom_identity_and_the_fixed_joints():
     joints = bike_joints(imu_xyz=(0.3, 0.0, 0.6), gnss_xyz=(0.2, 0.0, 1.1))
     ts = {(t.header.frame_id, t.child_frame_id): t for t in messages.static_transforms(None,
                                                                                         joints)}
-    assert set(ts) == {("map", "odom"), ("fork", "front_wheel"), ("base_link", "imu_link"),
+    assert set(ts) == {("map", "odom"), ("fork_link", "front_wheel_link"),
+                       ("base_link", "rear_frame_link"), ("base_link", "imu_link"),
                        ("base_link", "gnss_link")}
     m = ts[("map", "odom")].transform
     assert (m.translation.x, m.translation.y, m.rotation.w) == (0.0, 0.0, 1.0)
@@ -37,9 +38,9 @@ def test_static_transforms_map_odom_identity_and_the_fixed_joints():
 def test_joint_transforms_only_for_the_joints_given():
     joints = bike_joints()
     ts = messages.joint_transforms(None, joints, {"steer": 0.2})
-    assert [(t.header.frame_id, t.child_frame_id) for t in ts] == [("base_link", "fork")]
+    assert [(t.header.frame_id, t.child_frame_id) for t in ts] == [("base_link", "fork_link")]
     both = messages.joint_transforms(None, joints, {"steer": 0.2, "rear_wheel": 1.0})
-    wheel = next(t for t in both if t.child_frame_id == "rear_wheel").transform
+    wheel = next(t for t in both if t.child_frame_id == "rear_wheel_link").transform
     # rolling about base_link's y by 1 rad, at the hub (0, 0, r)
     assert wheel.translation.z == topics.WHEEL_RADIUS_M
     assert (wheel.rotation.y, wheel.rotation.w) == pytest.approx((math.sin(0.5), math.cos(0.5)))

@@ -36,8 +36,8 @@ def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_e
     base = tf[("odom", "base_link")]
     assert base["xyz"] == pytest.approx([3.0, -1.0, 0.0])
     assert base["q"] == pytest.approx(list(frames.quat_yaw_lean(0.6, 0.2)))
-    assert {("base_link", "fork"), ("base_link", "rear_wheel")} <= set(tf)
-    assert tf[("base_link", "fork")]["q"] != pytest.approx([0, 0, 0, 1])   # steered 0.05 rad
+    assert {("base_link", "fork_link"), ("base_link", "rear_wheel_link")} <= set(tf)
+    assert tf[("base_link", "fork_link")]["q"] != pytest.approx([0, 0, 0, 1])   # steered 0.05 rad
     assert ["map", "odom"] in out["tf_static"] and ["base_link", "imu_link"] in out["tf_static"]
 
     assert (out["odom"]["frame"], out["odom"]["child"]) == ("odom", "base_link")
