@@ -397,3 +397,16 @@ def test_rosdep_rule_reading():
     assert not _noble_rule({"ubuntu": {"*": ["python3-x"], "noble": None}})
     assert not _noble_rule({"debian": ["python3-x"]})
     assert not _noble_rule({"ubuntu": None})
+
+
+def test_every_package_is_under_the_license_the_repository_carries():
+    # LICENSE: the Apache License 2.0 text as the ASF publishes it (every package says so)
+    text = (ROOT / "LICENSE").read_text()
+    assert "Apache License" in text and "Version 2.0, January 2004" in text
+    assert "END OF TERMS AND CONDITIONS" in text
+    xmls = [*ROOT.glob("src/*/package.xml"), *ROOT.glob("hardware/*/package.xml"),
+            *ROOT.glob("bringup/*/package.xml")]
+    assert len(xmls) >= 10
+    for xml in xmls:
+        lic = [e.text for e in ET.parse(xml).getroot().findall("license")]
+        assert lic == ["Apache-2.0"], (xml, lic)
