@@ -9,7 +9,8 @@ point and is the heading frame rolled by ``-phi`` (the paper's lean, positive to
 
     R_odom_base = Rz(psi) @ Rx(-phi)
 
-Quaternions are ``(x, y, z, w)`` as in ``geometry_msgs/Quaternion``.
+Quaternions are ``(x, y, z, w)`` as in ``geometry_msgs/Quaternion`` (scipy's ``Rotation``
+order, which does the algebra).
 
 Covariances: ``bike_msgs/BikeState.covariance`` is the row-major 8x8 covariance of
 ``[x, y, psi, v, phi, phi_dot, delta, delta_dot]``; ``nav_msgs/Odometry`` wants the 6x6 of
@@ -26,6 +27,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 #: Variance given to the quantities the flat-ground model fixes (pose z and pitch; twist vy,
 #: vz): the rear contact point does not leave the ground nor slip sideways in the model.
@@ -35,34 +37,32 @@ FLAT_VARIANCE = 1e-9
 X, Y, PSI, V, PHI, PHI_DOT, DELTA, DELTA_DOT = range(8)
 
 
+def _tuple(q) -> tuple[float, ...]:
+    return tuple(float(c) for c in q)
+
+
 def quat_multiply(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
     """Hamilton product ``a * b`` of ``(x, y, z, w)`` quaternions (rotation b, then a)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
+    return _tuple((Rotation.from_quat(a) * Rotation.from_quat(b)).as_quat())
 
 
 def quat_axis_angle(axis: Sequence[float], angle: float) -> tuple[float, float, float, float]:
     """Rotation by ``angle`` [rad] about ``axis`` (any non-zero length)."""
-    n = math.sqrt(sum(c * c for c in axis))
+    u = np.asarray(axis, dtype=float)
+    n = float(np.linalg.norm(u))
     if not n > 0.0:
         raise ValueError(f"rotation axis {tuple(axis)!r} has no direction")
-    s = math.sin(0.5 * angle) / n
-    return (axis[0] * s, axis[1] * s, axis[2] * s, math.cos(0.5 * angle))
+    return _tuple(Rotation.from_rotvec(u / n * float(angle)).as_quat())
 
 
 def quat_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """URDF ``rpy``: ``Rz(yaw) @ Ry(pitch) @ Rx(roll)``."""
-    q = quat_axis_angle((0.0, 0.0, 1.0), yaw)
-    q = quat_multiply(q, quat_axis_angle((0.0, 1.0, 0.0), pitch))
-    return quat_multiply(q, quat_axis_angle((1.0, 0.0, 0.0), roll))
+    """URDF ``rpy``: ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (intrinsic z-y-x)."""
+    return _tuple(Rotation.from_euler("ZYX", (yaw, pitch, roll)).as_quat())
 
 
 def quat_yaw_lean(psi: float, phi: float) -> tuple[float, float, float, float]:
-    """Orientation of base_link, ``Rz(psi) @ Rx(-phi)``, in closed form."""
+    """Orientation of base_link, ``Rz(psi) @ Rx(-phi)``, in closed form (the 100 Hz path of
+    viz_node; the test holds it to :func:`quat_rpy`)."""
     ca, sa = math.cos(0.5 * psi), math.sin(0.5 * psi)
     cb, sb = math.cos(-0.5 * phi), math.sin(-0.5 * phi)
     return (ca * sb, sa * sb, sa * cb, ca * cb)
@@ -70,18 +70,12 @@ def quat_yaw_lean(psi: float, phi: float) -> tuple[float, float, float, float]:
 
 def quat_matrix(q: Sequence[float]) -> np.ndarray:
     """3x3 rotation matrix of a unit ``(x, y, z, w)`` quaternion."""
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return Rotation.from_quat(q).as_matrix()
 
 
 def rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """``v`` rotated by ``q``."""
-    r = quat_matrix(q) @ np.asarray(v, dtype=float)
-    return float(r[0]), float(r[1]), float(r[2])
+    return _tuple(Rotation.from_quat(q).apply(np.asarray(v, dtype=float)))
 
 
 def _state_cov(cov: Sequence[float]) -> np.ndarray:
