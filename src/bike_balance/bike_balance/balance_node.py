@@ -379,7 +379,7 @@ class BalanceNode(Node):
         """Lockstep: the plant goes on without these nodes (bike_sim.lockstep): a state
         waiting for the MPC's answer goes on; without the estimator each IMU sample is
         answered, from the first after the hold (whenever this arrives: a wait only delays)."""
-        names = msg.data.split(",")
+        names = lockstep_grid.dropped_nodes(msg.data)
         if ("mpc_node" in names or "estimator_node" in names) and not self._mpc_dropped:
             self._mpc_dropped = True
             self.get_logger().warn("lockstep: the ride goes on without mpc_node")

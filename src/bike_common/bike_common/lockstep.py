@@ -8,8 +8,8 @@ tracking command, or by an MPC status that commands nothing (then nothing else w
 
 from __future__ import annotations
 
-__all__ = ["MPC_GRID_NS", "SUPERVISOR_GRID_NS", "mpc_commands", "on_mpc_grid",
-           "on_supervisor_grid"]
+__all__ = ["MPC_GRID_NS", "SUPERVISOR_GRID_NS", "dropped_nodes", "mpc_commands",
+           "on_mpc_grid", "on_supervisor_grid"]
 
 #: the MPC's sample time Ts on the stamps [ns] (Table III: 0.1 s)
 MPC_GRID_NS = 100_000_000
@@ -34,3 +34,9 @@ def on_mpc_grid(stamp_ns: int) -> bool:
 def on_supervisor_grid(stamp_ns: int) -> bool:
     """True for a state stamp the supervisor answers in lockstep."""
     return stamp_ns % SUPERVISOR_GRID_NS == 0
+
+
+def dropped_nodes(text: str) -> frozenset[str]:
+    """The node names of a ``/bike/lockstep/dropped`` notice (``std_msgs/String``: names
+    separated by commas, as the plant writes them; blanks and empty items ignored)."""
+    return frozenset(n.strip() for n in str(text).split(",") if n.strip())

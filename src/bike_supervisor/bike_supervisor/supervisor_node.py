@@ -28,6 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 from std_srvs.srv import Trigger
 
+from bike_common import lockstep as lockstep_grid
 from bike_common import topics
 from bike_common.node import (
     CONTROL_QOS,
@@ -250,7 +251,8 @@ class SupervisorNode(Node):
         """Lockstep: the plant goes on without these nodes: without the estimator the IMU
         samples on the grid are answered (from the first after the hold, whenever this
         arrives: the plant waits for it)."""
-        if "estimator_node" in msg.data.split(",") and not self._state_dropped:
+        if ("estimator_node" in lockstep_grid.dropped_nodes(msg.data)
+                and not self._state_dropped):
             self._state_dropped = True
             self.get_logger().warn("lockstep: the ride goes on without estimator_node: the "
                                    "IMU samples on the grid are answered")
