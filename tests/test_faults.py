@@ -19,10 +19,12 @@ import pytest
 
 from bike_bringup.faults import (
     LOCKSTEP_KILLS,
+    NAN_NODES,
     Fault,
     FaultError,
     ecu_faults,
     lockstep_takes,
+    nan_target,
     needed_plant,
     parse_fault,
     plant_params,
@@ -63,12 +65,17 @@ def test_fault_specs():
     assert parse_fault("freeze:mpc_node:1.5") == Fault("freeze", "mpc_node:1.5")
     assert needed_plant(parse_fault("freeze:can_bridge_node:1")) == "can"
     assert not lockstep_takes(parse_fault("freeze:mpc_node:1"))   # it would hold the plant
+    assert parse_fault("nan:estimator_node") == Fault("nan", "estimator_node:0.5")  # default
+    assert nan_target(parse_fault("nan:balance_node:0.2")) == ("balance_node", 0.2)
+    assert lockstep_takes(parse_fault("nan:mpc_node"))   # injected while the plant holds
+    assert needed_plant(parse_fault("nan:mpc_node")) is None
     for bad in ("kill:plant", "gnss-loss:x", "imu-dropout:0", "disk-full:3", "gnss-loss:-1",
                 "clock-jump:0", "clock-jump:nan", "can-bus-off:0", "ecu-silent:1", "bogus",
                 "imu-stuck:0", "gyro-bias:0", "gyro-bias:2", "gnss-jump:20:-1", "gnss-jump:x",
                 "gnss-drift:nan", "steer-encoder-offset:1.5", "wheel-encoder-stuck:-1",
                 "freeze:mpc_node", "freeze:mpc_node:-1", "freeze:mpc_node:0",
-                "freeze:mpc_node:61", "freeze:plant:1"):
+                "freeze:mpc_node:61", "freeze:plant:1", "nan:supervisor", "nan:mpc_node:0",
+                "nan:mpc_node:11", "nan:mpc_node:x", "nan"):
         with pytest.raises(FaultError):
             parse_fault(bad)
 
@@ -366,6 +373,39 @@ def test_a_run_of_gnss_fixes_20_m_off_degrades_the_ride(tmp_path, ros_env):
                 "6", "--lockstep")
     assert not rep["fell"], rep
     assert [m[1:] for m in rep["modes"] if m[0] >= 0.0][:1] == [["DEGRADED", "off_path"]], rep
+
+
+def _summary(rep: dict, node: str) -> dict:
+    """The JSON summary a node prints at exit (``NODE summary {...}`` in its log)."""
+    log = Path(rep["out_dir"], "logs", f"{'plant' if node == 'plant_node' else node}.log")
+    for line in reversed(log.read_text(errors="replace").splitlines()):
+        if line.startswith(f"{node} summary "):
+            return json.loads(line.split(" ", 2)[2])
+    raise AssertionError(f"no summary in {log}")
+
+
+@lockstep_case
+@pytest.mark.parametrize("node", NAN_NODES)
+def test_a_node_publishing_nan_for_half_a_second_leaves_the_ride_going(tmp_path, ros_env,
+                                                                       node):
+    """Issue 25 item 6, ``nan:NODE``: the node publishes NaN in its outputs for 0.5 s at 2 s
+    (14 km/h, lockstep). Each consumer refuses the NaN and counts it: balance the states
+    (its IMU fallback balances meanwhile) and the tracking commands (the lean setpoint ramps
+    to 0), the plant the steer-rate commands (the motor keeps the last good one). The bike
+    rides on (no fall, the window's end); the count says the NaN did come."""
+    rep = _ride(tmp_path, ros_env, f"nan:{node}", 2.0, "--window", "4", "--lockstep")
+    assert not rep["fell"] and rep["reason"] == "fault-window", _why(rep)
+    if node in ("estimator_node", "balance_node"):
+        # 0.5 s of the 100 Hz outputs: 50 or 51 (the window's edge on the 10 ms ticks)
+        published = _summary(rep, node)["nan_fault"]["published"]
+        assert 45 <= published <= 52, published
+    if node == "estimator_node":
+        assert _summary(rep, "balance_node")["rejected_nan"] >= 45, _why(rep)
+    if node == "balance_node":
+        assert _summary(rep, "plant_node")["rejected"] >= 45, _why(rep)
+    if node == "mpc_node":   # 10 Hz: 5 or 6 commands
+        assert "fault injection: publishing NaN for 0.5 s" in Path(
+            rep["out_dir"], "logs", "mpc_node.log").read_text()
 
 
 @pytest.mark.ride

@@ -15,6 +15,7 @@
   <exec_depend>bike_bag</exec_depend>
   <exec_depend>bike_can_bridge</exec_depend>
   <exec_depend>bike_common</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>bike_estimation</exec_depend>
   <exec_depend>bike_model</exec_depend>
   <exec_depend>bike_mpc</exec_depend>

@@ -151,6 +151,8 @@ def _register_faults(subparsers) -> None:
     r.add_argument("--fault", required=True,
                    help="kill:NODE (mpc_node, estimator_node, balance_node, supervisor, "
                    "recorder, can_bridge_node), freeze:NODE:S (SIGSTOP, SIGCONT after S), "
+                   "nan:NODE[:S] (estimator_node, mpc_node, balance_node publish NaN for S, "
+                   "default 0.5), "
                    "gnss-loss:S (0: for good), imu-dropout:S, "
                    "steer-encoder-loss[:S], wheel-encoder-loss[:S], clock-jump:S, "
                    "can-bus-off:S, ecu-silent, disk-full; value faults (sim): imu-stuck:S, "

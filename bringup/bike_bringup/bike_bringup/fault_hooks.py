@@ -32,15 +32,23 @@ class FaultHooks:
         #: fault is injected, and resumes once it is (a killed process reaped first)
         hold_at = (cfg.node_params or {}).get("plant", {}).get("lockstep_hold_at_s", -1.0)
         self.lockstep_hold = bool(cfg.lockstep and hold_at >= 0.0
-                                  and (cfg.fault_kill or cfg.fault_disk_full))
+                                  and (cfg.fault_kill or cfg.fault_disk_full or cfg.fault_nan))
         self.of_recording = bool(cfg.fault_disk_full or cfg.fault_kill == "recorder")
 
     def _proc(self, name: str):
         return next(p for p in self.group.procs if p.name == name)
 
-    def inject(self) -> str:
-        """Inject every configured fault now; what was done, for the progress line."""
+    def inject(self, monitor=None) -> str:
+        """Inject every configured fault now (``monitor``: the run's ROS node, for a
+        parameter set); what was done, for the progress line. RuntimeError when a node does
+        not take its fault."""
         cfg, what = self.cfg, ""
+        if cfg.fault_nan:
+            why = monitor.set_parameter(cfg.fault_nan, "fault_nan_s", float(cfg.fault_nan_s),
+                                        time.monotonic() + 10.0)
+            if why:
+                raise RuntimeError(f"{cfg.fault_nan} did not take fault_nan_s: {why}")
+            what = f": {cfg.fault_nan} publishes NaN for {cfg.fault_nan_s:g} s"
         if cfg.fault_kill:
             proc = self._proc(cfg.fault_kill)
             proc.popen.kill()   # SIGKILL, by pid; reaped by stop_all

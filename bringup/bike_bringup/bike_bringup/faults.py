@@ -16,6 +16,10 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
 * ``can-bus-off:SECONDS`` and ``ecu-silent`` (CAN path): the virtual ECU neither sends nor
   takes a frame for that long / sends nothing from T on (its ``--fault``; the physics goes on
   inside it);
+* ``nan:NODE[:SECONDS]`` (default 0.5 s): that node (``estimator_node``, ``mpc_node``,
+  ``balance_node``) publishes NaN in its outputs for SECONDS of its clock from T, as a
+  numerical bug would (its ``fault_nan_s`` parameter, which the orchestrator sets at T; the
+  node runs with ``fault_injection`` true, which only this sets: bike_common.node.NanFault);
 * ``disk-full``: the recorder's file system fills up at T (the orchestrator sets the recorder's
   file size limit, RLIMIT_FSIZE, to the file's size then: every later write fails as on a
   full disk);
@@ -28,8 +32,8 @@ A fault is ``KIND[:ARG]`` (docs/safety.md has the expected outcome of each):
 
 ``lockstep`` (``bike faults run --lockstep``): on a lockstep graph (docs/graph.md), so the
 ride is the same on any host: the faults the sim plant injects itself into its samples
-(:data:`LOCKSTEP_FAULTS`), and the kills of :data:`LOCKSTEP_KILLS` and ``disk-full``, which
-the orchestrator injects while the plant holds between two answered ticks
+(:data:`LOCKSTEP_FAULTS`), and the kills of :data:`LOCKSTEP_KILLS`, ``disk-full`` and
+``nan:NODE``, which the orchestrator injects while the plant holds between two answered ticks
 (``lockstep_hold_at_s``); the plant then goes on without the killed node (``lockstep_drop``,
 bike_sim.lockstep). A kill of balance (every tick waits for its command), a frozen
 process, a clock step or a CAN fault needs the wall clock (a clock step would move the
@@ -59,7 +63,7 @@ KINDS = {"kill": None, "freeze": None, "gnss-loss": None, "imu-dropout": None,
          "steer-encoder-loss": "sim", "wheel-encoder-loss": "sim", "clock-jump": "sim",
          "can-bus-off": "can", "ecu-silent": "can", "disk-full": None,
          "imu-stuck": "sim", "gyro-bias": "sim", "gnss-jump": "sim", "gnss-drift": "sim",
-         "wheel-encoder-stuck": "sim", "steer-encoder-offset": "sim"}
+         "wheel-encoder-stuck": "sim", "steer-encoder-offset": "sim", "nan": None}
 #: the value faults: kind -> (plant_node parameter prefix, what the number is, its bound)
 VALUE_FAULTS = {"imu-stuck": ("fault_imu_stuck", "SECONDS", 1e6),
                 "gyro-bias": ("fault_gyro_step", "RAD_S", 1.0),
@@ -81,6 +85,9 @@ LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-enco
                    *VALUE_FAULTS)
 #: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
 LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
+#: The nodes ``nan:NODE`` takes (bike_common.node.NanFault), and its default window [s]
+NAN_NODES = ("estimator_node", "mpc_node", "balance_node")
+NAN_DEFAULT_S = 0.5
 #: The longest freeze:NODE:SECONDS [s] (a ride's fault window is 20 s)
 MAX_FREEZE_S = 60.0
 #: Below this speed [m/s] the bike counts as stopped.
@@ -131,6 +138,19 @@ def parse_fault(text: str) -> Fault:
             raise FaultError(f"fault {text!r}: freeze:NODE:SECONDS with NODE one of "
                              f"{', '.join(KILLABLE)} and 0 < SECONDS <= {MAX_FREEZE_S:g}")
         return Fault(kind, arg)
+    if kind == "nan":
+        node, _, secs = arg.partition(":")
+        try:
+            v = float(secs) if secs else NAN_DEFAULT_S
+        except ValueError:
+            v = math.nan
+        from bike_common.node import MAX_NAN_FAULT_S
+
+        if node not in NAN_NODES or not (math.isfinite(v) and 0.0 < v <= MAX_NAN_FAULT_S):
+            raise FaultError(f"fault {text!r}: nan:NODE[:SECONDS] with NODE one of "
+                             f"{', '.join(NAN_NODES)} and 0 < SECONDS <= "
+                             f"{MAX_NAN_FAULT_S:g} (default {NAN_DEFAULT_S:g})")
+        return Fault(kind, f"{node}:{v:g}")
     if kind in ("ecu-silent", "disk-full"):
         if arg:
             raise FaultError(f"fault {text!r}: {kind} takes no argument")
@@ -199,7 +219,7 @@ def lockstep_takes(fault: Fault, plant: str = "sim") -> bool:
     """True when a lockstep ride can take ``fault`` (see the module docstring)."""
     if plant != "sim":
         return False
-    return (fault.kind in LOCKSTEP_FAULTS or fault.kind == "disk-full"
+    return (fault.kind in LOCKSTEP_FAULTS or fault.kind in ("disk-full", "nan")
             or (fault.kind == "kill" and fault.arg in LOCKSTEP_KILLS))
 
 
@@ -208,6 +228,14 @@ def needed_plant(fault: Fault) -> str | None:
     if fault.kind in ("kill", "freeze"):
         return KILLABLE[fault.arg.partition(":")[0]]
     return KINDS[fault.kind]
+
+
+def nan_target(fault: Fault) -> tuple[str | None, float]:
+    """``nan:NODE:SECONDS`` -> (NODE, SECONDS); (None, 0) for the other faults."""
+    if fault.kind != "nan":
+        return None, 0.0
+    node, _, secs = fault.arg.partition(":")
+    return node, float(secs)
 
 
 #: plant_node parameter prefix of each sensor fault
@@ -254,7 +282,8 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
                          f"({', '.join(LOCKSTEP_FAULTS)}), disk-full and kill:NODE of "
                          f"{', '.join(LOCKSTEP_KILLS)}")
     params = plant_params(fault, at)
-    if lockstep and fault.kind in ("kill", "disk-full"):   # injected while the plant holds
+    nan_node, nan_s = nan_target(fault)
+    if lockstep and fault.kind in ("kill", "disk-full", "nan"):   # injected while it holds
         params["lockstep_hold_at_s"] = float(at)
         if fault.kind == "kill":
             params["lockstep_drop"] = fault.arg
@@ -267,9 +296,12 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
                     fault_freeze_s=(float(fault.arg.partition(":")[2])
                                     if fault.kind == "freeze" else 1.0),
                     fault_disk_full=fault.kind == "disk-full",
+                    fault_nan=nan_node, fault_nan_s=nan_s,
                     fault_window_s=window_s, ecu_faults=ecu_faults(fault, at),
                     lockstep=lockstep, realtime=not lockstep,
-                    node_params={"plant": params} if plant == "sim" else {})
+                    node_params={**({"plant": params} if plant == "sim" else {}),
+                                 **({nan_node: {"fault_injection": True}} if nan_node
+                                    else {})})
     result = run_graph(cfg)
     rep = fault_report(result.mcap, fault, at, live=result.live)
     rep["reason"] = result.reason

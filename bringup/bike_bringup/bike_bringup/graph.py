@@ -136,25 +136,35 @@ class _Monitor:
                 break
 
     def call_trigger(self, service: str, deadline: float) -> str:
-        """Call a std_srvs/Trigger service until it succeeds; "" or the last reason."""
-        from std_srvs.srv import Trigger
+        """Call a std_srvs/Trigger service until it succeeds (a refusal is asked again: the
+        plant's ``~/lockstep_start`` refuses until the graph is up); "" or the last reason."""
+        ok, why = trigger(self.node, self.executor, service, deadline, retry_refused=True)
+        return "" if ok else why
 
-        client = self.node.create_client(Trigger, service)
-        why = f"no service {service}"
+    def set_parameter(self, node_name: str, name: str, value, deadline: float) -> str:
+        """Set one parameter of ``node_name`` (its ``set_parameters`` service); "" or why
+        not. A response that does not come within TRIGGER_ASK_AGAIN_S is asked for again
+        (as :func:`trigger`; the same value set twice is the same set)."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
+        why = f"no service /{node_name}/set_parameters"
         try:
             while time.monotonic() < deadline:
                 if not client.service_is_ready():
                     self.spin(0.1)
                     continue
-                future = client.call_async(Trigger.Request())
-                while not future.done() and time.monotonic() < deadline:
+                req = SetParameters.Request()
+                req.parameters = [Parameter(name, value=value).to_parameter_msg()]
+                future = client.call_async(req)
+                ask_again = time.monotonic() + TRIGGER_ASK_AGAIN_S
+                while not future.done() and time.monotonic() < min(deadline, ask_again):
                     self.executor.spin_once(timeout_sec=0.05)
                 if future.done():
-                    res = future.result()
-                    if res.success:
-                        return ""
-                    why = res.message
-                self.spin(0.1)
+                    res = future.result().results[0]
+                    return "" if res.successful else (res.reason or "refused")
+                why = f"/{node_name}/set_parameters did not answer"
             return why
         finally:
             self.node.destroy_client(client)
@@ -182,7 +192,6 @@ def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from std_srvs.srv import Trigger
 
     context = rclpy.context.Context()
     rclpy.init(context=context)
@@ -190,23 +199,53 @@ def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        client = node.create_client(Trigger, service)
-        if not client.wait_for_service(timeout_sec=timeout):
-            return False, f"no service {service} within {timeout:g} s"
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            future = client.call_async(Trigger.Request())
-            ask_again = time.monotonic() + 2.0
-            while not future.done() and time.monotonic() < min(end, ask_again):
-                executor.spin_once(timeout_sec=0.05)
-            if future.done():
-                res = future.result()
-                return bool(res.success), res.message
-        return False, f"{service} did not answer within {timeout:g} s"
+        ok, why = trigger(node, executor, service, time.monotonic() + timeout)
+        if not ok and why.startswith("no service"):
+            why += f" within {timeout:g} s"
+        return ok, why
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+#: a Trigger response that has not come after this long is asked for again [s]
+TRIGGER_ASK_AGAIN_S = 2.0
+
+
+def trigger(node, executor, service: str, deadline: float,
+            retry_refused: bool = False) -> tuple[bool, str]:
+    """Call the std_srvs/Trigger ``service`` from ``node`` (spun by ``executor``) until an
+    answer (with ``retry_refused``, until a success) or ``deadline`` (monotonic): (success,
+    message). A response that has not come within :data:`TRIGGER_ASK_AGAIN_S` is asked for
+    again: Fast DDS drops a response whose reader the server had not matched yet, so every
+    service called this way answers a repeated call as it did the first (idempotent)."""
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, service)
+    why = f"no service {service}"
+    try:
+        while time.monotonic() < deadline:
+            if not client.service_is_ready():
+                executor.spin_once(timeout_sec=0.1)
+                continue
+            future = client.call_async(Trigger.Request())
+            ask_again = time.monotonic() + TRIGGER_ASK_AGAIN_S
+            while not future.done() and time.monotonic() < min(deadline, ask_again):
+                executor.spin_once(timeout_sec=0.05)
+            if not future.done():
+                why = f"{service} did not answer"
+                continue
+            res = future.result()
+            if res.success or not retry_refused:
+                return bool(res.success), res.message
+            why = res.message
+            end = time.monotonic() + 0.1
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        return False, why
+    finally:
+        node.destroy_client(client)
 
 
 def _sec(stamp) -> float:
@@ -328,7 +367,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
                         # the recorder, on the wall clock, lags the lockstep plant: it
                         # writes what it holds (its chunk period) before its fault
                         monitor.spin(LOCKSTEP_RECORDER_CATCH_UP_S)
-                    _say(cfg, f"FAULT at ride time {rt:.2f} s{hooks.inject()}")
+                    _say(cfg, f"FAULT at ride time {rt:.2f} s{hooks.inject(monitor)}")
                     if hooks.lockstep_hold:   # the plant goes on without the killed node
                         why = monitor.call_trigger("/plant_node/lockstep_resume",
                                                    time.monotonic() + cfg.match_timeout_s)

@@ -113,6 +113,10 @@ class RunConfig:
     #: wall time, then SIGCONT
     fault_freeze: str | None = None
     fault_freeze_s: float = 1.0
+    #: at fault_at_s this node publishes NaN for fault_nan_s of its clock (its fault_nan_s
+    #: parameter, set by the orchestrator; bike_common.node.NanFault)
+    fault_nan: str | None = None
+    fault_nan_s: float = 0.5
     fault_window_s: float = 20.0
     ecu_faults: list = field(default_factory=list)   # virtual ECU --fault values (CAN path)
 

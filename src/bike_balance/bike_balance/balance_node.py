@@ -69,6 +69,7 @@ from bike_common.node import (
     OK,
     SENSOR_QOS,
     WARN,
+    NanFault,
     ParameterError,
     ParamSpec,
     declare_parameters,
@@ -336,6 +337,7 @@ class BalanceNode(Node):
         self._start_p = dict(self.p)   # what the guards compare a mid-ride change with
         self.params_refused = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.nan_fault = NanFault(self)
         self.create_timer(cfg.Ts, self.on_tick)
         self.create_timer(1.0 / p["diagnostics_rate_hz"], self.publish_diagnostics)
         self.get_logger().info(
@@ -519,6 +521,8 @@ class BalanceNode(Node):
         m = self._cmd
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
         m.steer_rate = cmd.steer_rate
+        if self.nan_fault.active():   # injected (bike faults run --fault nan:balance_node)
+            m.steer_rate = math.nan
         m.enable = cmd.enable
         m.state_stamp.sec, m.state_stamp.nanosec = divmod(cmd.state_stamp_ns, 1_000_000_000)
         self.pub_cmd.publish(m)
@@ -634,7 +638,8 @@ class BalanceNode(Node):
 
     def on_shutdown(self) -> None:
         lp = self.loop
-        summary = {"lockstep_held_answers": self.held_answers,
+        summary = {"nan_fault": self.nan_fault.summary(),
+                   "lockstep_held_answers": self.held_answers,
                    "lockstep_pending": self._pending is not None,
                    "commands": self.commands, "commands_disabled": self.commands_disabled,
                    "rejected_nan": lp.rejected_nan, "rejected_stale": lp.rejected_stale,

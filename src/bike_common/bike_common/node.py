@@ -185,6 +185,70 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
 
 
 # ---------------------------------------------------------------------------- diagnostics
+#: the longest NaN window a node takes (``fault_nan_s``) [s]
+MAX_NAN_FAULT_S = 10.0
+
+
+class NanFault:
+    """Fault injection into a node's own outputs (``bike faults run --fault nan:NODE``): a
+    node that publishes NaN for a while, as a numerical bug would.
+
+    Parameters it declares on ``node``: ``fault_injection`` (bool, read-only, default false:
+    set by ``bike faults run`` at start, never on the bike) and ``fault_nan_s`` (s): setting
+    it to S > 0 makes :meth:`active` true for the next S seconds of the node's clock (plant
+    time in lockstep, so a ride is the same on any host). With ``fault_injection`` false a
+    set is refused with its reason. The node asks :meth:`active` before each publish and
+    writes NaN where it would have written its numbers."""
+
+    def __init__(self, node: Node):
+        from rcl_interfaces.msg import SetParametersResult
+
+        self._result = SetParametersResult
+        self.node = node
+        node.declare_parameter("fault_injection", False, ParameterDescriptor(
+            read_only=True, description="allow fault_nan_s (bike faults run; never on the "
+            "bike)"))
+        node.declare_parameter("fault_nan_s", 0.0, ParameterDescriptor(
+            description="fault injection: publish NaN for this many seconds of the node "
+            "clock from now (needs fault_injection)",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=MAX_NAN_FAULT_S,
+                                                     step=0.0)]))
+        self.enabled = bool(node.get_parameter("fault_injection").value)
+        self.until_ns: int | None = None
+        self.windows = 0       # windows started
+        self.published = 0     # outputs written with NaN
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params):
+        for q in params:
+            if q.name != "fault_nan_s":
+                continue
+            if not self.enabled:
+                return self._result(successful=False, reason="fault_nan_s: fault injection "
+                                    "is off (the node's fault_injection parameter, set at "
+                                    "start by bike faults run)")
+            secs = float(q.value)
+            if secs > 0.0:
+                self.until_ns = self.node.get_clock().now().nanoseconds + int(secs * 1e9)
+                self.windows += 1
+                self.node.get_logger().warn(f"fault injection: publishing NaN for {secs:g} s")
+        return self._result(successful=True)
+
+    def active(self) -> bool:
+        """True while a NaN window runs (counted as one output written with NaN)."""
+        if self.until_ns is None:
+            return False
+        if self.node.get_clock().now().nanoseconds < self.until_ns:
+            self.published += 1
+            return True
+        self.until_ns = None
+        self.node.get_logger().warn("fault injection: NaN window over")
+        return False
+
+    def summary(self) -> dict:
+        return {"windows": self.windows, "published": self.published}
+
+
 def diagnostic_array(node: Node, level: int, message: str, values: dict,
                      name: str | None = None) -> DiagnosticArray:
     """One-status DiagnosticArray for ``node``; level is DiagnosticStatus.OK/WARN/ERROR/STALE."""

@@ -42,6 +42,7 @@ from bike_common.node import (
     OK,
     SENSOR_QOS,
     WARN,
+    NanFault,
     ParameterError,
     ParamSpec,
     declare_parameters,
@@ -317,6 +318,7 @@ class EstimatorNode(Node):
         self._node_clock = self.get_clock()
 
         self.pub_state = self.create_publisher(BikeState, topics.STATE, CONTROL_PUB_QOS)
+        self.nan_fault = NanFault(self)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.filter_failures = 0
         self._valid_published = False
@@ -749,6 +751,11 @@ class EstimatorNode(Node):
         m.covariance = e.cov[:8, :8].reshape(-1)
         m.valid = bool(valid and e.valid)
         m.fallen = bool(valid and abs(s[PHI]) > self.fall_angle)
+        if self.nan_fault.active():   # injected (bike faults run --fault nan:estimator_node)
+            nan = math.nan
+            m.x = m.y = m.psi = m.v = m.v_dot = m.phi = m.phi_dot = m.delta = nan
+            m.delta_dot = nan
+            m.covariance = [nan] * 64
         self.pub_state.publish(m)
         self._last_state = m
         self._valid_published = m.valid and not m.fallen
@@ -853,6 +860,7 @@ class EstimatorNode(Node):
                    "node": {k: {"received": c.received, "malformed": c.malformed,
                                 "rejected_stamp": c.rejected_stamp}
                             for k, c in self.counts.items()}}
+        summary["nan_fault"] = self.nan_fault.summary()
         if self.p["lockstep"]:
             summary["lockstep"] = {"repeats": self.ls_repeats,
                                    "republished": self.ls_republished}

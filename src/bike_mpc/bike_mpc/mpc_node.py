@@ -39,6 +39,7 @@ from bike_common.node import (
     LATCHED_QOS,
     OK,
     WARN,
+    NanFault,
     ParameterError,
     ParamSpec,
     all_finite,
@@ -222,6 +223,7 @@ class MpcNode(Node):
         self.pub_cmd = self.create_publisher(TrackingCommand, topics.TRACKING_CMD, CONTROL_PUB_QOS)
         self.pub_status = self.create_publisher(MpcStatus, topics.MPC_STATUS, DEFAULT_PUB_QOS)
         self.pub_pred = self.create_publisher(Path, topics.MPC_PREDICTION, DEFAULT_PUB_QOS)
+        self.nan_fault = NanFault(self)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DEFAULT_PUB_QOS)
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
         self.create_subscription(Path, topics.REFERENCE_PATH, self.on_path, LATCHED_QOS)
@@ -499,7 +501,12 @@ class MpcNode(Node):
         cmd.mode = _MODES.get(res.status, TrackingCommand.MODE_FALLBACK)
         cmd.speed = float(v_cmd) if res.status != "goal" else 0.0
         cmd.lean_setpoint = float(phi_ref)
-        cmd.state_stamp = s.header.stamp
+        # the state it answers: in lockstep the grid state of this cycle (the state used may
+        # be an older one when that grid state was refused, NaN or out of range, and the
+        # plant, balance and the estimator match the answer by this stamp)
+        cmd.state_stamp = now.to_msg() if self.lockstep else s.header.stamp
+        if self.nan_fault.active():   # injected (bike faults run --fault nan:mpc_node)
+            cmd.speed = cmd.lean_setpoint = math.nan
         self.pub_cmd.publish(cmd)
         if self.lockstep:
             self._ls_answer.append(cmd)
@@ -567,7 +574,7 @@ class MpcNode(Node):
     def on_shutdown(self) -> None:
         print(f"mpc_node: {self.cycles} cycles, {self.commands} commands, statuses "
               f"{self.status_counts}, rejected states {self.rejected_states}, rejected paths "
-              f"{self.rejected_paths}", file=sys.stderr)
+              f"{self.rejected_paths}, NaN fault {self.nan_fault.summary()}", file=sys.stderr)
 
 
 def _coerce_int_overrides(node: Node, specs) -> None:

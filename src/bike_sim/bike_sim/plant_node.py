@@ -419,7 +419,8 @@ class PlantNode(Node):
 
     def _on_lockstep_start(self, request, response):
         missing = self._lockstep_missing()
-        response.success = not missing and not self._started
+        # a repeated call (its first answer lost) succeeds as the first did
+        response.success = self._started or not missing
         if self._started:
             response.message = "already started"
         elif missing:
@@ -506,8 +507,9 @@ class PlantNode(Node):
 
     def _on_lockstep_resume(self, request, response):
         if not self._held:
-            response.success = False
-            response.message = "not holding" + (" (resumed before)" if self._hold_done else "")
+            # resumed before: a repeated call (its first answer lost) succeeds as the first did
+            response.success = self._hold_done
+            response.message = "resumed before" if self._hold_done else "not holding"
             return response
         self._held, self._hold_done = False, True
         self.lockstep.drop(self._drop)
@@ -689,6 +691,11 @@ class PlantNode(Node):
         if not math.isfinite(rate):
             self.rejected += 1
             self.get_logger().warn("steer command with NaN/Inf rejected", throttle_duration_sec=1)
+            # the motor keeps the last good command; in lockstep the refused one still answers
+            # its tick (the node did answer: what it sent is unusable)
+            if self.lockstep is not None and self.lockstep.on_command(
+                    stamp_to_ns(msg.state_stamp)):
+                self._lockstep_step()
             return
         env = self.p["steer_rate_envelope"]
         if abs(rate) > env:
