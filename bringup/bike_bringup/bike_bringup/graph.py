@@ -362,7 +362,11 @@ def run_graph(cfg: RunConfig) -> RunResult:
                 if rt is not None and (held if hooks.lockstep_hold else rt >= cfg.fault_at_s):
                     fault_ride_t = rt
                     result_fault_t = monitor.plant.sim_time
-                    t_end = time.monotonic() + cfg.fault_window_s + 5.0
+                    # the window is plant time; a lockstep plant on a loaded host runs slower
+                    # than the wall clock (half speed seen in CI), so its wall bound is wider
+                    # (its own answer timeout ends a hung graph)
+                    t_end = time.monotonic() + (cfg.fault_window_s + 5.0) * (
+                        LOCKSTEP_WALL_SLACK if cfg.lockstep else 1.0)
                     if hooks.lockstep_hold and hooks.of_recording:
                         # the recorder, on the wall clock, lags the lockstep plant: it
                         # writes what it holds (its chunk period) before its fault
@@ -428,6 +432,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
     return result
 
 
+#: lockstep: the wall time after a fault is this many times the fault window (plant time)
+LOCKSTEP_WALL_SLACK = 6.0
 #: lockstep: wall time the recorder gets after the goal before the graph is stopped [s]
 LOCKSTEP_DRAIN_S = 2.0
 #: lockstep: wall time the plant holds before a fault of the recording (kill:recorder,
