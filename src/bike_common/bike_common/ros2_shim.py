@@ -13,7 +13,12 @@ does what the project's instructions use, the way ros2cli does it:
   ``--spin-time`` seconds; the subscription's reliability and durability follow the
   publishers' (ros2topic's choice);
 * ``ros2 param get NODE NAME`` and ``ros2 param set NODE NAME VALUE`` through rclpy's
-  parameter services (VALUE is YAML: ``0.1``, ``true``, ``[1.0, 2.0]``, ``text``).
+  parameter services (VALUE is YAML: ``0.1``, ``true``, ``[1.0, 2.0]``, ``text``);
+* ``ros2 service list [-t]`` and ``ros2 service call SERVICE TYPE [VALUES]`` (VALUES a YAML
+  mapping of the request's fields, nested for sub-messages: ``"{names: [path_ahead_m]}"``;
+  ros2service's output: the request, then the response), so the supervisor's e-stop and arm
+  are a shell away (``ros2 service call /supervisor/estop std_srvs/srv/Trigger``);
+* ``ros2 node list``.
 
 Any other verb exits 2 with one line naming the supported ones and where the full CLI comes
 from. Exit codes: 0 done, 1 not found or refused, 2 usage.
@@ -29,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-SUPPORTED = "run, topic list|echo|hz, param get|set"
+SUPPORTED = "run, topic list|echo|hz, param get|set, service list|call, node list"
 FULL_CLI = ("the full ros2 CLI comes with ROS 2 Jazzy from apt (ros-jazzy-ros2cli, part of "
             "ros-jazzy-ros-base) or in the project's Docker image")
 
@@ -334,6 +339,138 @@ def _param_set(args) -> int:
     return 1
 
 
+# ---------------------------------------------------------------------------- service, node
+def fill_message(msg, values) -> None:
+    """Set ``msg``'s fields from a mapping (nested mappings for sub-messages); ValueError
+    naming the field that does not exist or does not take the value."""
+    if values is None:
+        return
+    if not isinstance(values, dict):
+        raise ValueError(f"want a mapping of field names, got {values!r}")
+    fields = msg.get_fields_and_field_types()
+    for key, value in values.items():
+        if key not in fields:
+            raise ValueError(f"{type(msg).__name__} has no field '{key}' (has: "
+                             f"{', '.join(fields) or 'none'})")
+        current = getattr(msg, key)
+        if isinstance(value, dict) and hasattr(current, "get_fields_and_field_types"):
+            fill_message(current, value)
+            continue
+        try:
+            setattr(msg, key, _field_value(fields[key], value))
+        except (AssertionError, TypeError, ValueError) as exc:
+            raise ValueError(f"field '{key}' ({fields[key]}) does not take {value!r}: "
+                             f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
+
+
+_INTS = {"octet", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32",
+         "int64", "uint64"}
+
+
+def _field_value(kind: str, value):
+    """``value`` checked (and converted) for a field of type ``kind``: the generated setters
+    of these message wheels do not check, so a wrong type would only fail at send."""
+    import re
+
+    m = re.fullmatch(r"sequence<(.+?)(?:, \d+)?>|(.+?)\[\d*\]", kind)
+    if m:
+        inner = m.group(1) or m.group(2)
+        if not isinstance(value, list):
+            raise TypeError("want a list")
+        return [_field_value(inner, v) for v in value]
+    if kind == "boolean":
+        if not isinstance(value, bool):
+            raise TypeError("want true or false")
+        return value
+    if kind in ("double", "float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError("want a number")
+        return float(value)
+    if kind in _INTS:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError("want an integer")
+        return value
+    if kind.startswith(("string", "wstring")):
+        if not isinstance(value, str):
+            raise TypeError("want a string")
+        return value
+    raise TypeError(f"the shim sets numbers, strings, booleans and lists of them ({kind}: "
+                    "the full ros2 CLI)")
+
+
+def _service_class(type_name: str):
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "srv":
+        raise ValueError(f"service type '{type_name}': want pkg/srv/Type")
+    try:
+        return message_class(type_name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"service type '{type_name}' not found") from None
+
+
+def _repr(msg) -> str:
+    """ros2service's one-line form: ``pkg.srv.Type_Request(field=value, ...)``."""
+    mod = type(msg).__module__.split(".")
+    name = ".".join(mod[:2] + [type(msg).__name__]) if len(mod) >= 2 else type(msg).__name__
+    body = ", ".join(f"{f}={getattr(msg, f)!r}" for f in msg.get_fields_and_field_types())
+    return f"{name}({body})"
+
+
+def _service_call(args) -> int:
+    import yaml
+
+    try:
+        srv = _service_class(args.type)
+        values = yaml.safe_load(args.values) if args.values else None
+        request = srv.Request()
+        fill_message(request, values)
+    except (ValueError, yaml.YAMLError) as exc:
+        print(f"ros2 service call: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    n = _Node("ros2_service")
+    try:
+        client = n.node.create_client(srv, args.service)
+        print("waiting for service to become available...", flush=True)
+        if not n.spin_until(client.service_is_ready, args.timeout):
+            print(f"no service {args.service} within {args.timeout:g} s", file=sys.stderr)
+            return 1
+        print(f"requester: making request: {_repr(request)}\n", flush=True)
+        future = client.call_async(request)
+        n.spin_until(future.done, args.timeout)
+        if not future.done():
+            print(f"{args.service} did not answer within {args.timeout:g} s", file=sys.stderr)
+            return 1
+        print(f"response:\n{_repr(future.result())}\n", flush=True)
+        return 0
+    finally:
+        n.close()
+
+
+def _names_and_types(args, what: str):
+    n = _Node(f"ros2_{what}")
+    try:
+        n.spin_for(args.spin_time)
+        if what == "service":
+            return sorted(n.node.get_service_names_and_types())
+        return sorted(("/" + name if not ns or ns == "/" else f"{ns}/{name}", [])
+                      for name, ns in n.node.get_node_names_and_namespaces()
+                      if not name.startswith("ros2_"))
+    finally:
+        n.close()
+
+
+def _service_list(args) -> int:
+    for name, types in _names_and_types(args, "service"):
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+    return 0
+
+
+def _node_list(args) -> int:
+    for name, _ in _names_and_types(args, "node"):
+        print(name)
+    return 0
+
+
 # ---------------------------------------------------------------------------- main
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, like every usage error of the shim
@@ -378,12 +515,32 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--timeout", type=float, default=5.0,
                        help="seconds to wait for the node's parameter service (default 5)")
         s.set_defaults(func=func)
+    sv = sub.add_parser("service", help="list, call")
+    svsub = sv.add_subparsers(dest="service_cmd", parser_class=_Parser)
+    s = svsub.add_parser("list")
+    s.add_argument("-t", "--show-types", action="store_true")
+    s.add_argument("--spin-time", type=float, default=2.0,
+                   help="seconds to wait for discovery (default 2)")
+    s.set_defaults(func=_service_list)
+    s = svsub.add_parser("call")
+    s.add_argument("service")
+    s.add_argument("type", help="pkg/srv/Type")
+    s.add_argument("values", nargs="?", default=None, help="YAML mapping of request fields")
+    s.add_argument("--timeout", type=float, default=5.0,
+                   help="seconds to wait for the service and its answer (default 5)")
+    s.set_defaults(func=_service_call)
+    nd = sub.add_parser("node", help="list")
+    ndsub = nd.add_subparsers(dest="node_cmd", parser_class=_Parser)
+    s = ndsub.add_parser("list")
+    s.add_argument("--spin-time", type=float, default=2.0,
+                   help="seconds to wait for discovery (default 2)")
+    s.set_defaults(func=_node_list)
     return p
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in ("run", "topic", "param", "-h", "--help"):
+    if argv and argv[0] not in ("run", "topic", "param", "service", "node", "-h", "--help"):
         return _usage_error(f"'{argv[0]}' is not supported")
     parser = _parser()
     try:

@@ -1,6 +1,7 @@
 """The project's ``ros2`` (scripts/ros2shim, bike_common.ros2_shim) against real nodes: viz_node
 started with ``ros2 run`` (its ``--ros-args`` passed through), the plant for a 100 Hz topic;
-``topic list|echo|hz`` and ``param get|set`` (applied, or refused with the reason)."""
+``topic list|echo|hz``, ``param get|set`` (applied, or refused with the reason), ``service
+list|call`` and ``node list``."""
 
 import os
 import re
@@ -23,6 +24,25 @@ def test_unsupported_verbs_exit_2_with_one_line(capsys):
     assert "run, topic list|echo|hz, param get|set" in err[0] and "apt" in err[0]
     assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String"]) == 2
     assert ros2_shim.main([]) == 2
+
+
+def test_a_request_is_filled_from_yaml_and_bad_fields_are_named(capsys):
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    req = GetParameters.Request()
+    ros2_shim.fill_message(req, {"names": ["path_ahead_m", "wheel_radius"]})
+    assert list(req.names) == ["path_ahead_m", "wheel_radius"]
+    req = SetParameters.Request()
+    with pytest.raises(ValueError, match="no field 'nmes'"):
+        ros2_shim.fill_message(GetParameters.Request(), {"nmes": ["x"]})
+    with pytest.raises(ValueError, match="field 'names'"):
+        ros2_shim.fill_message(GetParameters.Request(), {"names": 3})
+    # on the command line: one line, exit 2, before any node starts
+    assert ros2_shim.main(["service", "call", "/x", "std_srvs/srv/NoSuch"]) == 2
+    assert ros2_shim.main(["service", "call", "/x", "rcl_interfaces/srv/GetParameters",
+                           "{nmes: [x]}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not found" in err[0] and "no field 'nmes'" in err[1], err
 
 
 @pytest.mark.ros  # the ament index of the built workspace
@@ -83,6 +103,24 @@ def test_against_the_real_nodes(procs, ros_env):
     assert out.returncode == 1 and "read-only" in out.stderr, out
     out = _shim(env, "param", "get", "no_such_node", "x", "--timeout", "1")
     assert out.returncode == 1 and "Node not found" in out.stderr
+
+    # service call: ros2service's output, the response's fields
+    out = _shim(env, "service", "call", "/viz_node/get_parameters",
+                "rcl_interfaces/srv/GetParameters", "{names: [path_ahead_m]}")
+    assert out.returncode == 0, out
+    assert "requester: making request: rcl_interfaces.srv.GetParameters_Request(names=" \
+        in out.stdout and "response:" in out.stdout and "double_value=5.0" in out.stdout, out
+    out = _shim(env, "service", "call", "/no_such/service", "std_srvs/srv/Trigger",
+                "--timeout", "1")
+    assert out.returncode == 1 and "no service /no_such/service" in out.stderr, out
+
+    def services():
+        r = _shim(env, "service", "list", "-t")
+        return r.stdout if "/plant_node/get_parameters" in r.stdout else None
+    text = wait_until(services, 30.0, interval=0.5, what="service list")
+    assert "/viz_node/set_parameters [rcl_interfaces/srv/SetParameters]" in text
+    nodes = _shim(env, "node", "list").stdout.split()
+    assert {"/viz_node", "/plant_node"} <= set(nodes), nodes
 
     def listed():
         r = _shim(env, "topic", "list", "-t")
