@@ -477,6 +477,16 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(_usage_error(message))
 
 
+def _spin_time(parser) -> None:
+    parser.add_argument("--spin-time", type=float, default=2.0,
+                        help="seconds to wait for discovery (default 2)")
+
+
+def _timeout(parser, what: str) -> None:
+    parser.add_argument("--timeout", type=float, default=5.0,
+                        help=f"seconds to wait for {what} (default 5)")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ros2", description=f"ros2 (bike shim): {SUPPORTED}. {FULL_CLI}.")
     sub = p.add_subparsers(dest="verb", parser_class=_Parser)
@@ -496,8 +506,7 @@ def _parser() -> argparse.ArgumentParser:
             s.add_argument("topic")
         else:
             s.add_argument("-t", "--show-types", action="store_true")
-        s.add_argument("--spin-time", type=float, default=2.0,
-                       help="seconds to wait for discovery (default 2)")
+        _spin_time(s)
         if name == "echo":
             s.add_argument("--once", action="store_true")
             s.add_argument("-n", "--count", type=int, default=0, help="stop after N messages")
@@ -512,28 +521,24 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("name")
         if name == "set":
             s.add_argument("value")
-        s.add_argument("--timeout", type=float, default=5.0,
-                       help="seconds to wait for the node's parameter service (default 5)")
+        _timeout(s, "the node's parameter service")
         s.set_defaults(func=func)
     sv = sub.add_parser("service", help="list, call")
     svsub = sv.add_subparsers(dest="service_cmd", parser_class=_Parser)
     s = svsub.add_parser("list")
     s.add_argument("-t", "--show-types", action="store_true")
-    s.add_argument("--spin-time", type=float, default=2.0,
-                   help="seconds to wait for discovery (default 2)")
+    _spin_time(s)
     s.set_defaults(func=_service_list)
     s = svsub.add_parser("call")
     s.add_argument("service")
     s.add_argument("type", help="pkg/srv/Type")
     s.add_argument("values", nargs="?", default=None, help="YAML mapping of request fields")
-    s.add_argument("--timeout", type=float, default=5.0,
-                   help="seconds to wait for the service and its answer (default 5)")
+    _timeout(s, "the service and its answer")
     s.set_defaults(func=_service_call)
     nd = sub.add_parser("node", help="list")
     ndsub = nd.add_subparsers(dest="node_cmd", parser_class=_Parser)
     s = ndsub.add_parser("list")
-    s.add_argument("--spin-time", type=float, default=2.0,
-                   help="seconds to wait for discovery (default 2)")
+    _spin_time(s)
     s.set_defaults(func=_node_list)
     return p
 
