@@ -12,8 +12,11 @@ does what the project's instructions use, the way ros2cli does it:
   messages), ``ros2 topic hz TOPIC [--window N]``: without a daemon, discovery for
   ``--spin-time`` seconds; the subscription's reliability and durability follow the
   publishers' (ros2topic's choice);
-* ``ros2 param get NODE NAME`` and ``ros2 param set NODE NAME VALUE`` through rclpy's
-  parameter services (VALUE is YAML: ``0.1``, ``true``, ``[1.0, 2.0]``, ``text``);
+* ``ros2 topic info TOPIC [-v]`` (the type, the publisher and subscription counts; with
+  ``-v`` each endpoint's node and QoS);
+* ``ros2 param list NODE``, ``ros2 param get NODE NAME`` and ``ros2 param set NODE NAME
+  VALUE`` through rclpy's parameter services (VALUE is YAML: ``0.1``, ``true``,
+  ``[1.0, 2.0]``, ``text``);
 * ``ros2 service list [-t]`` and ``ros2 service call SERVICE TYPE [VALUES]`` (VALUES a YAML
   mapping of the request's fields, nested for sub-messages: ``"{names: [path_ahead_m]}"``;
   ros2service's output: the request, then the response), so the supervisor's e-stop and arm
@@ -34,7 +37,8 @@ import sys
 import time
 from pathlib import Path
 
-SUPPORTED = "run, topic list|echo|hz, param get|set, service list|call, node list"
+SUPPORTED = ("run, topic list|echo|hz|info, param get|set|list, service list|call, "
+             "node list")
 FULL_CLI = ("the full ros2 CLI comes with ROS 2 Jazzy from apt (ros-jazzy-ros2cli, part of "
             "ros-jazzy-ros-base) or in the project's Docker image")
 
@@ -170,6 +174,51 @@ def _topic_list(args) -> int:
             print(f"{name} [{', '.join(types)}]" if args.show_types else name)
     finally:
         n.close()
+    return 0
+
+
+def _duration(d) -> str:
+    ns = d.nanoseconds if hasattr(d, "nanoseconds") else int(d)
+    return "Infinite" if ns <= 0 or ns >= 0x7FFFFFFFFFFFFFFF else f"{ns} nanoseconds"
+
+
+def format_endpoint(info, kind: str) -> list[str]:
+    """ros2topic's ``info -v`` block of one endpoint (rclpy TopicEndpointInfo)."""
+    q = info.qos_profile
+    return [f"Node name: {info.node_name}", f"Node namespace: {info.node_namespace}",
+            f"Topic type: {info.topic_type}", f"Endpoint type: {kind}", "QoS profile:",
+            f"  Reliability: {q.reliability.name}",
+            f"  History (Depth): {q.history.name} ({q.depth})",
+            f"  Durability: {q.durability.name}", f"  Lifespan: {_duration(q.lifespan)}",
+            f"  Deadline: {_duration(q.deadline)}", f"  Liveliness: {q.liveliness.name}",
+            f"  Liveliness lease duration: {_duration(q.liveliness_lease_duration)}", ""]
+
+
+def _topic_info(args) -> int:
+    n = _Node("ros2_topic_info")
+    try:
+        kind = _topic_type(n, args.topic, args.spin_time)
+        if kind is None:
+            print(f"Unknown topic '{args.topic}'", file=sys.stderr)
+            return 1
+        n.spin_for(0.2)   # the endpoints of a topic just discovered
+        pubs = n.node.get_publishers_info_by_topic(args.topic)
+        subs = n.node.get_subscriptions_info_by_topic(args.topic)
+    finally:
+        n.close()
+    print(f"Type: {kind}")
+    if args.verbose:
+        print()
+    print(f"Publisher count: {len(pubs)}")
+    if args.verbose:
+        print()
+        for info in pubs:
+            print("\n".join(format_endpoint(info, "PUBLISHER")))
+    print(f"Subscription count: {len(subs)}")
+    if args.verbose:
+        print()
+        for info in subs:
+            print("\n".join(format_endpoint(info, "SUBSCRIPTION")))
     return 0
 
 
@@ -312,6 +361,26 @@ def _param_get(args) -> int:
     line = format_value(res.values[0]) if res.values else "Parameter not set."
     print(line)
     return 0 if line != "Parameter not set." else 1
+
+
+def _param_list(args) -> int:
+    from rcl_interfaces.srv import ListParameters
+
+    n = _Node("ros2_param")
+    try:
+        node = _node_name(args.node)
+        res = _call(n, ListParameters, f"{node}/list_parameters", ListParameters.Request(),
+                    args.timeout)
+    finally:
+        n.close()
+    if res is None:
+        print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
+              file=sys.stderr)
+        return 1
+    print(f"{node}:")
+    for name in sorted(res.result.names):
+        print(f"  {name}")
+    return 0
 
 
 def _param_set(args) -> int:
@@ -500,12 +569,16 @@ def _parser() -> argparse.ArgumentParser:
     tsub = t.add_subparsers(dest="topic_cmd", parser_class=_Parser)
     for name, func, help_ in (("list", _topic_list, "topics of the graph"),
                               ("echo", _topic_echo, "print the messages of a topic"),
-                              ("hz", _topic_hz, "rate of a topic, once a second")):
+                              ("hz", _topic_hz, "rate of a topic, once a second"),
+                              ("info", _topic_info, "type, publishers and subscriptions")):
         s = tsub.add_parser(name, help=help_)
         if name != "list":
             s.add_argument("topic")
         else:
             s.add_argument("-t", "--show-types", action="store_true")
+        if name == "info":
+            s.add_argument("-v", "--verbose", action="store_true",
+                           help="each endpoint's node and QoS")
         _spin_time(s)
         if name == "echo":
             s.add_argument("--once", action="store_true")
@@ -513,12 +586,13 @@ def _parser() -> argparse.ArgumentParser:
         if name == "hz":
             s.add_argument("-w", "--window", type=int, default=10000)
         s.set_defaults(func=func)
-    pa = sub.add_parser("param", help="get, set")
+    pa = sub.add_parser("param", help="get, set, list")
     psub = pa.add_subparsers(dest="param_cmd", parser_class=_Parser)
-    for name, func in (("get", _param_get), ("set", _param_set)):
+    for name, func in (("get", _param_get), ("set", _param_set), ("list", _param_list)):
         s = psub.add_parser(name)
         s.add_argument("node")
-        s.add_argument("name")
+        if name != "list":
+            s.add_argument("name")
         if name == "set":
             s.add_argument("value")
         _timeout(s, "the node's parameter service")

@@ -21,7 +21,8 @@ def test_unsupported_verbs_exit_2_with_one_line(capsys):
     assert ros2_shim.main(["launch", "bike_bringup", "sim.launch.xml"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert "run, topic list|echo|hz, param get|set" in err[0] and "apt" in err[0]
+    assert ros2_shim.SUPPORTED in err[0] and "apt" in err[0]
+    assert "service list|call" in ros2_shim.SUPPORTED
     assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String"]) == 2
     assert ros2_shim.main([]) == 2
 
@@ -121,6 +122,14 @@ def test_against_the_real_nodes(procs, ros_env):
     assert "/viz_node/set_parameters [rcl_interfaces/srv/SetParameters]" in text
     nodes = _shim(env, "node", "list").stdout.split()
     assert {"/viz_node", "/plant_node"} <= set(nodes), nodes
+    out = _shim(env, "param", "list", "viz_node")
+    assert out.returncode == 0 and out.stdout.startswith("/viz_node:\n"), out
+    assert "  path_ahead_m" in out.stdout.splitlines(), out
+    out = _shim(env, "topic", "info", "/robot_description", "-v")
+    assert out.returncode == 0, out
+    assert "Type: std_msgs/msg/String" in out.stdout and "Publisher count: 1" in out.stdout
+    assert "Node name: viz_node" in out.stdout and "Durability: TRANSIENT_LOCAL" in out.stdout
+    assert _shim(env, "topic", "info", "/no/such/topic", "--spin-time", "0.5").returncode == 1
 
     def listed():
         r = _shim(env, "topic", "list", "-t")
