@@ -24,7 +24,12 @@ when none FAILs. The bounds (module constants) and where they come from:
 * disk: free space for the planned ride at 0.25 MB/s (a graph ride with the live view's
   frames records about 0.1-0.25 MB/s) with a factor 2 of margin;
 * CAN (``--can``): the bridge's error counters: FAIL on a bus-off, WARN on error-passive
-  events or error frames, a counter that does not read as a number a WARN.
+  events or error frames, a counter that does not read as a number a WARN;
+* e-stop round trip (``--estop-test``): the supervisor's ``~/estop`` called, its status
+  ESTOP seen by a subscriber (as the plant's or the bridge's command gate sees it) within
+  150 ms (PASS: three of its 20 Hz status periods), 500 ms (WARN), else or never FAIL; then
+  released by ``~/release_estop`` to STOPPED where the supervisor offers it (else WARN: the
+  e-stop stays latched until the supervisor restarts); no supervisor status at all FAILs.
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Check", "check_rate", "check_gravity", "check_gyro_bias", "check_encoders",
-           "check_gnss", "check_steer", "check_disk", "check_can", "worst", "RATES"]
+           "check_gnss", "check_steer", "check_disk", "check_can", "check_estop", "worst",
+           "RATES"]
 
 G = 9.80665
 #: nominal rates [Hz]
@@ -45,6 +51,7 @@ GRAVITY_TOL = 0.3
 BIAS_PASS, BIAS_WARN = 0.01, 0.05
 GNSS_SIGMA_PASS, GNSS_SIGMA_WARN = 0.5, 2.0
 STEER_PASS, STEER_WARN = 0.25, 0.5
+ESTOP_PASS_MS, ESTOP_WARN_MS = 150.0, 500.0
 RECORD_RATE_MB_S = 0.25
 DISK_MARGIN = 2.0
 
@@ -176,3 +183,30 @@ def check_can(values: dict | None) -> Check:
     why = f"bus-off {off}, error-passive {passive}, error frames {frames}"
     return Check("can bus", res, why + (f"; unreadable: {', '.join(unread)}" if unread else ""))
 
+
+
+def check_estop(r: dict | None) -> Check:
+    """The e-stop round trip (module docstring) from what the node saw: ``status_seen`` (a
+    supervisor status came), ``estop_ms`` (call to the first ESTOP status, None: not seen),
+    ``released`` (True: STOPPED after ``~/release_estop``; False: refused or not back;
+    None: no such service), ``why`` (the supervisor's answer or what went wrong)."""
+    name = "e-stop"
+    if r is None:
+        return Check(name, WARN, "not run (--estop-test, with the bike on its stand: it "
+                     "latches an e-stop)")
+    if not r.get("status_seen"):
+        return Check(name, FAIL, "no status on /bike/supervisor/status: is the supervisor "
+                     "running?")
+    ms = r.get("estop_ms")
+    if ms is None:
+        return Check(name, FAIL, f"no ESTOP status within 1 s of ~/estop ({r.get('why')})")
+    released = r.get("released")
+    tail = ("released to STOPPED" if released else
+            "still latched: no ~/release_estop (supervisor operator_release false); "
+            "restart the supervisor" if released is None else
+            f"release failed: {r.get('why')}")
+    result = PASS if ms <= ESTOP_PASS_MS else WARN if ms <= ESTOP_WARN_MS else FAIL
+    if result == PASS and not released:
+        result = WARN
+    return Check(name, result, f"ESTOP seen {ms:.0f} ms after the call "
+                 f"(PASS <= {ESTOP_PASS_MS:.0f} ms); {tail}")

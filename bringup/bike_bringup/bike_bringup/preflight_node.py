@@ -1,4 +1,4 @@
-"""``bike preflight [--can] [--steer-test] [--json]``: the checks of
+"""``bike preflight [--can] [--steer-test] [--estop-test] [--json]``: the checks of
 :mod:`bike_bringup.preflight` against what runs on this ROS domain (the sim plant on its
 stand, or the CAN bridge with the bike on its stand), with an rclpy node of its own.
 
@@ -6,7 +6,9 @@ It listens ``--seconds`` (5) to ``/bike/imu``, ``/bike/joint_states``, ``/bike/g
 ``/diagnostics``; with ``--steer-test`` it then commands a small steer-rate sine
 (0.15 rad/s at 1 Hz for 3 s: about 1.4 deg of steer) on ``/bike/cmd/steer_rate`` and
 compares the response with Eq. 11's at the best delay (not a fit: a slow sine cannot tell A
-from a delay). One ``PASS|WARN|FAIL name: why`` line per check; exit 0 when none
+from a delay); with ``--estop-test`` it calls the supervisor's ``~/estop``, times the ESTOP
+status it publishes and releases it (``~/release_estop``, where the supervisor offers it).
+One ``PASS|WARN|FAIL name: why`` line per check; exit 0 when none
 FAILs, 1 otherwise, 2 on bad arguments.
 """
 
@@ -27,8 +29,77 @@ SINE_S = 3.0
 DISCOVERY_S = 10.0
 
 
-def collect(seconds: float, steer_test: bool) -> dict:
-    """The samples of the window (and of the steer test)."""
+#: the e-stop round trip: how long a supervisor status may take to come at all, and the
+#: ESTOP (then STOPPED after the release) after its call [s]
+ESTOP_STATUS_WAIT_S = 3.0
+ESTOP_WAIT_S = 1.0
+
+
+class _Spinner:
+    """``spin_once`` of rclpy's default executor, as bike_bringup.graph.trigger wants."""
+
+    def __init__(self, node):
+        self.node = node
+
+    def spin_once(self, timeout_sec: float) -> None:
+        import rclpy
+
+        rclpy.spin_once(self.node, timeout_sec=timeout_sec)
+
+
+def estop_round_trip(node) -> dict:
+    """Press the e-stop (the supervisor's ``~/estop``), time the ESTOP status, release it
+    (``~/release_estop`` where offered): what :func:`bike_bringup.preflight.check_estop`
+    reads."""
+    from bike_bringup.graph import trigger
+    from bike_common import topics
+    from bike_common.node import DEFAULT_QOS
+    from bike_msgs.msg import SupervisorStatus
+
+    seen: list = []
+    sub = node.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                   lambda m: seen.append((time.monotonic(), m.mode)),
+                                   DEFAULT_QOS)
+    spin = _Spinner(node)
+    r = {"status_seen": False, "estop_ms": None, "released": None, "why": ""}
+
+    def wait_for(mode, since, limit):
+        end = time.monotonic() + limit
+        while time.monotonic() < end:
+            hit = next((t for t, m in seen if m == mode and t >= since), None)
+            if hit is not None:
+                return hit
+            spin.spin_once(0.01)
+        return None
+
+    try:
+        end = time.monotonic() + ESTOP_STATUS_WAIT_S
+        while not seen and time.monotonic() < end:
+            spin.spin_once(0.05)
+        r["status_seen"] = bool(seen)
+        if not seen:
+            return r
+        t0 = time.monotonic()
+        ok, r["why"] = trigger(node, spin, "/supervisor/estop", t0 + ESTOP_WAIT_S)
+        if not ok:
+            return r
+        hit = wait_for(SupervisorStatus.MODE_ESTOP, t0, ESTOP_WAIT_S)
+        if hit is None:
+            return r
+        r["estop_ms"] = (hit - t0) * 1e3
+        if "/supervisor/release_estop" not in {n for n, _ in node.get_service_names_and_types()}:
+            return r
+        t1 = time.monotonic()
+        ok, r["why"] = trigger(node, spin, "/supervisor/release_estop", t1 + ESTOP_WAIT_S)
+        r["released"] = bool(ok and wait_for(SupervisorStatus.MODE_STOPPED, t1,
+                                             ESTOP_WAIT_S) is not None)
+        return r
+    finally:
+        node.destroy_subscription(sub)
+
+
+def collect(seconds: float, steer_test: bool, estop_test: bool = False) -> dict:
+    """The samples of the window (and of the steer test, and the e-stop round trip)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
@@ -43,7 +114,7 @@ def collect(seconds: float, steer_test: bool) -> dict:
     node = Node("preflight")
     d = {"imu_t": [], "gyro": [], "accel": [], "js_t": [], "steer": [], "wheel_rate": [],
          "steer_rate": [], "gnss_t": [], "gnss_status": [], "gnss_sigma": [], "can": None,
-         "cmd_t": [], "cmd_u": [], "others": [], "seconds": seconds}
+         "cmd_t": [], "cmd_u": [], "others": [], "seconds": seconds, "estop": None}
     recording = {"on": False}
 
     def on_imu(m):
@@ -109,6 +180,8 @@ def collect(seconds: float, steer_test: bool) -> dict:
                     d["cmd_t"].append(cmd.header.stamp.sec + cmd.header.stamp.nanosec * 1e-9)
                     d["cmd_u"].append(u)
                 rclpy.spin_once(node, timeout_sec=0.002)
+        if estop_test:
+            d["estop"] = estop_round_trip(node)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -132,6 +205,7 @@ def evaluate(d: dict, steer_test: bool, can: bool, out_dir: str, ride_s: float) 
     checks.append(pf.check_disk(out_dir, ride_s))
     if can:
         checks.append(pf.check_can(d["can"]))
+    checks.append(pf.check_estop(d.get("estop")))
     return checks
 
 
@@ -139,7 +213,7 @@ def _cmd(args: argparse.Namespace) -> int:
     if not (0 < args.seconds < math.inf and 0 < args.ride_s < math.inf):
         print("error: --seconds and --ride-s must be finite and > 0", file=sys.stderr)
         return 2
-    d = collect(args.seconds, args.steer_test)
+    d = collect(args.seconds, args.steer_test, args.estop_test)
     checks = evaluate(d, args.steer_test, args.can, args.out, args.ride_s)
     result = pf.worst(checks)
     if args.json:
@@ -165,6 +239,9 @@ def register(subparsers) -> None:
                    help="command a 0.15 rad/s, 1 Hz steer-rate sine for 3 s (the bike on its "
                    "stand, the controllers off)")
     p.add_argument("--can", action="store_true", help="also the CAN bridge's bus counters")
+    p.add_argument("--estop-test", action="store_true",
+                   help="press the supervisor's e-stop, time its ESTOP status and release it "
+                   "(the bike on its stand; it ends in STOPPED: bike arm to ride)")
     p.add_argument("--out", default=".", help="where the ride will record (disk check)")
     p.add_argument("--ride-s", type=float, default=300.0,
                    help="planned ride length for the disk check [s] (default: %(default)s)")

@@ -37,6 +37,15 @@ def test_each_check_on_its_own():
     assert pf.check_can(None).result == pf.FAIL
     assert pf.check_steer([], [], [], [], others=["balance_node"]).result == pf.FAIL
     assert pf.worst([pf.Check("a", pf.PASS, ""), pf.Check("b", pf.WARN, "")]) == pf.WARN
+    # the e-stop round trip: 150 ms PASS, 500 ms WARN (three / ten 20 Hz status periods)
+    ok = {"status_seen": True, "estop_ms": 60.0, "released": True, "why": ""}
+    assert pf.check_estop(ok).result == pf.PASS
+    assert pf.check_estop({**ok, "estop_ms": 300.0}).result == pf.WARN
+    assert pf.check_estop({**ok, "estop_ms": 900.0}).result == pf.FAIL
+    assert pf.check_estop({**ok, "estop_ms": None}).result == pf.FAIL
+    assert pf.check_estop({**ok, "released": None}).result == pf.WARN      # stays latched
+    assert pf.check_estop({**ok, "status_seen": False}).result == pf.FAIL  # no supervisor
+    assert pf.check_estop(None).result == pf.WARN                          # not run
 
 
 def _preflight(env, *args):
@@ -98,4 +107,24 @@ def test_a_silent_imu_and_a_second_steer_publisher_fail(ros_env, procs):
     assert res["imu rate"] == res["gravity"] == res["gyro bias"] == pf.FAIL, res
     steer = next(c for c in json.loads(out.stdout)["checks"] if c["name"] == "steer response")
     assert steer["result"] == pf.FAIL and "steer_excite" in steer["why"], steer
+    procs.stop_all()
+
+
+@pytest.mark.ros
+def test_the_estop_round_trip_on_the_stand(ros_env, procs):
+    """``--estop-test`` with the supervisor (operator release on): ESTOP seen within 150 ms,
+    released to STOPPED; without a supervisor the check FAILs (exit 1)."""
+    _stand(procs, ros_env, "plant")
+    out = _preflight(ros_env, "--estop-test")
+    estop = next(c for c in json.loads(out.stdout)["checks"] if c["name"] == "e-stop")
+    assert estop["result"] == pf.FAIL and "supervisor" in estop["why"], estop
+    assert out.returncode == 1
+    sup = procs.start("supervisor", [str(executable("bike_supervisor", "supervisor")),
+                                     "--ros-args", "-p", "operator_release:=true"], env=ros_env)
+    wait_until(lambda: "supervisor" in sup.log_text() or not sup.alive(), 60.0,
+               what="the supervisor up")
+    out = _preflight(ros_env, "--estop-test")
+    estop = next(c for c in json.loads(out.stdout)["checks"] if c["name"] == "e-stop")
+    assert estop["result"] == pf.PASS and "released to STOPPED" in estop["why"], estop
+    assert "e-stop requested" in sup.log_text() and "e-stop released" in sup.log_text()
     procs.stop_all()
