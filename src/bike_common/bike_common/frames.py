@@ -18,7 +18,9 @@ Covariances: ``bike_msgs/BikeState.covariance`` is the row-major 8x8 covariance 
 Rx(roll)``, so roll = -phi and yaw = psi) and of the twist in ``base_link``
 ``[vx, vy, vz, wx, wy, wz]``. Both are first-order maps ``J P J^T`` of the state covariance.
 ``z`` and ``pitch`` are not estimated (flat ground, rear frame level in pitch): they carry
-:data:`FLAT_VARIANCE`, small but not zero so a consumer can invert the matrix.
+:data:`FLAT_VARIANCE`, small but not zero so a consumer can invert the matrix; every other
+variance gets it too, so neither matrix is singular where the map vanishes (at rest the
+twist's ``wy`` and ``wz`` do not depend on the state to first order).
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 #: Variance given to the quantities the flat-ground model fixes (pose z and pitch; twist vy,
-#: vz): the rear contact point does not leave the ground nor slip sideways in the model.
+#: vz): the rear contact point does not leave the ground nor slip sideways in the model. Also
+#: the floor added to every other variance (a positive-definite matrix: issue 26, a robot_
+#: localization or nav2 consumer inverts it).
 FLAT_VARIANCE = 1e-9
 
 #: Indices of bike_model's state ``[x, y, psi, v, phi, phi_dot, delta, delta_dot]``.
@@ -94,11 +98,10 @@ def pose_jacobian() -> np.ndarray:
 
 
 def pose_covariance(cov: Sequence[float]) -> list[float]:
-    """Odometry ``pose.covariance`` (36, row-major) from a BikeState covariance (64)."""
+    """Odometry ``pose.covariance`` (36, row-major) from a BikeState covariance (64), plus
+    :data:`FLAT_VARIANCE` on the diagonal (z and pitch are fixed by the model)."""
     j = pose_jacobian()
-    out = j @ _state_cov(cov) @ j.T
-    out[2, 2] += FLAT_VARIANCE
-    out[4, 4] += FLAT_VARIANCE
+    out = j @ _state_cov(cov) @ j.T + FLAT_VARIANCE * np.eye(6)
     return [float(c) for c in out.reshape(-1)]
 
 
@@ -137,11 +140,9 @@ def twist_jacobian(state: Sequence[float], p: float, b: float) -> np.ndarray:
 def twist_covariance(state: Sequence[float], cov: Sequence[float], p: float,
                      b: float) -> list[float]:
     """Odometry ``twist.covariance`` (36, row-major): ``J P J^T`` at ``state``, plus
-    :data:`FLAT_VARIANCE` on vy and vz."""
+    :data:`FLAT_VARIANCE` on the diagonal (vy and vz are fixed by the model)."""
     j = twist_jacobian(state, p, b)
-    out = j @ _state_cov(cov) @ j.T
-    out[1, 1] += FLAT_VARIANCE
-    out[2, 2] += FLAT_VARIANCE
+    out = j @ _state_cov(cov) @ j.T + FLAT_VARIANCE * np.eye(6)
     return [float(c) for c in out.reshape(-1)]
 
 

@@ -45,9 +45,11 @@ def test_pose_covariance_maps_x_y_psi_phi_with_the_roll_sign():
     p[frames.X, frames.PHI] = p[frames.PHI, frames.X] = 0.003
     p[frames.V, frames.V] = 7.0   # speed is not part of the pose
     c = np.array(frames.pose_covariance(p.reshape(-1))).reshape(6, 6)
-    assert (c[0, 0], c[1, 1], c[5, 5], c[3, 3]) == (0.04, 0.09, 0.01, 0.0025)
+    f = frames.FLAT_VARIANCE   # on the diagonal: never singular
+    assert (c[0, 0], c[1, 1], c[5, 5], c[3, 3]) == pytest.approx(
+        (0.04 + f, 0.09 + f, 0.01 + f, 0.0025 + f), rel=1e-12)
     assert c[0, 3] == c[3, 0] == -0.003          # roll = -phi
-    assert c[2, 2] == c[4, 4] == frames.FLAT_VARIANCE
+    assert c[2, 2] == c[4, 4] == f
     assert 7.0 not in c
 
 
@@ -72,9 +74,16 @@ def test_twist_covariance_closed_form_and_jacobian():
     state = [0, 0, 0, v, 0.0, 0.0, 0.0, 0.0]
     c = np.array(frames.twist_covariance(state, cov.reshape(-1), p_, b)).reshape(6, 6)
     # upright, straight: wz = v p tan(delta) / b, so var(wz) = (v p / b)^2 var(delta)
-    assert c[5, 5] == pytest.approx((v * p_ / b) ** 2 * 1e-4, rel=1e-12)
-    assert c[0, 0] == 0.01 and c[3, 3] == 4e-4
-    assert c[4, 4] == 0.0           # wy = -wz tan(phi) vanishes to first order at phi = 0
+    f = frames.FLAT_VARIANCE
+    assert c[5, 5] == pytest.approx((v * p_ / b) ** 2 * 1e-4 + f, rel=1e-12)
+    assert c[0, 0] == pytest.approx(0.01 + f) and c[3, 3] == pytest.approx(4e-4 + f)
+    # wy = -wz tan(phi) vanishes to first order at phi = 0: only the floor is left
+    assert c[4, 4] == f
+    # at rest wz does not depend on the state either: still positive definite (issue 26)
+    rest = np.array(frames.twist_covariance([0.0] * 8, cov.reshape(-1), p_, b)).reshape(6, 6)
+    assert np.all(np.linalg.eigvalsh(rest) > 0.0)
+    pose = np.array(frames.pose_covariance(np.zeros(64))).reshape(6, 6)
+    assert np.all(np.linalg.eigvalsh(pose) > 0.0)
     # the analytic Jacobian against central differences at a leaned, steered state
     s = np.array([1.0, 2.0, 0.3, 4.2, 0.25, 0.1, 0.08, 0.0])
     j = frames.twist_jacobian(s, p_, b)

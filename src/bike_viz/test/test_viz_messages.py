@@ -51,10 +51,12 @@ def test_odometry_of_the_estimate_and_of_the_truth():
     state = [1.0, 2.0, 0.3, 4.0, 0.1, -0.2, 0.05, 0.0]
     m = messages.odometry(None, state, cov, P, B)
     assert (m.header.frame_id, m.child_frame_id) == ("odom", "base_link")
-    assert m.pose.covariance[0] == 0.04 and m.pose.covariance[35] == 0.01   # x, yaw
-    assert m.pose.covariance[21] == 0.0025                                  # roll
+    f = frames.FLAT_VARIANCE   # every variance's floor (bike_common.frames)
+    assert m.pose.covariance[0] == pytest.approx(0.04 + f)                  # x
+    assert m.pose.covariance[35] == pytest.approx(0.01 + f)                 # yaw
+    assert m.pose.covariance[21] == pytest.approx(0.0025 + f)               # roll
     assert m.twist.twist.linear.x == 4.0 and m.twist.twist.angular.x == 0.2
-    assert m.twist.covariance[0] == 0.02                                    # vx = v
+    assert m.twist.covariance[0] == pytest.approx(0.02 + f)                 # vx = v
     truth = messages.odometry(None, state, None, P, B, frame_id="map")
     assert truth.header.frame_id == "map" and not any(truth.pose.covariance)
 
