@@ -182,6 +182,10 @@ def _duration(d) -> str:
     return "Infinite" if ns <= 0 or ns >= 0x7FFFFFFFFFFFFFFF else f"{ns} nanoseconds"
 
 
+#: rmw's node name of an endpoint whose node is not known yet
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
 def format_endpoint(info, kind: str) -> list[str]:
     """ros2topic's ``info -v`` block of one endpoint (rclpy TopicEndpointInfo)."""
     q = info.qos_profile
@@ -201,9 +205,17 @@ def _topic_info(args) -> int:
         if kind is None:
             print(f"Unknown topic '{args.topic}'", file=sys.stderr)
             return 1
-        n.spin_for(0.2)   # the endpoints of a topic just discovered
-        pubs = n.node.get_publishers_info_by_topic(args.topic)
-        subs = n.node.get_subscriptions_info_by_topic(args.topic)
+        # an endpoint is discovered before its node's name (ros_discovery_info comes on its
+        # own): wait for the names (at most the discovery time again)
+        def endpoints():
+            pubs = n.node.get_publishers_info_by_topic(args.topic)
+            subs = n.node.get_subscriptions_info_by_topic(args.topic)
+            named = all(i.node_name != UNKNOWN_NODE for i in (*pubs, *subs))
+            return (pubs, subs) if named else None
+
+        found = n.spin_until(endpoints, args.spin_time)
+        pubs, subs = found or (n.node.get_publishers_info_by_topic(args.topic),
+                               n.node.get_subscriptions_info_by_topic(args.topic))
     finally:
         n.close()
     print(f"Type: {kind}")
