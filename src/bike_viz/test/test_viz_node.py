@@ -41,7 +41,9 @@ def test_viz_node_publishes_frames_odometry_description_and_markers(procs, ros_e
     assert ["map", "odom"] in out["tf_static"] and ["base_link", "imu_link"] in out["tf_static"]
 
     assert (out["odom"]["frame"], out["odom"]["child"]) == ("odom", "base_link")
-    assert (out["odom"]["pose_cov_xx"], out["odom"]["pose_cov_yy"]) == (0.04, 0.09)
+    # the state's variances, with every variance's 1e-9 floor (bike_common.frames)
+    assert (out["odom"]["pose_cov_xx"], out["odom"]["pose_cov_yy"]) == pytest.approx(
+        (0.04 + frames.FLAT_VARIANCE, 0.09 + frames.FLAT_VARIANCE), rel=1e-12)
     assert out["odom"]["vx"] == 4.0 and out["truth_frame"] == "map"
 
     robot = ET.fromstring(out["description"])
