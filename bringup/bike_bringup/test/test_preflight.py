@@ -75,6 +75,7 @@ def test_preflight_against_the_sim_on_its_stand(ros_env, procs, tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     res = _results(out)
     assert res.pop("encoders") == pf.WARN            # the wheel did not turn on the stand
+    assert res.pop("e-stop") == pf.WARN              # not run (--estop-test: its own test)
     assert set(res.values()) == {pf.PASS}, res
     # a ride this disk cannot hold: FAIL, exit 1
     out = _preflight(ros_env, "--out", str(tmp_path), "--ride-s", "1e12")
