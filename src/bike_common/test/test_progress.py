@@ -24,6 +24,21 @@ def test_no_bar_lines_in_a_log_or_a_pipe(monkeypatch):
     assert log.getvalue() == ""
 
 
+def _read_until(master: int, marker: bytes, timeout: float = 10.0) -> bytes:
+    """What the pty's master reads up to and including ``marker`` (the line discipline
+    hands the bytes on in its own time: read until the marker, not once)."""
+    import select
+    import time
+
+    got, end = b"", time.monotonic() + timeout
+    while marker not in got:
+        left = end - time.monotonic()
+        assert left > 0, got
+        if select.select([master], [], [], left)[0]:
+            got += os.read(master, 65536)
+    return got
+
+
 def test_a_bar_on_a_terminal_unless_switched_off(monkeypatch):
     master, slave = os.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))   # 100 columns
@@ -31,17 +46,16 @@ def test_a_bar_on_a_terminal_unless_switched_off(monkeypatch):
         with open(slave, "w", closefd=False) as tty:
             assert tty.isatty()
             _run(tty, monkeypatch)
+            tty.write("SENTINEL-1\n")
             tty.flush()
-            drawn = os.read(master, 65536).decode(errors="replace")
+            drawn = _read_until(master, b"SENTINEL-1").decode(errors="replace")
             assert "test" in drawn and "4/4" in drawn, drawn
             _run(tty, monkeypatch, enabled=False)   # --no-progress
+            tty.write("SENTINEL-2\n")
             tty.flush()
-            os.set_blocking(master, False)
-            try:
-                more = os.read(master, 65536)
-            except BlockingIOError:
-                more = b""
-            assert more == b"", more
+            more = _read_until(master, b"SENTINEL-2")
+            # nothing between the two markers but the line ends the terminal adds
+            assert more.split(b"SENTINEL-2")[0].strip(b"\r\n") == b"", more
     finally:
         os.close(master)
         os.close(slave)
