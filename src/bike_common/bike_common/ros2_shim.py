@@ -356,19 +356,27 @@ def _call(n: _Node, srv_type, service: str, request, timeout: float):
     return future.result() if future.done() else None
 
 
-def _param_get(args) -> int:
-    from rcl_interfaces.srv import GetParameters
-
+def _param_call(args, srv_type, service: str, request):
+    """One call of NODE's parameter service ``service``; None (said on stderr) when the
+    node does not answer within ``--timeout``."""
     n = _Node("ros2_param")
+    node = _node_name(args.node)
     try:
-        node = _node_name(args.node)
-        res = _call(n, GetParameters, f"{node}/get_parameters",
-                    GetParameters.Request(names=[args.name]), args.timeout)
+        res = _call(n, srv_type, f"{node}/{service}", request, args.timeout)
     finally:
         n.close()
     if res is None:
         print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
               file=sys.stderr)
+    return res
+
+
+def _param_get(args) -> int:
+    from rcl_interfaces.srv import GetParameters
+
+    res = _param_call(args, GetParameters, "get_parameters",
+                      GetParameters.Request(names=[args.name]))
+    if res is None:
         return 1
     line = format_value(res.values[0]) if res.values else "Parameter not set."
     print(line)
@@ -378,18 +386,10 @@ def _param_get(args) -> int:
 def _param_list(args) -> int:
     from rcl_interfaces.srv import ListParameters
 
-    n = _Node("ros2_param")
-    try:
-        node = _node_name(args.node)
-        res = _call(n, ListParameters, f"{node}/list_parameters", ListParameters.Request(),
-                    args.timeout)
-    finally:
-        n.close()
+    res = _param_call(args, ListParameters, "list_parameters", ListParameters.Request())
     if res is None:
-        print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
-              file=sys.stderr)
         return 1
-    print(f"{node}:")
+    print(f"{_node_name(args.node)}:")
     for name in sorted(res.result.names):
         print(f"  {name}")
     return 0
@@ -400,17 +400,10 @@ def _param_set(args) -> int:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import get_parameter_value
 
-    n = _Node("ros2_param")
-    try:
-        node = _node_name(args.node)
-        req = SetParameters.Request(parameters=[Parameter(
-            name=args.name, value=get_parameter_value(args.value))])
-        res = _call(n, SetParameters, f"{node}/set_parameters", req, args.timeout)
-    finally:
-        n.close()
+    req = SetParameters.Request(parameters=[Parameter(
+        name=args.name, value=get_parameter_value(args.value))])
+    res = _param_call(args, SetParameters, "set_parameters", req)
     if res is None:
-        print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
-              file=sys.stderr)
         return 1
     result = res.results[0]
     if result.successful:
