@@ -143,31 +143,19 @@ class _Monitor:
 
     def set_parameter(self, node_name: str, name: str, value, deadline: float) -> str:
         """Set one parameter of ``node_name`` (its ``set_parameters`` service); "" or why
-        not. A response that does not come within TRIGGER_ASK_AGAIN_S is asked for again
-        (as :func:`trigger`; the same value set twice is the same set)."""
+        not. Asked again as :func:`call_service` does (the same value set twice is the same
+        set)."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
-        client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
-        why = f"no service /{node_name}/set_parameters"
-        try:
-            while time.monotonic() < deadline:
-                if not client.service_is_ready():
-                    self.spin(0.1)
-                    continue
-                req = SetParameters.Request()
-                req.parameters = [Parameter(name, value=value).to_parameter_msg()]
-                future = client.call_async(req)
-                ask_again = time.monotonic() + TRIGGER_ASK_AGAIN_S
-                while not future.done() and time.monotonic() < min(deadline, ask_again):
-                    self.executor.spin_once(timeout_sec=0.05)
-                if future.done():
-                    res = future.result().results[0]
-                    return "" if res.successful else (res.reason or "refused")
-                why = f"/{node_name}/set_parameters did not answer"
+        req = SetParameters.Request()
+        req.parameters = [Parameter(name, value=value).to_parameter_msg()]
+        res, why = call_service(self.node, self.executor, SetParameters,
+                                f"/{node_name}/set_parameters", req, deadline)
+        if res is None:
             return why
-        finally:
-            self.node.destroy_client(client)
+        result = res.results[0]
+        return "" if result.successful else (result.reason or "refused")
 
     def missing_matches(self, expect: dict) -> list[str]:
         missing = []
@@ -213,23 +201,22 @@ def call_trigger_once(service: str, timeout: float) -> tuple[bool, str]:
 TRIGGER_ASK_AGAIN_S = 2.0
 
 
-def trigger(node, executor, service: str, deadline: float,
-            retry_refused: bool = False) -> tuple[bool, str]:
-    """Call the std_srvs/Trigger ``service`` from ``node`` (spun by ``executor``) until an
-    answer (with ``retry_refused``, until a success) or ``deadline`` (monotonic): (success,
-    message). A response that has not come within :data:`TRIGGER_ASK_AGAIN_S` is asked for
-    again: Fast DDS drops a response whose reader the server had not matched yet, so every
-    service called this way answers a repeated call as it did the first (idempotent)."""
-    from std_srvs.srv import Trigger
-
-    client = node.create_client(Trigger, service)
+def call_service(node, executor, srv_type, service: str, request, deadline: float,
+                 accept=None):
+    """Call ``service`` from ``node`` (spun by ``executor``) until a response that
+    ``accept(response)`` takes (default: any) or ``deadline`` (monotonic): (response, "") or
+    (None, why). A response that has not come within :data:`TRIGGER_ASK_AGAIN_S` is asked
+    for again: Fast DDS drops a response whose reader the server had not matched yet, so
+    every service called this way answers a repeated call as it did the first
+    (idempotent). A refused response is asked again 0.1 s later."""
+    client = node.create_client(srv_type, service)
     why = f"no service {service}"
     try:
         while time.monotonic() < deadline:
             if not client.service_is_ready():
                 executor.spin_once(timeout_sec=0.1)
                 continue
-            future = client.call_async(Trigger.Request())
+            future = client.call_async(request)
             ask_again = time.monotonic() + TRIGGER_ASK_AGAIN_S
             while not future.done() and time.monotonic() < min(deadline, ask_again):
                 executor.spin_once(timeout_sec=0.05)
@@ -237,15 +224,26 @@ def trigger(node, executor, service: str, deadline: float,
                 why = f"{service} did not answer"
                 continue
             res = future.result()
-            if res.success or not retry_refused:
-                return bool(res.success), res.message
-            why = res.message
+            if accept is None or accept(res):
+                return res, ""
+            why = getattr(res, "message", "") or "refused"
             end = time.monotonic() + 0.1
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
-        return False, why
+        return None, why
     finally:
         node.destroy_client(client)
+
+
+def trigger(node, executor, service: str, deadline: float,
+            retry_refused: bool = False) -> tuple[bool, str]:
+    """Call the std_srvs/Trigger ``service`` (:func:`call_service`) until an answer (with
+    ``retry_refused``, until a success) or ``deadline``: (success, message)."""
+    from std_srvs.srv import Trigger
+
+    res, why = call_service(node, executor, Trigger, service, Trigger.Request(), deadline,
+                            accept=lambda r: r.success or not retry_refused)
+    return (bool(res.success), res.message) if res is not None else (False, why)
 
 
 def _sec(stamp) -> float:
