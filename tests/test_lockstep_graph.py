@@ -107,6 +107,7 @@ def test_bike_run_json_prints_only_the_metrics_on_stdout(tmp_path, ros_env):
                            "--no-viz", "--timeout", "4", "--json", "--out", str(out)],
                           capture_output=True, text=True, timeout=180, env=ros_env)
     assert proc.returncode in (0, 1), proc.stderr[-3000:]
+    assert proc.stdout.strip(), proc.stderr[-3000:]   # an error exit says why on stderr
     metrics = json.loads(proc.stdout)          # the whole of stdout: nothing else
     assert "mse" in metrics and "completed" in metrics, metrics
     assert "graph matched after" in proc.stderr and "wrote " in proc.stderr, proc.stderr
