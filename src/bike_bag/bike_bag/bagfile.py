@@ -4,7 +4,9 @@
 one channel per topic, and closes the chunk in progress on a time budget (:class:`ChunkTimer`)
 as well as on size, then flushes the file object. After a SIGKILL the file therefore holds
 every chunk closed before the kill: at most ``chunk_seconds`` (plus one write) of messages is
-lost, and ``bike bag salvage`` recovers the rest.
+lost, and ``bike bag salvage`` recovers the rest. A flush hands the bytes to the kernel only;
+a power loss also loses what the kernel has not written yet, so the writer also calls
+``fsync`` on a closed chunk at most ``fsync_seconds`` after it closed (:class:`SyncTimer`).
 
 Closing a chunk: mcap 1.6 has the public ``Writer.flush()`` ("finishes the chunk in progress,
 writes everything buffered and flushes the stream"). Older versions have no public call; then
@@ -127,6 +129,49 @@ class ChunkTimer:
 
 
 @dataclass
+class SyncTimer:
+    """When to ``fsync`` the file: a closed chunk reaches the disk within ``period``.
+
+    After a chunk close, the file is synced when the last sync is ``period - margin`` old
+    or older; the caller's timer check (:meth:`due`) syncs the chunks closed since then once
+    the oldest of them is that old. ``period`` 0: only at the end of the file. Keeps the
+    durations of the syncs (the cost of each on the recorder's thread)."""
+
+    period: float = 1.0
+    margin: float = 0.0
+    synced_at: float | None = None
+    pending_since: float | None = None
+    count: int = 0
+    durations: list[float] = field(default_factory=list)
+
+    def closed(self, now: float) -> bool:
+        """A chunk closed at ``now``; True when the file should be synced now."""
+        if self.period <= 0:
+            return False
+        if self.pending_since is None:
+            self.pending_since = now
+        return self.synced_at is None or now - self.synced_at >= self.period - self.margin
+
+    def due(self, now: float) -> bool:
+        return (self.period > 0 and self.pending_since is not None
+                and now - self.pending_since >= self.period - self.margin)
+
+    def synced(self, now: float, took_s: float) -> None:
+        self.synced_at, self.pending_since = now, None
+        self.count += 1
+        self.durations.append(took_s)
+        if len(self.durations) > 10_000:
+            del self.durations[:5_000]
+
+    def summary(self) -> dict:
+        """``fsyncs`` and the median and largest duration of one [ms]."""
+        d = sorted(self.durations)
+        return {"fsyncs": self.count,
+                "fsync_median_ms": round(1e3 * d[len(d) // 2], 3) if d else 0.0,
+                "fsync_max_ms": round(1e3 * d[-1], 3) if d else 0.0}
+
+
+@dataclass
 class TopicStats:
     count: int = 0
     first_ns: int = 0
@@ -146,13 +191,15 @@ class BagWriter:
     chunk_margin : float
         Close this much earlier than ``chunk_seconds`` (see :class:`ChunkTimer`).
     compression : {"zstd", "lz4", "none"}
+    fsync_seconds : float
+        ``fsync`` a closed chunk within this time (0: only when the file is finished).
     clock : callable
-        Monotonic clock in seconds (for the chunk timer).
+        Monotonic clock in seconds (for the chunk and sync timers).
     """
 
     def __init__(self, path: str | os.PathLike, chunk_seconds: float = 1.0,
                  chunk_bytes: int = 4 * 1024 * 1024, compression: str = "zstd",
-                 chunk_margin: float = 0.0,
+                 chunk_margin: float = 0.0, fsync_seconds: float = 1.0,
                  overwrite: bool = False, clock: Callable[[], float] = time.monotonic,
                  metadata: dict[str, str] | None = None):
         self.path = Path(path)
@@ -176,6 +223,7 @@ class BagWriter:
         self._file.flush()
         self._clock = clock
         self.timer = ChunkTimer(period=float(chunk_seconds), margin=float(chunk_margin))
+        self.sync = SyncTimer(period=float(fsync_seconds), margin=float(chunk_margin))
         self._schemas: dict[str, int] = {}
         self.channels: dict[int, str] = {}
         self.stats: dict[int, TopicStats] = {}
@@ -237,12 +285,26 @@ class BagWriter:
             self.close_chunk(now)
 
     def poll(self) -> bool:
-        """Timer check: close the chunk if it is due; True when one was closed."""
+        """Timer check: close the chunk if it is due (True when one was closed), and sync the
+        file when a closed chunk waits for it."""
         now = self._clock()
         if self.timer.due(now):
             self.close_chunk(now)
             return True
+        if self.sync.due(now):
+            self.fsync(now)
         return False
+
+    def fsync(self, now: float | None = None) -> None:
+        """``fsync`` what was written (the closed chunks) to the disk."""
+        if self.failed is not None:
+            return
+        t0 = time.perf_counter()
+        try:
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            raise self._storage_failed(exc) from exc
+        self.sync.synced(self._clock() if now is None else now, time.perf_counter() - t0)
 
     def close_chunk(self, now: float | None = None) -> None:
         """Write the chunk in progress (if it has messages) and flush the file object."""
@@ -253,7 +315,10 @@ class BagWriter:
         except OSError as exc:
             raise self._storage_failed(exc) from exc
         self.chunks += 1
-        self.timer.closed(self._clock() if now is None else now)
+        now = self._clock() if now is None else now
+        self.timer.closed(now)
+        if self.sync.closed(now):
+            self.fsync(now)
 
     def finish(self) -> None:
         """The ``rosbag2`` metadata record (as rosbag2 writes it on closing a bag), last chunk,

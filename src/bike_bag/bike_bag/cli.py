@@ -27,6 +27,8 @@ def record_ros_args(args: argparse.Namespace) -> list[str]:
         params.append(f"exclude_regex:={_yaml_str(args.exclude)}")
     if args.chunk_seconds is not None:
         params.append(f"chunk_seconds:={float(args.chunk_seconds)!r}")
+    if args.fsync_seconds is not None:
+        params.append(f"fsync_seconds:={float(args.fsync_seconds)!r}")
     if args.poll_period is not None:
         params.append(f"poll_period:={float(args.poll_period)!r}")
     if args.compression:
@@ -88,6 +90,9 @@ def register(subparsers) -> None:
     rec.add_argument("--exclude", metavar="REGEX", help="skip topics matching REGEX")
     rec.add_argument("--chunk-seconds", type=float, metavar="S",
                      help="close a chunk at least every S seconds (default 1)")
+    rec.add_argument("--fsync-seconds", type=float, metavar="S",
+                     help="fsync a closed chunk to the disk within S seconds; 0: only at the "
+                     "end (default 1)")
     rec.add_argument("--poll-period", type=float, metavar="S",
                      help="graph polling period (default 0.2)")
     rec.add_argument("--compression", choices=("zstd", "lz4", "none"))
@@ -108,9 +113,10 @@ def register(subparsers) -> None:
     inf.add_argument("file")
     inf.set_defaults(func=_cmd_info)
     sal = bag_sub.add_parser(
-        "salvage", help="recover the complete chunks of a file whose writer was killed",
-        description="Stream IN up to its first incomplete record and rewrite every complete "
-        "schema, channel and message into a finished MCAP file OUT.")
+        "salvage", help="recover the complete chunks of a killed writer's or damaged file",
+        description="Read IN record by record, go on past a damaged stretch (a cut or "
+        "corrupt chunk) at the next whole chunk, and rewrite every schema, channel and "
+        "message read into a finished MCAP file OUT.")
     sal.add_argument("input", metavar="IN")
     sal.add_argument("output", metavar="OUT")
     sal.add_argument("--overwrite", action="store_true", help="replace an existing OUT")

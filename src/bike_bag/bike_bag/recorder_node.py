@@ -54,6 +54,9 @@ SPECS = (
               "with '_')", read_only=True),
     ParamSpec("chunk_seconds", 1.0, "close the chunk in progress at least this often [s] "
               "(bounds what a SIGKILL loses)", 0.05, 10.0, read_only=True),
+    ParamSpec("fsync_seconds", 1.0, "fsync a closed chunk to the disk within this time [s] "
+              "(bounds what a power loss loses); 0: only when the file is finished", 0.0, 10.0,
+              read_only=True),
     ParamSpec("poll_period", 0.2, "graph polling period for new topics and publishers [s]",
               0.02, 10.0, read_only=True),
     ParamSpec("depth", 1000, "subscription history depth (keep last)", 10, 100000,
@@ -129,6 +132,7 @@ class Recorder(Node):
         try:
             self.writer = BagWriter(output, chunk_seconds=p["chunk_seconds"],
                                     chunk_margin=2.0 * tick,
+                                    fsync_seconds=p["fsync_seconds"],
                                     compression=p["compression"], overwrite=p["overwrite"],
                                     metadata={"recorder": self.get_fully_qualified_name(),
                                               "started": datetime.now().isoformat()})
@@ -276,6 +280,7 @@ class Recorder(Node):
             "topics": len(self.topics),
             "chunks": self.writer.chunks,
             "max_chunk_age_s": round(self.writer.timer.max_age, 3),
+            **self.writer.sync.summary(),
             "seconds": round(time.monotonic() - self._started, 1),
             "output": str(self.output),
         }
@@ -332,6 +337,8 @@ class Recorder(Node):
                     f"{c['written']}, dropped {c['dropped']}, write errors "
                     f"{c['write_errors']}, {c['topics']} topics, {c['chunks']} chunks "
                     f"(closed at most {c['max_chunk_age_s']} s after their first message), "
+                    f"{c['fsyncs']} fsyncs (median {c['fsync_median_ms']} ms, max "
+                    f"{c['fsync_max_ms']} ms), "
                     f"{c['seconds']} s, {drained} taken from the queues at the stop; "
                     f"per topic: {per_topic}")
             if self.context.ok():

@@ -1,21 +1,27 @@
 """Recover what a killed writer left, and summarise recordings (no rclpy import).
 
-:func:`salvage` reads a possibly unfinished MCAP file with the non-seeking stream reader, record
-by record, and stops at the first record that is incomplete or does not parse (a chunk cut by
-the kill, a bad chunk CRC). Every schema, channel, metadata and message of the complete records
-before it is rewritten into a new, finished file (summary, indexes, footer). :func:`info`
-summarises a file: from its summary if it has one, else by streaming it the same way.
+:func:`salvage` reads a possibly unfinished or damaged MCAP file record by record (:func:`scan`).
+A record that is incomplete or does not parse (a chunk cut by a kill, a chunk that fails its
+CRC) starts a damaged stretch; the scan goes on at the next whole chunk after it, so a corrupt
+chunk in the middle of a file loses only its own messages and a cut file loses its tail.
+Every schema, channel, metadata and message read is rewritten into a new, finished file
+(summary, indexes, footer). :func:`info` summarises a file: from its summary if it has one,
+else by scanning it the same way.
 """
 
 from __future__ import annotations
 
+import io
+import mmap
 import os
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from bike_bag.bagfile import MAGIC, PROFILE, BagError
@@ -35,7 +41,12 @@ class ScanResult:
     first_ns: dict[int, int] = field(default_factory=dict)
     last_ns: dict[int, int] = field(default_factory=dict)
     complete: bool = False
+    #: the first damage met (empty: none)
     stopped_at: str = ""
+    #: damaged stretches ``(first byte, byte where the scan went on)``: what was lost
+    damaged: list[tuple[int, int]] = field(default_factory=list)
+    #: messages whose channel record was lost with a damaged stretch (not decodable)
+    orphans: int = 0
 
     @property
     def start_ns(self) -> int:
@@ -58,38 +69,115 @@ def _check_magic(path: Path) -> None:
             raise BagError(f"{path}: not an MCAP file (bad magic)")
 
 
-def scan(path: str | os.PathLike, on_message=None) -> ScanResult:
-    """Stream ``path`` and collect its records up to the first incomplete one.
+#: the record types a scan reads (the others are skipped by their length); a Footer or the
+#: DataEnd record ends the data section
+_READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read,
+            Opcode.CHANNEL: Channel.read, Opcode.CHUNK: Chunk.read,
+            Opcode.METADATA: Metadata.read}
+_KNOWN = {int(o) for o in Opcode}
+#: a chunk's compression is one of these (what a resync candidate must name)
+_COMPRESSIONS = {"", "zstd", "lz4"}
 
-    ``on_message(result, message)`` is called for every message of a complete record (in
-    file order), after its channel and schema are known.
+
+def _chunk_at(buf, pos: int) -> tuple[Chunk, list, int] | None:
+    """The chunk record at byte ``pos`` with its records and its end, when one starts there
+    and is whole: its length fits the file, it names a known compression, it decompresses,
+    its CRC (when the writer set one) matches and its records parse. Else None."""
+    size = len(buf)
+    if pos + 9 > size or buf[pos] != Opcode.CHUNK:
+        return None
+    length = int.from_bytes(buf[pos + 1:pos + 9], "little")
+    end = pos + 9 + length
+    if length < 8 * 3 + 4 + 4 + 8 or end > size:
+        return None
+    comp_len = int.from_bytes(buf[pos + 9 + 28:pos + 9 + 32], "little")
+    if comp_len > 8:
+        return None
+    try:
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(buf[pos + 9:end])))
+        if chunk.compression not in _COMPRESSIONS:
+            return None
+        inner = breakup_chunk(chunk, validate_crc=chunk.uncompressed_crc != 0)
+    except Exception:  # noqa: BLE001 - not a whole chunk
+        return None
+    return chunk, inner, end
+
+
+def _resync(buf, pos: int) -> tuple[int, tuple | None]:
+    """The next whole chunk after byte ``pos``: ``(start, (chunk, records, end))``, or
+    ``(len(buf), None)`` when none follows."""
+    find = buf.find
+    q = find(bytes([Opcode.CHUNK]), pos + 1)
+    while q >= 0:
+        found = _chunk_at(buf, q)
+        if found is not None:
+            return q, found
+        q = find(bytes([Opcode.CHUNK]), q + 1)
+    return len(buf), None
+
+
+def _record_at(buf, pos: int):
+    """``(record or None, end)`` of the record at ``pos`` (None: a type a scan skips);
+    raises ValueError when no whole record starts there."""
+    size = len(buf)
+    if pos + 9 > size:
+        raise ValueError(f"{size - pos} bytes of an incomplete record")
+    opcode = buf[pos]
+    length = int.from_bytes(buf[pos + 1:pos + 9], "little")
+    end = pos + 9 + length
+    if opcode not in _KNOWN:
+        raise ValueError(f"unknown record type 0x{opcode:02x}")
+    if end > size:
+        raise ValueError(f"a record of {length} bytes cut at the end of the file")
+    if opcode == Opcode.MESSAGE:
+        return Message.read(ReadDataStream(io.BytesIO(buf[pos + 9:end])), length), end
+    reader = _READERS.get(opcode)
+    if reader is None:
+        marker = Opcode(opcode)
+        return (marker if marker in (Opcode.FOOTER, Opcode.DATA_END) else None), end
+    return reader(ReadDataStream(io.BytesIO(buf[pos + 9:end]))), end
+
+
+def scan(path: str | os.PathLike, on_message=None) -> ScanResult:
+    """Read ``path`` record by record; past a damaged stretch, go on at the next whole chunk.
+
+    A record that does not parse or a chunk that does not decompress or fails its CRC is a
+    damaged stretch: the scan searches on for the next whole chunk (:func:`_chunk_at`) and
+    goes on from there, so one corrupt chunk in the middle loses only its own messages. A
+    file cut by a kill ends in such a stretch with nothing after it. ``on_message(result,
+    message)`` is called for every message read (in file order), after its channel and
+    schema are known; a message whose channel record was lost is counted in
+    ``result.orphans``.
     """
     path = Path(path)
     _check_magic(path)
     res = ScanResult()
-    with open(path, "rb") as f:
-        reader = StreamReader(f, skip_magic=False, emit_chunks=True, validate_crcs=False)
-        records = reader.records
-        while True:
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        pos, size = len(MAGIC), len(buf)
+        while pos < size:
             try:
-                record = next(records)
-            except StopIteration:
-                res.complete = True
-                break
-            except Exception as exc:  # noqa: BLE001 - the first incomplete record ends it
-                res.stopped_at = f"{type(exc).__name__} at byte {f.tell()}"
-                break
-            if isinstance(record, Chunk):
-                try:
-                    inner = breakup_chunk(record, validate_crc=record.uncompressed_crc != 0)
-                except Exception as exc:  # noqa: BLE001 - a chunk that does not decompress
-                    res.stopped_at = f"bad chunk ({type(exc).__name__}: {exc})"
+                rec, end = _record_at(buf, pos)
+                inner = [rec]
+                if isinstance(rec, Chunk):
+                    inner = breakup_chunk(rec, validate_crc=rec.uncompressed_crc != 0)
+            except Exception as exc:  # noqa: BLE001 - a damaged stretch: find the next chunk
+                what = "bad chunk" if buf[pos] == Opcode.CHUNK else "bad record"
+                res.stopped_at = res.stopped_at or (
+                    f"{what} at byte {pos}: {type(exc).__name__}: {exc}")
+                start, found = _resync(buf, pos)
+                res.damaged.append((pos, start))
+                if found is None:
                     break
+                rec, inner, end = found
+            if rec is Opcode.FOOTER or rec is Opcode.DATA_END:
+                res.complete = not res.damaged   # the end of the data section
+                break
+            if isinstance(rec, Chunk):
                 res.chunks += 1
-            else:
-                inner = [record]
-            for rec in inner:
-                _take(res, rec, on_message)
+            for r in inner:
+                if r is not None:
+                    _take(res, r, on_message)
+            pos = end
     return res
 
 
@@ -104,7 +192,8 @@ def _take(res: ScanResult, rec, on_message) -> None:
         res.metadata.append(rec)
     elif isinstance(rec, Message):
         if rec.channel_id not in res.channels:
-            return  # a message of a channel whose record was lost: cannot be decoded
+            res.orphans += 1   # its channel record was lost: cannot be decoded
+            return
         res.messages += 1
         res.counts[rec.channel_id] += 1
         res.first_ns.setdefault(rec.channel_id, rec.log_time)
@@ -125,14 +214,29 @@ class SalvageReport:
     end_ns: int
     source_complete: bool
     stopped_at: str
+    #: damaged stretches of the source ``(first byte, byte the scan went on at)``
+    damaged: list[tuple[int, int]] = field(default_factory=list)
+    #: messages left out because their channel record was in a damaged stretch
+    orphans: int = 0
+    #: the source's size [bytes]
+    size: int = 0
 
     @property
     def span_s(self) -> float:
         return (self.end_ns - self.start_ns) / 1e9 if self.messages else 0.0
 
     def summary(self) -> str:
-        state = ("the source was complete" if self.source_complete
-                 else f"stopped at the first incomplete record ({self.stopped_at})")
+        if self.source_complete:
+            state = "the source was complete"
+        else:
+            state = f"first damage: {self.stopped_at}"
+            skipped = [(a, b) for a, b in self.damaged if b < self.size]
+            if skipped:
+                state += (f"; went on past {len(skipped)} damaged stretch"
+                          f"{'es' if len(skipped) > 1 else ''} "
+                          f"({sum(b - a for a, b in skipped)} bytes lost)")
+            if self.orphans:
+                state += f"; {self.orphans} messages of channels lost with them left out"
         return (f"recovered {self.messages} messages on {len(self.topics)} topics from "
                 f"{self.chunks} complete chunks, {self.span_s:.3f} s "
                 f"({self.start_ns / 1e9:.3f} .. {self.end_ns / 1e9:.3f}) -> {self.output}; "
@@ -204,7 +308,8 @@ def salvage(source: str | os.PathLike, output: str | os.PathLike,
     os.replace(tmp, output)
     topics = {res.channels[c].topic: n for c, n in res.counts.items()}
     return SalvageReport(source, output, res.messages, res.chunks, topics, res.start_ns,
-                         res.end_ns, res.complete, res.stopped_at)
+                         res.end_ns, res.complete, res.stopped_at, res.damaged, res.orphans,
+                         source.stat().st_size)
 
 
 # ------------------------------------------------------------------------------------- info

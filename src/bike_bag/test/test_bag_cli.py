@@ -20,11 +20,11 @@ def _parser():
 def test_record_options_become_recorder_parameters():
     a = _parser().parse_args(["record", "--output", "x y.mcap", "--topics", "^/bike/(imu|st)",
                               "--exclude", "it's", "--chunk-seconds", "1", "--poll-period",
-                              "0.5"])
+                              "0.5", "--fsync-seconds", "0"])
     assert record_ros_args(a) == [
         "--ros-args", "-p", "output:='x y.mcap'", "-p", "topics_regex:='^/bike/(imu|st)'",
         "-p", "exclude_regex:='it''s'", "-p", "chunk_seconds:=1.0", "-p",
-        "poll_period:=0.5"]
+        "fsync_seconds:=0.0", "-p", "poll_period:=0.5"]
     assert record_ros_args(_parser().parse_args(["record"])) == ["--ros-args"]
 
 

@@ -83,6 +83,68 @@ def test_writer_closes_a_chunk_every_chunk_seconds(tmp_path):
         "nav_msgs/msg/Path", "bike_msgs/msg/BikeState", "sensor_msgs/msg/NavSatFix"}
 
 
+@pytest.mark.parametrize(("chunk_s", "fsync_s"), [(1.0, 1.0), (0.1, 1.0), (0.5, 0.25)])
+def test_writer_syncs_every_closed_chunk_to_disk_within_fsync_seconds(tmp_path, monkeypatch,
+                                                                     chunk_s, fsync_s):
+    """Issue 25 item 7: a power loss loses at most what was closed in the last
+    ``fsync_seconds``: every chunk close is followed by an ``fsync`` within that time (on an
+    injected clock, with the recorder's timer tick of chunk_s / 10 up to 50 ms and its margin
+    of two ticks), and short chunks are not synced more often than that."""
+    import bike_bag.bagfile as bagfile
+
+    now = {"t": 0.0}
+    syncs: list[float] = []
+    real_fsync = bagfile.os.fsync
+    monkeypatch.setattr(bagfile.os, "fsync", lambda fd: (syncs.append(now["t"]),
+                                                        real_fsync(fd)))
+    tick = min(0.05, chunk_s / 10)
+    w = BagWriter(tmp_path / "p.mcap", chunk_seconds=chunk_s, chunk_margin=2 * tick,
+                  fsync_seconds=fsync_s, clock=lambda: now["t"])
+    cid = w.add_topic("/x", "std_msgs/msg/Empty", "")
+    closes: list[float] = []
+    real_close = w._close_chunk
+    w._close_chunk = lambda: (closes.append(now["t"]), real_close())
+    step = 0.01   # 100 Hz messages, the timer on its ticks
+    for i in range(1, 1001):
+        now["t"] = i * step
+        w.write(cid, i, b"")
+        if i % round(tick / step) == 0:
+            w.poll()
+    w.finish()
+    syncs_in_ride = [t for t in syncs if t < 10.0 - 1e-9]
+    assert len(closes) >= 10 / chunk_s - 1
+    for c in closes[:-1]:
+        after = [t for t in syncs if t >= c - 1e-9]
+        assert after and after[0] - c <= fsync_s + 1e-9, (c, after[:1])
+    gaps = [b - a for a, b in zip(syncs_in_ride, syncs_in_ride[1:], strict=False)]
+    assert min(gaps) >= max(fsync_s, chunk_s) - 2 * tick - 2 * step, gaps
+    assert len(syncs_in_ride) <= 10 / max(fsync_s, chunk_s - 2 * tick) + 1
+    assert w.sync.count == len(syncs) - 1   # plus the one in finish()
+    assert w.sync.summary()["fsyncs"] == w.sync.count
+
+
+def test_writer_with_fsync_off_syncs_only_at_the_end(tmp_path, monkeypatch):
+    import bike_bag.bagfile as bagfile
+
+    calls = []
+    real_fsync = bagfile.os.fsync
+    monkeypatch.setattr(bagfile.os, "fsync", lambda fd: (calls.append(fd), real_fsync(fd)))
+    write_synthetic(tmp_path / "a.mcap", seconds=3.0, chunk_seconds=0.5)   # default: 1 s
+    assert len(calls) >= 3
+    calls.clear()
+    now = {"t": 0.0}
+    w = BagWriter(tmp_path / "b.mcap", chunk_seconds=0.5, fsync_seconds=0.0,
+                  clock=lambda: now["t"])
+    cid = w.add_topic("/x", "std_msgs/msg/Empty", "")
+    for i in range(300):
+        now["t"] = i * 0.01
+        w.write(cid, i, b"")
+        w.poll()
+    assert w.chunks >= 5 and calls == []
+    w.finish()
+    assert len(calls) == 1
+
+
 def test_writer_refuses_existing_file(tmp_path):
     (tmp_path / "x.mcap").write_bytes(b"")
     with pytest.raises(BagError, match="exists"):
@@ -120,6 +182,64 @@ def test_salvage_recovers_the_complete_chunks(tmp_path, cut):
     # every chunk but the one in progress: the messages run up to within ~1 chunk of the cut
     assert rep.span_s > 4.0 * cut - 1.5
     assert rep.topics["/bike/reference_path"] == 1
+
+
+def _chunks(path):
+    """``[(offset, length, message count)]`` of the chunks of a finished file (its chunk
+    index, read by the mcap package's own reader)."""
+    from mcap.stream_reader import breakup_chunk
+
+    from bike_bag.salvage import _chunk_at
+
+    with open(path, "rb") as f:
+        index = make_reader(f).get_summary().chunk_indexes
+    data = path.read_bytes()
+    out = []
+    for ci in index:
+        chunk, _inner, end = _chunk_at(data, ci.chunk_start_offset)
+        n = sum(1 for r in breakup_chunk(chunk) if type(r).__name__ == "Message")
+        out.append((ci.chunk_start_offset, end - ci.chunk_start_offset, n))
+    return out
+
+
+@pytest.mark.parametrize("damage", ["payload", "length", "zeros"])
+@pytest.mark.parametrize("finished", [True, False])
+def test_salvage_goes_on_past_a_corrupt_chunk_in_the_middle(tmp_path, damage, finished):
+    """Issue 25 item 7: one corrupt chunk in the middle of a recording loses only its own
+    messages; every later chunk is recovered. The damage: bytes of the compressed payload
+    flipped (the chunk's CRC fails), its length field overwritten (the record no longer
+    parses: the scan must find the next chunk by itself), or the whole chunk zeroed (what a
+    torn write on power loss leaves). Expected counts come from the file's own chunk index."""
+    src = tmp_path / "ride.mcap"
+    counts = write_synthetic(src, seconds=6.0, chunk_seconds=0.5, finish=True)
+    chunks = _chunks(src)
+    assert len(chunks) >= 10
+    k = len(chunks) // 2
+    off, length, lost = chunks[k]
+    data = bytearray(src.read_bytes())
+    if damage == "payload":
+        for i in range(off + length // 2, off + length // 2 + 16):
+            data[i] ^= 0xFF
+    elif damage == "length":
+        data[off + 1:off + 9] = (2**40).to_bytes(8, "little")
+    else:
+        data[off:off + length] = bytes(length)
+    if not finished:   # and cut mid-chunk near the end, as a kill leaves it
+        last_off, last_len, last_n = chunks[-2]
+        data = data[:last_off + last_len // 2]
+    src.write_bytes(bytes(data))
+    rep = salvage(src, tmp_path / "out.mcap")
+    check_file(tmp_path / "out.mcap")
+    expected = sum(counts.values()) - lost
+    if not finished:
+        expected -= chunks[-2][2] + chunks[-1][2]
+    assert rep.messages == expected == _decode_all(tmp_path / "out.mcap")
+    assert not rep.source_complete and rep.damaged[0][0] == off
+    assert rep.damaged[0][1] == chunks[k + 1][0]   # went on at the next chunk
+    assert "1 damaged stretch" in rep.summary(), rep.summary()
+    # the latest message is the last whole chunk's: nothing after the damage is lost
+    assert rep.end_ns == max(scan(tmp_path / "out.mcap").last_ns.values())
+    assert rep.span_s == pytest.approx(6.0 if finished else 6.0 - 1.0, abs=0.55)
 
 
 def test_salvage_of_a_finished_file_keeps_everything(tmp_path):
