@@ -9,90 +9,25 @@ comments and constants are kept as they are (mcap_ros2's parser skips them).
 
 from __future__ import annotations
 
-import os
-import re
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
 from pathlib import Path
 
+from bike_common.interfaces import (
+    PRIMITIVES,
+    ament_prefixes,
+    field_dependencies,
+    find_msg_file,
+    full_type_name,
+    split_type_name,
+)
+from bike_common.interfaces import InterfaceError as SchemaError
+
+__all__ = ["PRIMITIVES", "SEPARATOR", "SchemaError", "ament_prefixes", "definition_text",
+           "dependency_names", "field_dependencies", "find_msg_file", "full_type_name",
+           "split_type_name"]
+
 SEPARATOR = "=" * 80
-
-#: Field types that are not messages (ROS 2 .msg primitive types and their aliases).
-PRIMITIVES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-    "int32", "uint32", "int64", "uint64", "string", "wstring",
-    # ROS 1 aliases still accepted by the parsers
-    "time", "duration",
-})
-
-_FIELD_TYPE = re.compile(r"^(?P<type>[A-Za-z][\w/]*)")
-
-
-class SchemaError(LookupError):
-    """A message definition could not be found or parsed."""
-
-
-def split_type_name(type_name: str) -> tuple[str, str]:
-    """``'pkg/msg/Type'`` or ``'pkg/Type'`` -> ``('pkg', 'Type')``."""
-    parts = [p for p in type_name.strip().split("/") if p]
-    if len(parts) == 3 and parts[1] == "msg":
-        return parts[0], parts[2]
-    if len(parts) == 2:
-        return parts[0], parts[1]
-    raise SchemaError(f"not a message type name: {type_name!r} (want pkg/msg/Type)")
-
-
-def full_type_name(type_name: str) -> str:
-    """The ROS 2 form ``pkg/msg/Type`` (the MCAP schema name rosbag2 writes)."""
-    pkg, name = split_type_name(type_name)
-    return f"{pkg}/msg/{name}"
-
-
-def ament_prefixes(env: dict[str, str] | None = None) -> list[Path]:
-    """The ament prefixes, first wins (``AMENT_PREFIX_PATH``)."""
-    value = (env if env is not None else os.environ).get("AMENT_PREFIX_PATH", "")
-    return [Path(p) for p in value.split(os.pathsep) if p]
-
-
-def find_msg_file(pkg: str, name: str, prefixes: Sequence[Path] | None = None) -> Path:
-    """``share/<pkg>/msg/<name>.msg`` in the first prefix that has it."""
-    prefixes = ament_prefixes() if prefixes is None else prefixes
-    for prefix in prefixes:
-        path = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
-        if path.is_file():
-            return path
-    where = ", ".join(str(p) for p in prefixes) or "(AMENT_PREFIX_PATH is empty)"
-    raise SchemaError(f"no definition of {pkg}/msg/{name}: share/{pkg}/msg/{name}.msg is not "
-                      f"in any ament prefix ({where})")
-
-
-def field_dependencies(text: str, pkg: str) -> list[tuple[str, str]]:
-    """The message types the fields of one ``.msg`` text use, in order of appearance.
-
-    Constants (``type NAME=value``) have primitive types and never add a dependency. A type
-    without package is of the same package, except ``Header`` which is ``std_msgs/Header``.
-    """
-    deps: list[tuple[str, str]] = []
-    for raw in text.splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        m = _FIELD_TYPE.match(line)
-        if m is None:
-            continue
-        base = m.group("type")
-        if base in PRIMITIVES:
-            continue
-        if "/" in base:
-            dpkg, dname = split_type_name(base)
-        elif base == "Header":
-            dpkg, dname = "std_msgs", "Header"
-        else:
-            dpkg, dname = pkg, base
-        if (dpkg, dname) not in deps:
-            deps.append((dpkg, dname))
-    return deps
-
 
 def _read(pkg: str, name: str, prefixes: Sequence[Path] | None) -> str:
     try:

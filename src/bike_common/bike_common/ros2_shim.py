@@ -21,10 +21,20 @@ does what the project's instructions use, the way ros2cli does it:
   mapping of the request's fields, nested for sub-messages: ``"{names: [path_ahead_m]}"``;
   ros2service's output: the request, then the response), so the supervisor's e-stop and arm
   are a shell away (``ros2 service call /supervisor/estop std_srvs/srv/Trigger``);
-* ``ros2 node list``.
+* ``ros2 node list`` and ``ros2 node info NODE`` (subscribers, publishers, service servers
+  and clients with their types);
+* ``ros2 topic pub TOPIC TYPE [VALUES] [--once | --times N] [--rate HZ]`` (VALUES as for
+  ``service call``; ros2topic's output);
+* ``ros2 param dump NODE`` (a ROS parameter file on stdout);
+* ``ros2 interface show TYPE`` (the installed ``.msg``/``.srv`` with nested types expanded:
+  ``bike_common.interfaces.show_text``);
+* ``ros2 lifecycle get NODE`` and ``ros2 lifecycle set NODE TRANSITION`` (the CAN bridge);
+* ``ros2 bag info FILE`` and ``ros2 bag play FILE [...]``: the project's ``bike bag info`` and
+  ``bike replay`` (MCAP, the options of those commands).
 
-Any other verb exits 2 with one line naming the supported ones and where the full CLI comes
-from. Exit codes: 0 done, 1 not found or refused, 2 usage.
+``ros2 action send_goal`` waits for the goal interface (issue 26 item 2). Any other verb
+exits 2 with one line naming the supported ones and where the full CLI comes from. Exit
+codes: 0 done, 1 not found or refused, 2 usage.
 """
 
 from __future__ import annotations
@@ -37,8 +47,9 @@ import sys
 import time
 from pathlib import Path
 
-SUPPORTED = ("run, topic list|echo|hz|info, param get|set|list, service list|call, "
-             "node list")
+SUPPORTED = ("run, topic list|echo|hz|info|pub, param get|set|list|dump, service list|call, "
+             "node list|info, interface show, lifecycle get|set, bag info|play")
+VERBS = ("run", "topic", "param", "service", "node", "interface", "lifecycle", "bag")
 FULL_CLI = ("the full ros2 CLI comes with ROS 2 Jazzy from apt (ros-jazzy-ros2cli, part of "
             "ros-jazzy-ros-base) or in the project's Docker image")
 
@@ -545,6 +556,208 @@ def _node_list(args) -> int:
     return 0
 
 
+def _node_info(args) -> int:
+    """ros2node's ``node info``: the node's subscribers, publishers, service servers and
+    clients with their types."""
+    node = _node_name(args.node)
+    ns, _, name = node.rpartition("/")
+    ns = ns or "/"
+    n = _Node("ros2_node_info")
+    try:
+        def known():
+            return (name, ns) in n.node.get_node_names_and_namespaces()
+        if not n.spin_until(known, args.spin_time):
+            print(f"Unable to find node '{node}'", file=sys.stderr)
+            return 1
+        g = n.node
+        sections = (
+            ("Subscribers", g.get_subscriber_names_and_types_by_node(name, ns)),
+            ("Publishers", g.get_publisher_names_and_types_by_node(name, ns)),
+            ("Service Servers", g.get_service_names_and_types_by_node(name, ns)),
+            ("Service Clients", g.get_client_names_and_types_by_node(name, ns)),
+        )
+    finally:
+        n.close()
+    print(node)
+    for title, entries in sections:
+        print(f"  {title}:")
+        for topic, types in sorted(entries):
+            print(f"    {topic}: {', '.join(types)}")
+    return 0
+
+
+def _param_dump(args) -> int:
+    """ros2param's ``param dump``: every parameter of NODE as a ROS parameter file (YAML,
+    ``/node: ros__parameters: ...``, dotted names nested) on stdout."""
+    import yaml
+    from rcl_interfaces.srv import GetParameters, ListParameters
+
+    res = _param_call(args, ListParameters, "list_parameters", ListParameters.Request())
+    if res is None:
+        return 1
+    names = sorted(res.result.names)
+    got = _param_call(args, GetParameters, "get_parameters", GetParameters.Request(names=names))
+    if got is None:
+        return 1
+    params: dict = {}
+    for name, value in zip(names, got.values, strict=False):
+        where = params
+        *path, leaf = name.split(".")
+        for part in path:
+            where = where.setdefault(part, {})
+        where[leaf] = parameter_value(value)
+    print(yaml.safe_dump({_node_name(args.node): {"ros__parameters": params}},
+                         default_flow_style=False, sort_keys=True), end="")
+    return 0
+
+
+def parameter_value(value):
+    """An ``rcl_interfaces/ParameterValue`` as plain Python (None when not set)."""
+    field = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+             5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+             8: "double_array_value", 9: "string_array_value"}.get(value.type)
+    if field is None:
+        return None
+    v = getattr(value, field)
+    return [x.item() if hasattr(x, "item") else x for x in v] if value.type >= 5 else v
+
+
+def _interface_show(args) -> int:
+    from bike_common.interfaces import InterfaceError, show_text
+
+    try:
+        print(show_text(args.type), end="")
+    except (InterfaceError, OSError) as exc:
+        print(str(exc), file=sys.stderr)
+        return 1
+    return 0
+
+
+_TRANSITION_RESULT = {True: "Transitioning successful", False: "Transitioning failed"}
+
+
+def _lifecycle_get(args) -> int:
+    """ros2lifecycle's ``lifecycle get NODE``: ``label [id]`` of its current state."""
+    from lifecycle_msgs.srv import GetState
+
+    n = _Node("ros2_lifecycle")
+    try:
+        res = _call(n, GetState, f"{_node_name(args.node)}/get_state", GetState.Request(),
+                    args.timeout)
+    finally:
+        n.close()
+    if res is None:
+        print(f"Node not found: {_node_name(args.node)} (no lifecycle get_state service "
+              f"within {args.timeout:g} s)", file=sys.stderr)
+        return 1
+    print(f"{res.current_state.label} [{res.current_state.id}]")
+    return 0
+
+
+def _lifecycle_set(args) -> int:
+    """ros2lifecycle's ``lifecycle set NODE TRANSITION`` (a label such as ``configure`` or
+    ``activate``, or its id), among the transitions the node offers now."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions
+
+    node = _node_name(args.node)
+    n = _Node("ros2_lifecycle")
+    try:
+        avail = _call(n, GetAvailableTransitions, f"{node}/get_available_transitions",
+                      GetAvailableTransitions.Request(), args.timeout)
+        if avail is None:
+            print(f"Node not found: {node} (no lifecycle services within {args.timeout:g} s)",
+                  file=sys.stderr)
+            return 1
+        offered = {t.transition.label: t.transition.id for t in avail.available_transitions}
+        want = args.transition
+        tid = offered.get(want)
+        if tid is None and want.isdigit() and int(want) in offered.values():
+            tid = int(want)
+        if tid is None:
+            print(f"Unknown transition requested '{want}', available ones are: "
+                  f"{', '.join(sorted(offered)) or 'none'}", file=sys.stderr)
+            return 1
+        res = _call(n, ChangeState, f"{node}/change_state",
+                    ChangeState.Request(transition=Transition(id=tid)), args.timeout)
+    finally:
+        n.close()
+    if res is None:
+        print(f"{node} did not answer the transition within {args.timeout:g} s",
+              file=sys.stderr)
+        return 1
+    print(_TRANSITION_RESULT[bool(res.success)])
+    return 0 if res.success else 1
+
+
+def _topic_pub(args) -> int:
+    """ros2topic's ``topic pub TOPIC TYPE [VALUES]``: VALUES a YAML mapping of the message's
+    fields; once (``--once``), N times (``--times``) or until Ctrl-C, at ``--rate`` Hz. The
+    publisher is reliable and volatile with a depth of 1, like ros2topic's default; it waits
+    up to ``--wait-matching-subscriptions`` s for a subscriber first when the count is
+    bounded, so a single message is not sent into an empty graph."""
+    import yaml
+    from rclpy.qos import QoSProfile
+
+    try:
+        parts = args.type.split("/")
+        if len(parts) != 3 or parts[1] != "msg":
+            raise ValueError(f"message type '{args.type}': want pkg/msg/Type")
+        try:
+            cls = message_class(args.type)
+        except (ImportError, AttributeError):
+            raise ValueError(f"message type '{args.type}' not found") from None
+        msg = cls()
+        fill_message(msg, yaml.safe_load(args.values) if args.values else None)
+    except (ValueError, yaml.YAMLError) as exc:
+        print(f"ros2 topic pub: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    times = 1 if args.once else args.times
+    n = _Node("ros2_topic_pub")
+    try:
+        pub = n.node.create_publisher(cls, args.topic, QoSProfile(depth=1))
+        wait = args.wait_matching_subscriptions
+        if wait is None:
+            wait = 1.0 if times else 0.0
+        if wait > 0:
+            n.spin_until(lambda: pub.get_subscription_count() > 0, wait)
+        print("publisher: beginning loop", flush=True)
+        period = 1.0 / args.rate
+        sent = 0
+        next_t = time.monotonic()
+        while not times or sent < times:
+            pub.publish(msg)
+            sent += 1
+            print(f"publishing #{sent}: {_repr(msg)}\n", flush=True)
+            if times and sent >= times:
+                break
+            next_t += period
+            n.spin_for(max(0.0, next_t - time.monotonic()))
+        n.spin_for(0.1)   # the last sample leaves before the node goes (ros2topic waits too)
+        return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        n.close()
+
+
+def _bag(args) -> int:
+    """``ros2 bag info FILE`` and ``ros2 bag play FILE [...]`` are the project's own bag
+    commands (``bike bag info``, ``bike replay``): the executable replaces this process."""
+    import shutil
+
+    argv = (["bike", "bag", "info", *args.argv] if args.bag_cmd == "info"
+            else ["bike", "replay", *args.argv])
+    exe = shutil.which("bike")
+    if exe is None:
+        print("ros2 bag: the `bike` command is not on PATH (`. scripts/env.sh`)",
+              file=sys.stderr)
+        return 1
+    sys.stdout.flush()
+    os.execv(exe, argv)
+    return 1   # not reached
+
+
 # ---------------------------------------------------------------------------- main
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, like every usage error of the shim
@@ -570,7 +783,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("executable")
     r.add_argument("argv", nargs=argparse.REMAINDER)
     r.set_defaults(func=_run)
-    t = sub.add_parser("topic", help="list, echo, hz")
+    t = sub.add_parser("topic", help="list, echo, hz, info, pub")
     tsub = t.add_subparsers(dest="topic_cmd", parser_class=_Parser)
     for name, func, help_ in (("list", _topic_list, "topics of the graph"),
                               ("echo", _topic_echo, "print the messages of a topic"),
@@ -591,12 +804,24 @@ def _parser() -> argparse.ArgumentParser:
         if name == "hz":
             s.add_argument("-w", "--window", type=int, default=10000)
         s.set_defaults(func=func)
-    pa = sub.add_parser("param", help="get, set, list")
+    s = tsub.add_parser("pub", help="publish a message")
+    s.add_argument("topic")
+    s.add_argument("type", help="pkg/msg/Type")
+    s.add_argument("values", nargs="?", default=None, help="YAML mapping of message fields")
+    s.add_argument("-r", "--rate", type=_positive, default=1.0, help="Hz (default 1)")
+    s.add_argument("-1", "--once", action="store_true", help="publish one message and exit")
+    s.add_argument("-t", "--times", type=int, default=0, help="publish N messages and exit")
+    s.add_argument("-w", "--wait-matching-subscriptions", type=float, default=None,
+                   metavar="S", help="wait up to S s for a subscriber first (default 1 "
+                   "with --once or --times, else 0)")
+    s.set_defaults(func=_topic_pub)
+    pa = sub.add_parser("param", help="get, set, list, dump")
     psub = pa.add_subparsers(dest="param_cmd", parser_class=_Parser)
-    for name, func in (("get", _param_get), ("set", _param_set), ("list", _param_list)):
+    for name, func in (("get", _param_get), ("set", _param_set), ("list", _param_list),
+                       ("dump", _param_dump)):
         s = psub.add_parser(name)
         s.add_argument("node")
-        if name != "list":
+        if name not in ("list", "dump"):
             s.add_argument("name")
         if name == "set":
             s.add_argument("value")
@@ -614,17 +839,53 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("values", nargs="?", default=None, help="YAML mapping of request fields")
     _timeout(s, "the service and its answer")
     s.set_defaults(func=_service_call)
-    nd = sub.add_parser("node", help="list")
+    nd = sub.add_parser("node", help="list, info")
     ndsub = nd.add_subparsers(dest="node_cmd", parser_class=_Parser)
     s = ndsub.add_parser("list")
     _spin_time(s)
     s.set_defaults(func=_node_list)
+    s = ndsub.add_parser("info")
+    s.add_argument("node")
+    _spin_time(s)
+    s.set_defaults(func=_node_info)
+    it = sub.add_parser("interface", help="show")
+    itsub = it.add_subparsers(dest="interface_cmd", parser_class=_Parser)
+    s = itsub.add_parser("show")
+    s.add_argument("type", help="pkg/msg/Type or pkg/srv/Type")
+    s.set_defaults(func=_interface_show)
+    lc = sub.add_parser("lifecycle", help="get, set")
+    lcsub = lc.add_subparsers(dest="lifecycle_cmd", parser_class=_Parser)
+    s = lcsub.add_parser("get")
+    s.add_argument("node")
+    _timeout(s, "the node's lifecycle service")
+    s.set_defaults(func=_lifecycle_get)
+    s = lcsub.add_parser("set")
+    s.add_argument("node")
+    s.add_argument("transition", help="configure, activate, deactivate, cleanup, shutdown...")
+    _timeout(s, "the node's lifecycle services")
+    s.set_defaults(func=_lifecycle_set)
+    bg = sub.add_parser("bag", help="info, play (bike bag info, bike replay)")
+    bgsub = bg.add_subparsers(dest="bag_cmd", parser_class=_Parser)
+    for name in ("info", "play"):
+        s = bgsub.add_parser(name, add_help=False)
+        s.add_argument("argv", nargs=argparse.REMAINDER)
+        s.set_defaults(func=_bag)
     return p
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"want a positive rate, got {text!r}")
+    return v
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in ("run", "topic", "param", "service", "node", "-h", "--help"):
+    if argv and argv[0] not in VERBS + ("-h", "--help"):
         return _usage_error(f"'{argv[0]}' is not supported")
     parser = _parser()
     try:

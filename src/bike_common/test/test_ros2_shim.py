@@ -23,7 +23,10 @@ def test_unsupported_verbs_exit_2_with_one_line(capsys):
     assert len(err) == 1
     assert ros2_shim.SUPPORTED in err[0] and "apt" in err[0]
     assert "service list|call" in ros2_shim.SUPPORTED
-    assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String"]) == 2
+    assert ros2_shim.main(["action", "send_goal", "/follow", "bike_msgs/action/X"]) == 2
+    assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/NoSuch", "--once"]) == 2
+    assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String", "{data: 1}"]) == 2
+    assert ros2_shim.main(["topic", "pub", "/x", "std_msgs/msg/String", "-r", "0"]) == 2
     assert ros2_shim.main([]) == 2
 
 
