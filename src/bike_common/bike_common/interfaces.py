@@ -1,5 +1,5 @@
-"""Installed ROS 2 interface files: where ``pkg/msg/Type.msg`` (or ``srv``) is, and the
-message types a definition uses (no rclpy import).
+"""Installed ROS 2 interface files: where the ``.msg`` (or ``.srv``) file of a type is, and
+the message types a definition uses (no rclpy import).
 
 The files are the ones rosidl installs, ``<prefix>/share/<pkg>/<msg|srv>/<Type>.<ext>``, in
 the ament prefixes (``AMENT_PREFIX_PATH``, first wins). ``bike_bag.schema`` builds MCAP

@@ -6,7 +6,10 @@ from __future__ import annotations
 import faulthandler
 import gc
 import math
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +28,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
+from rclpy.signals import SignalHandlerOptions
 
 from bike_common.executor import executor_kind, make_executor
 from bike_common.realtime import RealtimeError, apply_realtime, drop_realtime
@@ -266,6 +270,93 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0],
 
 
 # ---------------------------------------------------------------------------- main()
+#: ``rclpy``: run_node leaves SIGINT and SIGTERM to rclpy's handler (for the comparison in
+#: bench/bench_stop_signals.py); anything else: :class:`StopSignals`
+SIGNALS_ENV = "BIKE_SIGNALS"
+
+
+class StopSignals:
+    """SIGINT and SIGTERM stop a node in order, on its main thread.
+
+    rclpy's own handler hands a signal to a thread of its own, which shuts the context down
+    while the main thread goes on through the node's shutdown (its exit summary, the
+    recorder's file, ``destroy_node``): the two ran at the same time, and a node died of
+    SIGSEGV at its stop now and then (issue 25 item 7; bench/bench_stop_signals.py,
+    tests/test_stop_signals.py). Here, instead, the signal raises KeyboardInterrupt in
+    the main thread (Python's handler), and a watcher thread woken by the signal
+    (``signal.set_wakeup_fd``) wakes the executor so that its wait returns to Python at once.
+    The node then shuts down alone: executor, ``on_shutdown``, ``destroy_node``, and the
+    context last. A second signal interrupts the shutdown, as a second Ctrl-C does.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._lock = threading.Lock()
+        self._executor = None
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._w, False)
+        self._old = {s: signal.signal(s, self._handler) for s in self.SIGNALS}
+        self._old_fd = signal.set_wakeup_fd(self._w, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name="bike-stop-signals",
+                                        daemon=True)
+        self._thread.start()
+
+    def _handler(self, signum, _frame) -> None:
+        self.received = signum
+        raise KeyboardInterrupt
+
+    def _watch(self) -> None:
+        while True:
+            try:
+                data = os.read(self._r, 64)
+            except OSError:
+                return
+            if not data:
+                return
+            with self._lock:
+                if self._executor is not None:
+                    try:
+                        self._executor.wake()
+                    except Exception:  # noqa: BLE001 - shutting down: nothing to wake
+                        pass
+
+    def attach(self, executor) -> None:
+        """Wake ``executor`` on a signal (until :meth:`detach`)."""
+        with self._lock:
+            self._executor = executor
+
+    def detach(self) -> None:
+        """Stop waking the executor: before it is shut down (its guard condition goes)."""
+        with self._lock:
+            self._executor = None
+
+    def close(self) -> None:
+        """Give the signals back to their previous handlers and end the watcher."""
+        self.detach()
+        signal.set_wakeup_fd(self._old_fd)
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        os.close(self._w)   # the watcher reads end of file and returns
+        self._thread.join(timeout=1.0)
+        os.close(self._r)
+
+
+class _RclpySignals:
+    """``$BIKE_SIGNALS=rclpy``: rclpy's own signal handling, kept only to measure against
+    (bench/bench_stop_signals.py); nothing to attach or close."""
+
+    def attach(self, executor) -> None:
+        pass
+
+    def detach(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it, and shut down cleanly on Ctrl-C / SIGTERM / external shutdown.
 
@@ -277,7 +368,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     Before ``rclpy.init`` it applies ``$BIKE_RT_PRIORITY`` (:mod:`bike_common.realtime`); once
     the node is built it freezes the garbage collector's view of the start-up objects and spins
     it on the executor ``$BIKE_EXECUTOR`` names (:mod:`bike_common.executor`: ``lean`` by
-    default); when shutting down it first returns every thread to normal scheduling.
+    default); when shutting down it first returns every thread to normal scheduling. SIGINT
+    and SIGTERM are handled by :class:`StopSignals`, not by rclpy, so that the shutdown runs
+    in one thread and the context goes last.
     """
     # a crash in the middleware (SIGSEGV, SIGABRT) leaves the Python stacks in the node's log
     faulthandler.enable()
@@ -287,7 +380,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except (RealtimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rclpy.init(args=args)
+    if os.environ.get(SIGNALS_ENV, "").strip() == "rclpy":   # the comparison's old way
+        stops = _RclpySignals()
+        rclpy.init(args=args)
+    else:
+        stops = StopSignals()
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     code = 0
@@ -302,6 +400,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         gc.freeze()
         executor = make_executor(kind)
         executor.add_node(node)
+        stops.attach(executor)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
@@ -316,6 +415,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     finally:
         if sched.startswith("SCHED_FIFO priority"):  # applied (not the refusal message)
             drop_realtime()
+        stops.detach()
         if executor is not None:   # its wait set goes before the node and the context
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
@@ -330,4 +430,5 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
+        stops.close()
     return code

@@ -1,0 +1,70 @@
+"""Issue 25 item 7: a node stopped by SIGINT or SIGTERM finishes its shutdown and exits 0,
+every time: no SIGSEGV at the stop.
+
+With rclpy's own signal handler a thread of rclpy shut the context down while the main
+thread destroyed the node's entities, and a stopped node died of SIGSEGV now and then (the
+recorder with an unfinished file, the plant and the estimator in CI). Measured before the fix
+with ``python bench/bench_stop_signals.py`` (the old handling is still there behind
+``BIKE_SIGNALS=rclpy`` for that comparison): docs/decisions.md, the entry on nodes that
+handle their stop signals themselves. Here the nodes that crashed are started several at a
+time, in rounds, and stopped together, as the graph's shutdown stops them.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+
+import pytest
+
+from bike_common.rosenv import executable
+
+pytestmark = pytest.mark.ros
+
+#: (package, executable, a line its log has once it spins, the line its shutdown prints)
+NODES = {
+    "estimator_node": ("bike_estimation", "estimator_node", "estimator up",
+                       "estimator_node summary"),
+    "plant_node": ("bike_sim", "plant_node", "plant on track", "plant_node summary"),
+    "recorder": ("bike_bag", "recorder", "recording to", "recorder: finished"),
+}
+ROUNDS = 2
+AT_ONCE = 6
+#: every node by SIGINT (what the graph sends), the recorder also by SIGTERM (what docker and
+#: systemd send)
+CASES = [(n, signal.SIGINT) for n in NODES] + [("recorder", signal.SIGTERM)]
+
+
+def _wait(p, timeout: float = 20.0) -> int:
+    """The exit code of ``p`` once it ends by itself after its signal; SIGINT and then
+    SIGKILL (``stop``) only when it does not within ``timeout``."""
+    try:
+        p.popen.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass
+    return p.stop()
+
+
+@pytest.mark.parametrize(("node", "sig"), CASES, ids=[f"{n}-{s.name}" for n, s in CASES])
+def test_stopped_nodes_finish_their_shutdown_and_exit_zero(procs, ros_env, tmp_path, node,
+                                                           sig):
+    pkg, exe, up, done = NODES[node]
+    codes = []
+    for r in range(ROUNDS):
+        group = []
+        for k in range(AT_ONCE):
+            args = [executable(pkg, exe), "--ros-args", "-r", f"__node:={node}_{r}_{k}"]
+            if node == "recorder":
+                args += ["-p", f"output:={tmp_path / f'r{r}_{k}.mcap'}"]
+            group.append(procs.start(f"{node}_{r}_{k}", args, env=ros_env))
+        for p in group:
+            assert p.wait_for_log(up, timeout=60.0), p.log_text()
+        for p in group:
+            p.popen.send_signal(sig)
+        for p in group:   # one signal each: a second one interrupts a shutdown on purpose
+            rc = _wait(p)
+            codes.append(rc)
+            assert rc == 0, (f"{p.name} exited {rc} after {sig.name} "
+                             f"(stop {len(codes)} of {ROUNDS * AT_ONCE})\n{p.log_text()}")
+            assert done in p.log_text(), p.log_text()
+    assert codes == [0] * ROUNDS * AT_ONCE
