@@ -20,6 +20,10 @@ import pytest
 from bike_common.procs import ProcessGroup
 from bike_common.rosenv import dds_env, install_dir, pick_domain_id, release_domain_id
 
+# the ros2 shim's daemon outlives the call that starts it: no test starts one by the way (the
+# daemon's own test starts and stops it by pid)
+os.environ["BIKE_ROS2_DAEMON"] = "0"
+
 #: Node test modules that assert wall-clock rates, latencies or timeouts of real-time nodes:
 #: marker ``realtime``, so ``make test`` runs them one at a time, never beside another test
 #: (on two workers beside lockstep rides, 2026-12-24: an estimator at 79 Hz of 100, a plant

@@ -181,6 +181,7 @@ def test_no_upward_import(graph):
 #: the node helpers, the executor, the ros2 shim, the DDS probe, the orchestrator's monitor
 #: node and the path publisher (a node whose executable is ``path_publisher``).
 ROS_INFRASTRUCTURE = {"bike_common.node", "bike_common.executor", "bike_common.ros2_shim",
+                      "bike_common.ros2_daemon",
                       "bike_common.dds_probe", "bike_bringup.graph", "bike_sim.path_publisher"}
 
 

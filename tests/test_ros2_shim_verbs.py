@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 
 import pytest
 import yaml
@@ -116,3 +117,51 @@ def test_lifecycle_get_and_set_on_the_can_bridge(procs, ros_env):
     assert state() == "active [3]"
     assert _shim(env, "lifecycle", "get", "/nobody", "--timeout", "1").returncode == 1
     assert bridge.stop() == 0, bridge.log_text()
+
+
+@pytest.mark.ros
+def test_the_daemon_answers_warm_calls_like_the_graph(procs, ros_env):
+    """``ros2 daemon``: a long-lived node that the shim asks over a Unix socket (warm calls
+    at once; bench/bench_ros2_shim.py measures them). Its answers are the graph's: the same
+    lines as ``--no-daemon``; a parameter set through it applies; stop ends it (exit 0)."""
+    import tempfile
+
+    from bike_common import ros2_daemon
+
+    run_dir = tempfile.TemporaryDirectory(prefix="bd", dir="/tmp")   # a short socket path
+    env = {**ros_env, "PATH": os.environ["PATH"], "XDG_RUNTIME_DIR": run_dir.name,
+           "BIKE_ROS2_DAEMON": "1"}
+    daemon = procs.start("daemon", [sys.executable, "-m", "bike_common.ros2_daemon",
+                                    "--idle-exit", "120"], env=env)
+    plant = procs.start("plant", [executable("bike_sim", "plant_node"), "--ros-args",
+                                  "-p", "min_hold_s:=0.5", "-p", "seed:=3"], env=env)
+    assert wait_until(lambda: ros2_daemon.request({"op": "ping"}, env), 30.0,
+                      what="the daemon's socket"), daemon.log_text()
+    sock = ros2_daemon.socket_path(env)
+    assert str(sock).startswith(run_dir.name) and sock.parent.stat().st_mode & 0o077 == 0
+    assert plant.wait_for_log("plant on track", 60.0), plant.log_text()
+    assert _shim(env, "daemon", "status").stdout.strip() == "The daemon is running"
+
+    def listed():
+        r = _shim(env, "topic", "list", "-t")
+        return r.stdout if "/bike/imu [sensor_msgs/msg/Imu]" in r.stdout else None
+    warm = wait_until(listed, 30.0, interval=0.5, what="the plant's topics via the daemon")
+    direct = _shim(env, "topic", "list", "-t", "--no-daemon").stdout
+    assert {ln for ln in warm.splitlines() if ln.startswith("/bike/")} == \
+        {ln for ln in direct.splitlines() if ln.startswith("/bike/")}
+    before = ros2_daemon.request({"op": "ping"}, env)["requests"]
+    out = _shim(env, "param", "get", "plant_node", "seed")
+    assert (out.returncode, out.stdout.strip()) == (0, "Integer value is: 3"), out
+    out = _shim(env, "param", "set", "plant_node", "seed", "5")
+    assert out.returncode == 1 and "read-only" in out.stderr, out
+    assert "/plant_node" in _shim(env, "node", "list").stdout.split()
+    out = _shim(env, "node", "info", "/plant_node")
+    assert "    /bike/imu: sensor_msgs/msg/Imu" in out.stdout.splitlines(), out
+    assert ros2_daemon.request({"op": "ping"}, env)["requests"] >= before + 4
+    out = _shim(env, "param", "get", "no_such_node", "x", "--timeout", "1")
+    assert out.returncode == 1 and "Node not found" in out.stderr, out
+    assert _shim(env, "daemon", "stop").stdout.strip() == "The daemon has been stopped"
+    assert daemon.popen.wait(timeout=20) == 0, daemon.log_text()
+    assert not sock.exists()
+    assert plant.stop() == 0, plant.log_text()
+    run_dir.cleanup()

@@ -32,6 +32,12 @@ does what the project's instructions use, the way ros2cli does it:
 * ``ros2 bag info FILE`` and ``ros2 bag play FILE [...]``: the project's ``bike bag info`` and
   ``bike replay`` (MCAP, the options of those commands).
 
+The calls that look at the graph (``topic list``, ``node list|info``, ``service list``,
+``param``) ask the shim's daemon when one runs (``ros2 daemon start|stop|status``,
+:mod:`bike_common.ros2_daemon`: warm calls answer at once) and start one for the next calls
+when none does, as ros2cli does; ``--no-daemon`` (or ``BIKE_ROS2_DAEMON=0``) asks the graph
+directly.
+
 ``ros2 action send_goal`` waits for the goal interface (issue 26 item 2). Any other verb
 exits 2 with one line naming the supported ones and where the full CLI comes from. Exit
 codes: 0 done, 1 not found or refused, 2 usage.
@@ -48,8 +54,9 @@ import time
 from pathlib import Path
 
 SUPPORTED = ("run, topic list|echo|hz|info|pub, param get|set|list|dump, service list|call, "
-             "node list|info, interface show, lifecycle get|set, bag info|play")
-VERBS = ("run", "topic", "param", "service", "node", "interface", "lifecycle", "bag")
+             "node list|info, interface show, lifecycle get|set, bag info|play, "
+             "daemon start|stop|status")
+VERBS = ("run", "topic", "param", "service", "node", "interface", "lifecycle", "bag", "daemon")
 FULL_CLI = ("the full ros2 CLI comes with ROS 2 Jazzy from apt (ros-jazzy-ros2cli, part of "
             "ros-jazzy-ros-base) or in the project's Docker image")
 
@@ -130,6 +137,92 @@ class _Node:
         self.rclpy.try_shutdown(context=self.context)
 
 
+# ---------------------------------------------------------------------------- daemon
+#: ``0``: never use or start the daemon (tests that count processes set it)
+DAEMON_ENV = "BIKE_ROS2_DAEMON"
+
+
+def _daemon_enabled(args) -> bool:
+    return (not getattr(args, "no_daemon", False)
+            and os.environ.get(DAEMON_ENV, "").strip() != "0")
+
+
+def _daemon(args, req: dict):
+    """The daemon's answer (``ok`` true) to ``req``, or None: then the caller asks the graph
+    itself. With no daemon running, one is started for the next calls (ros2cli's way)."""
+    if not _daemon_enabled(args):
+        return None
+    from bike_common import ros2_daemon
+
+    ans = ros2_daemon.request(req, timeout=float(req.get("timeout", 5.0)) + 2.0)
+    if ans is None:
+        _start_daemon()
+        return None
+    return ans if ans.get("ok") else None
+
+
+def _start_daemon() -> int | None:
+    """Start the daemon in its own session (it outlives this call); its pid."""
+    import subprocess
+
+    from bike_common import ros2_daemon
+
+    log = ros2_daemon.socket_path().with_suffix(".log")
+    try:
+        with open(log, "ab") as out:
+            p = subprocess.Popen([sys.executable, "-m", "bike_common.ros2_daemon"],
+                                 stdin=subprocess.DEVNULL, stdout=out, stderr=out,
+                                 start_new_session=True)
+    except OSError:
+        return None
+    return p.pid
+
+
+def _ns(data):
+    """Plain data from the daemon as attribute objects, like the messages they came from."""
+    from types import SimpleNamespace
+
+    if isinstance(data, dict):
+        return SimpleNamespace(**{k: _ns(v) for k, v in data.items()})
+    if isinstance(data, list):
+        return [_ns(v) for v in data]
+    return data
+
+
+def _daemon_cmd(args) -> int:
+    """``ros2 daemon start|stop|status``."""
+    from bike_common import ros2_daemon
+
+    ans = ros2_daemon.request({"op": "ping"}, timeout=2.0)
+    if args.daemon_cmd == "status":
+        print("The daemon is running" if ans else "The daemon is not running")
+        return 0 if ans else 1
+    if args.daemon_cmd == "stop":
+        if not ans:
+            print("The daemon is not running")
+            return 0
+        ros2_daemon.request({"op": "stop"}, timeout=2.0)
+        end = time.monotonic() + 5.0
+        while ros2_daemon.socket_path().exists() and time.monotonic() < end:
+            time.sleep(0.05)
+        print("The daemon has been stopped")
+        return 0
+    if ans:
+        print("The daemon is already running")
+        return 0
+    if _start_daemon() is None:
+        print("The daemon could not be started", file=sys.stderr)
+        return 1
+    end = time.monotonic() + 20.0
+    while time.monotonic() < end:
+        if ros2_daemon.request({"op": "ping"}, timeout=1.0):
+            print("The daemon has been started")
+            return 0
+        time.sleep(0.1)
+    print("The daemon did not answer within 20 s", file=sys.stderr)
+    return 1
+
+
 def message_class(type_name: str):
     """``pkg/msg/Type`` -> the Python message class (ImportError/AttributeError if absent)."""
     import importlib
@@ -178,13 +271,18 @@ def _topic_type(n: _Node, topic: str, timeout: float) -> str | None:
 
 
 def _topic_list(args) -> int:
-    n = _Node("ros2_topic_list")
-    try:
-        n.spin_for(args.spin_time)
-        for name, types in sorted(n.node.get_topic_names_and_types()):
-            print(f"{name} [{', '.join(types)}]" if args.show_types else name)
-    finally:
-        n.close()
+    ans = _daemon(args, {"op": "topics"})
+    if ans is not None:
+        topics = ans["topics"]
+    else:
+        n = _Node("ros2_topic_list")
+        try:
+            n.spin_for(args.spin_time)
+            topics = sorted(n.node.get_topic_names_and_types())
+        finally:
+            n.close()
+    for name, types in topics:
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
     return 0
 
 
@@ -370,12 +468,19 @@ def _call(n: _Node, srv_type, service: str, request, timeout: float):
 def _param_call(args, srv_type, service: str, request):
     """One call of NODE's parameter service ``service``; None (said on stderr) when the
     node does not answer within ``--timeout``."""
-    n = _Node("ros2_param")
     node = _node_name(args.node)
-    try:
-        res = _call(n, srv_type, f"{node}/{service}", request, args.timeout)
-    finally:
-        n.close()
+    from bike_common.ros2_daemon import plain
+
+    ans = _daemon(args, {"op": "param", "node": node, "service": service,
+                         "request": plain(request), "timeout": args.timeout})
+    if ans is not None:
+        res = _ns(ans["response"])
+    else:
+        n = _Node("ros2_param")
+        try:
+            res = _call(n, srv_type, f"{node}/{service}", request, args.timeout)
+        finally:
+            n.close()
     if res is None:
         print(f"Node not found: {node} (no parameter service within {args.timeout:g} s)",
               file=sys.stderr)
@@ -532,6 +637,12 @@ def _service_call(args) -> int:
 
 
 def _names_and_types(args, what: str):
+    ans = _daemon(args, {"op": f"{what}s"})
+    if ans is not None:
+        if what == "service":
+            return [(name, types) for name, types in ans["services"]]
+        return sorted(("/" + name if not ns or ns == "/" else f"{ns}/{name}", [])
+                      for name, ns in ans["nodes"] if not name.startswith("ros2_"))
     n = _Node(f"ros2_{what}")
     try:
         n.spin_for(args.spin_time)
@@ -560,6 +671,13 @@ def _node_info(args) -> int:
     """ros2node's ``node info``: the node's subscribers, publishers, service servers and
     clients with their types."""
     node = _node_name(args.node)
+    ans = _daemon(args, {"op": "node_info", "node": node})
+    if ans is not None and ans["info"] is not None:
+        info = ans["info"]
+        return _print_node_info(node, (
+            ("Subscribers", info["subscribers"]), ("Publishers", info["publishers"]),
+            ("Service Servers", info["service_servers"]),
+            ("Service Clients", info["service_clients"])))
     ns, _, name = node.rpartition("/")
     ns = ns or "/"
     n = _Node("ros2_node_info")
@@ -578,6 +696,10 @@ def _node_info(args) -> int:
         )
     finally:
         n.close()
+    return _print_node_info(node, sections)
+
+
+def _print_node_info(node: str, sections) -> int:
     print(node)
     for title, entries in sections:
         print(f"  {title}:")
@@ -769,6 +891,11 @@ def _spin_time(parser) -> None:
                         help="seconds to wait for discovery (default 2)")
 
 
+def _no_daemon(parser) -> None:
+    parser.add_argument("--no-daemon", action="store_true",
+                        help="ask the graph directly, not the daemon (ros2 daemon)")
+
+
 def _timeout(parser, what: str) -> None:
     parser.add_argument("--timeout", type=float, default=5.0,
                         help=f"seconds to wait for {what} (default 5)")
@@ -794,6 +921,7 @@ def _parser() -> argparse.ArgumentParser:
             s.add_argument("topic")
         else:
             s.add_argument("-t", "--show-types", action="store_true")
+            _no_daemon(s)
         if name == "info":
             s.add_argument("-v", "--verbose", action="store_true",
                            help="each endpoint's node and QoS")
@@ -826,12 +954,14 @@ def _parser() -> argparse.ArgumentParser:
         if name == "set":
             s.add_argument("value")
         _timeout(s, "the node's parameter service")
+        _no_daemon(s)
         s.set_defaults(func=func)
     sv = sub.add_parser("service", help="list, call")
     svsub = sv.add_subparsers(dest="service_cmd", parser_class=_Parser)
     s = svsub.add_parser("list")
     s.add_argument("-t", "--show-types", action="store_true")
     _spin_time(s)
+    _no_daemon(s)
     s.set_defaults(func=_service_list)
     s = svsub.add_parser("call")
     s.add_argument("service")
@@ -843,10 +973,12 @@ def _parser() -> argparse.ArgumentParser:
     ndsub = nd.add_subparsers(dest="node_cmd", parser_class=_Parser)
     s = ndsub.add_parser("list")
     _spin_time(s)
+    _no_daemon(s)
     s.set_defaults(func=_node_list)
     s = ndsub.add_parser("info")
     s.add_argument("node")
     _spin_time(s)
+    _no_daemon(s)
     s.set_defaults(func=_node_info)
     it = sub.add_parser("interface", help="show")
     itsub = it.add_subparsers(dest="interface_cmd", parser_class=_Parser)
@@ -864,6 +996,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("transition", help="configure, activate, deactivate, cleanup, shutdown...")
     _timeout(s, "the node's lifecycle services")
     s.set_defaults(func=_lifecycle_set)
+    dm = sub.add_parser("daemon", help="start, stop, status (the graph cache of warm calls)")
+    dmsub = dm.add_subparsers(dest="daemon_cmd", parser_class=_Parser)
+    for name in ("start", "stop", "status"):
+        dmsub.add_parser(name).set_defaults(func=_daemon_cmd)
     bg = sub.add_parser("bag", help="info, play (bike bag info, bike replay)")
     bgsub = bg.add_subparsers(dest="bag_cmd", parser_class=_Parser)
     for name in ("info", "play"):
