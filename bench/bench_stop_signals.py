@@ -37,18 +37,6 @@ HANDLINGS = ("rclpy", "bike")
 DELAYS = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
-def _wait(p, timeout: float = 20.0) -> int:
-    """The exit code of ``p`` once it ends by itself after its signal; SIGINT and then
-    SIGKILL (``stop``) only when it does not within ``timeout``."""
-    import subprocess
-
-    try:
-        p.popen.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        pass
-    return p.stop()
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=10, help="rounds per node and handling")
@@ -92,7 +80,7 @@ def main(argv=None) -> int:
                             if p.alive():
                                 p.popen.send_signal(signal.SIGINT)
                         for p in group:   # one signal each (a second interrupts a stop)
-                            codes[node][handling][_wait(p)] += 1
+                            codes[node][handling][p.wait_exit(20.0)] += 1
                     if not a.json:
                         print(f"{node} round {i + 1}/{2 * a.rounds} ({handling}): "
                               f"{dict(codes[node][handling])}", file=sys.stderr, flush=True)

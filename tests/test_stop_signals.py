@@ -13,7 +13,6 @@ time, in rounds, and stopped together, as the graph's shutdown stops them.
 from __future__ import annotations
 
 import signal
-import subprocess
 
 import pytest
 
@@ -35,16 +34,6 @@ AT_ONCE = 6
 CASES = [(n, signal.SIGINT) for n in NODES] + [("recorder", signal.SIGTERM)]
 
 
-def _wait(p, timeout: float = 20.0) -> int:
-    """The exit code of ``p`` once it ends by itself after its signal; SIGINT and then
-    SIGKILL (``stop``) only when it does not within ``timeout``."""
-    try:
-        p.popen.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        pass
-    return p.stop()
-
-
 @pytest.mark.parametrize(("node", "sig"), CASES, ids=[f"{n}-{s.name}" for n, s in CASES])
 def test_stopped_nodes_finish_their_shutdown_and_exit_zero(procs, ros_env, tmp_path, node,
                                                            sig):
@@ -62,7 +51,7 @@ def test_stopped_nodes_finish_their_shutdown_and_exit_zero(procs, ros_env, tmp_p
         for p in group:
             p.popen.send_signal(sig)
         for p in group:   # one signal each: a second one interrupts a shutdown on purpose
-            rc = _wait(p)
+            rc = p.wait_exit(20.0)
             codes.append(rc)
             assert rc == 0, (f"{p.name} exited {rc} after {sig.name} "
                              f"(stop {len(codes)} of {ROUNDS * AT_ONCE})\n{p.log_text()}")

@@ -62,34 +62,33 @@ def find_msg_file(pkg: str, name: str, prefixes: Sequence[Path] | None = None) -
                       f"in any ament prefix ({where})")
 
 
-def field_dependencies(text: str, pkg: str) -> list[tuple[str, str]]:
-    """The message types the fields of one ``.msg`` text use, in order of appearance.
+def field_message_type(line: str, pkg: str) -> tuple[str, str] | None:
+    """``(pkg, Type)`` of the message type of one field line of a definition of package
+    ``pkg``; None for a primitive, a constant's line, a comment or blank line.
 
-    Constants (``type NAME=value``) have primitive types and never add a dependency. A type
-    without package is of the same package, except ``Header`` which is ``std_msgs/Header``.
+    A type without package is of the same package, except ``Header`` which is
+    ``std_msgs/Header``. Constants (``type NAME=value``) have primitive types.
     """
+    bare = line.split("#", 1)[0].strip()
+    m = _FIELD_TYPE.match(bare)
+    if m is None or m.group("type") in PRIMITIVES:
+        return None
+    base = m.group("type")
+    if "/" in base:
+        return split_type_name(base)
+    if base == "Header":
+        return "std_msgs", "Header"
+    return pkg, base
+
+
+def field_dependencies(text: str, pkg: str) -> list[tuple[str, str]]:
+    """The message types the fields of one ``.msg`` text use, in order of appearance."""
     deps: list[tuple[str, str]] = []
     for raw in text.splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        m = _FIELD_TYPE.match(line)
-        if m is None:
-            continue
-        base = m.group("type")
-        if base in PRIMITIVES:
-            continue
-        if "/" in base:
-            dpkg, dname = split_type_name(base)
-        elif base == "Header":
-            dpkg, dname = "std_msgs", "Header"
-        else:
-            dpkg, dname = pkg, base
-        if (dpkg, dname) not in deps:
-            deps.append((dpkg, dname))
+        dep = field_message_type(raw, pkg)
+        if dep is not None and dep not in deps:
+            deps.append(dep)
     return deps
-
-
 
 
 def find_interface_file(type_name: str, prefixes: Sequence[Path] | None = None) -> Path:
@@ -123,18 +122,10 @@ def show_text(type_name: str, prefixes: Sequence[Path] | None = None) -> str:
             if not comments and not bare and line.strip() != "---":
                 continue
             out.append("\t" * depth + (line if comments else bare))
-            m = _FIELD_TYPE.match(bare)
-            if m is None or "=" in bare or bare == "---":
+            dep = None if bare == "---" else field_message_type(bare, owner)
+            if dep is None:
                 continue
-            base = m.group("type")
-            if base in PRIMITIVES:
-                continue
-            if "/" in base:
-                dpkg, dname = split_type_name(base)
-            elif base == "Header":
-                dpkg, dname = "std_msgs", "Header"
-            else:
-                dpkg, dname = owner, base
+            dpkg, dname = dep
             dtext = find_msg_file(dpkg, dname, prefixes).read_text(encoding="utf-8")
             expand(dtext, dpkg, depth + 1, comments=False)
 

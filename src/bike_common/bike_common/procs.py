@@ -50,6 +50,15 @@ class NodeProcess:
         self.returncode = self.popen.returncode
         return self.returncode
 
+    def wait_exit(self, timeout: float = 20.0) -> int:
+        """The exit code once the process ends by itself (after a signal sent elsewhere);
+        :meth:`stop` (SIGINT, then SIGKILL) only when it does not within ``timeout``."""
+        try:
+            self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            pass
+        return self.stop()
+
     def log_text(self) -> str:
         if self.log_path is None or not self.log_path.exists():
             return ""
