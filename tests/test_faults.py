@@ -392,9 +392,16 @@ def test_a_node_publishing_nan_for_half_a_second_leaves_the_ride_going(tmp_path,
     (14 km/h, lockstep). Each consumer refuses the NaN and counts it: balance the states
     (its IMU fallback balances meanwhile) and the tracking commands (the lean setpoint ramps
     to 0), the plant the steer-rate commands (the motor keeps the last good one). The bike
-    rides on (no fall, the window's end); the count says the NaN did come."""
+    rides on (no fall, the window's end); the count says the NaN did come. The supervisor
+    notices the refusals (issue 25 item 3) as the advisory reason ``<consumer>_refusing``
+    from the fault on, and changes no mode (docs/safety.md: a DEGRADED slow-down made these
+    rides lean more)."""
     rep = _ride(tmp_path, ros_env, f"nan:{node}", 2.0, "--window", "4", "--lockstep")
     assert not rep["fell"] and rep["reason"] == "fault-window", _why(rep)
+    refuser = "balance" if node == "estimator_node" else "plant"
+    onsets = [r for t, r in rep["reasons"] if t >= -0.5]   # the fault's tick, to 10 ms
+    assert f"{refuser}_refusing" in onsets, rep["reasons"]
+    assert [m[1] for m in rep["modes"] if m[0] >= -0.5] in ([], ["TRACKING"]), rep["modes"]
     if node in ("estimator_node", "balance_node"):
         # 0.5 s of the 100 Hz outputs: 50 or 51 (the window's edge on the 10 ms ticks)
         published = _summary(rep, node)["nan_fault"]["published"]

@@ -419,6 +419,9 @@ def fault_report(mcap_path: str | Path, fault: Fault, at: float,
     out["max_lean_deg"] = round(math.degrees(max_lean), 2) if max_lean is not None else None
     out["modes"] = [[round(t - stamp_of_fault, 2), mode, reason]
                     for t, mode, reason in data["modes"]]
+    # every reason's onset in the statuses, advisory ones too (they change no mode)
+    out["reasons"] = [[round(t - stamp_of_fault, 2), r]
+                      for t, r in sorted(data.get("reasons", ()))]
     # how well the path was still followed after the fault (MPC status; its stamps are the
     # node clock, as the supervisor's, which the plant clock follows in wall-time mode)
     xt = [abs(e) for t, e in data.get("cross_track", ()) if t >= stamp_of_fault]
@@ -453,6 +456,7 @@ def ride_trace(d: dict) -> dict:
         d["truth"], d["truth_from"] = list(d["estimate"]), topics.STATE
     # (the samples stay in arrival order: their stamps may step, see unjump)
     d["modes"] = sorted(d["modes"])
+    d["reasons"] = sorted(d.get("reasons", ()))
     if d["release"] is not None:
         t_rel, offset = d["release"]
         d["release"] = (t_rel, offset + t_rel)
@@ -480,8 +484,9 @@ def _read(mcap_path) -> dict:
         return stamp.sec + stamp.nanosec * 1e-9
 
     d = {"truth": [], "estimate": [], "modes": [], "goal": False, "release": None,
-         "cross_track": []}
+         "cross_track": [], "reasons": []}
     last_mode = None
+    last_reasons: set = set()
     skipped: dict[str, int] = {}
     with open(mcap_path, "rb") as f:
         reader = make_reader(f)
@@ -491,10 +496,15 @@ def _read(mcap_path) -> dict:
                 d["truth"].append((st(m.header.stamp), m.x, m.y, m.v, m.phi, m.fallen))
             elif topic == topics.STATE and m.valid:
                 d["estimate"].append((st(m.header.stamp), m.x, m.y, m.v, m.phi, m.fallen))
-            elif topic == topics.SUPERVISOR_STATUS and m.mode_name != last_mode:
-                last_mode = m.mode_name
-                d["modes"].append((st(m.header.stamp), m.mode_name,
-                                   m.reasons[0] if m.reasons else ""))
+            elif topic == topics.SUPERVISOR_STATUS:
+                if m.mode_name != last_mode:
+                    last_mode = m.mode_name
+                    d["modes"].append((st(m.header.stamp), m.mode_name,
+                                       m.reasons[0] if m.reasons else ""))
+                now_reasons = set(m.reasons)
+                for r in sorted(now_reasons - last_reasons):   # each reason's onset
+                    d["reasons"].append((st(m.header.stamp), r))
+                last_reasons = now_reasons
             elif topic == topics.MPC_STATUS:
                 d["goal"] = d["goal"] or m.status == 3   # STATUS_GOAL
                 d["cross_track"].append((st(m.header.stamp), m.cross_track_error))

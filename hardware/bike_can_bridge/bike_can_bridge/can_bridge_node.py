@@ -292,6 +292,7 @@ class CanBridgeNode(LifecycleNode):
         m.commands_received = int(c["commands_steer"])
         m.commands_rejected = int(c["commands_rejected"] + c["clamped_steer"]
                                   + c["clamped_speed"])
+        m.commands_refused = int(c["commands_rejected"])
         self.pub_status.publish(m)
 
     def _diag(self, level: int, message: str, values: dict | None = None) -> None:

@@ -8,4 +8,5 @@ float64 distance              # [m] distance travelled
 float64 actuation_latency     # [s] last sensor stamp -> steer command answering it
 uint32 commands_received      # [-]
 uint32 commands_rejected      # [-] NaN/Inf or out-of-envelope commands
+uint32 commands_refused       # [-] of those, the NaN/Inf ones (dropped, not clamped)
 bool lockstep_held             # lockstep: the plant holds at a fault's tick until ~/lockstep_resume

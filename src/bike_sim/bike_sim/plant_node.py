@@ -777,6 +777,7 @@ class PlantNode(Node):
         m.actuation_latency = self.last_latency
         m.commands_received = self.commands
         m.commands_rejected = self.rejected + self.clamped
+        m.commands_refused = self.rejected
         m.lockstep_held = bool(self.lockstep is not None and self._held)
         self._publish(self.pub_status, m)
 

@@ -19,9 +19,13 @@ the inputs into reasons and the reasons into a mode:
   ``max_cross_track_m`` off the path, a node's diagnostics silent for ``diag_timeout_s``)
   -> DEGRADED, back to TRACKING once none has been present for ``recover_hold_s``;
 * ``advisory`` reasons (the MPC's status ``mpc_late_cycles`` periods overdue, the recorder
-  at ERROR) are reported in the status and change no mode: a late MPC leaves balance on the
-  lean setpoint it holds until ``mpc_lost``, and a lost recording does not make the bike
-  less safe (docs/safety.md, "Modes and transitions");
+  at ERROR, a consumer that refused non-finite inputs in the last ``refusal_hold_s``:
+  ``<consumer>_refusing``, from the running counts in the statuses of balance, the MPC and
+  the plant) are reported in the status and change no mode: a late MPC leaves balance on
+  the lean setpoint it holds until ``mpc_lost``, a lost recording does not make the bike
+  less safe, and the consumers ride out refused values on their own fallbacks, which a
+  DEGRADED slow-down made worse (docs/safety.md, "Modes and transitions"). Each onset is
+  kept in ``advisory_history``;
 * STARTUP -> TRACKING once every input is present, no reason is active and the estimate has
   converged (position and lean std below the ``converge_*`` bounds) for ``converge_hold_s``;
   with ``require_arm`` also only once the operator has armed (:meth:`Supervisor.arm`; the
@@ -144,6 +148,9 @@ class SupervisorConfig:
     advisory_diag_nodes: tuple = ("recorder",)
     #: STARTUP -> TRACKING needs the operator's arm (:meth:`Supervisor.arm`)
     require_arm: bool = False
+    #: a consumer's count of refused inputs rose in the last this many seconds: the advisory
+    #: reason ``<consumer>_refusing`` [s]
+    refusal_hold_s: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("min_rate_fraction", "rate_window_s", "converge_pos_std",
@@ -152,7 +159,7 @@ class SupervisorConfig:
                      "decel_stopping", "soft_start_lean_rate", "startup_stop_hold_s",
                      "diag_stop_hold_s", "fallback_max_s", "max_cross_track_m", "max_speed",
                      "overspeed_factor", "overspeed_hold_s", "mpc_period_s", "mpc_late_cycles",
-                     "diag_timeout_s"):
+                     "diag_timeout_s", "refusal_hold_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0
                     and (math.isfinite(v) or name == "max_speed")):
@@ -242,6 +249,11 @@ class Supervisor:
         self.t_first_tracking: float | None = None
         self.armed = False
         self.arm_seq = 0
+        #: consumer -> (its newest count of refused inputs, the time it last rose or None)
+        self._refusals: dict[str, tuple[int, float | None]] = {}
+        #: ``(time, reason)`` of each advisory reason's onset (the first 1000)
+        self.advisory_history: list[tuple[float, str]] = []
+        self._advisory_prev: set[str] = set()
 
     # ------------------------------------------------------------------ inputs
     def _arrive(self, name: str, now: float) -> None:
@@ -304,6 +316,23 @@ class Supervisor:
     def on_plant_status(self, now: float, fallen: bool) -> None:
         self._arrive("plant", now)
         self.plant_fallen = self.plant_fallen or bool(fallen)
+
+    #: the consumers whose statuses count refused inputs
+    REFUSERS = ("balance", "mpc", "plant")
+
+    def on_refusals(self, now: float, consumer: str, total: int) -> None:
+        """``consumer``'s running count of refused inputs (BalanceStatus ``rejected_nan``,
+        MpcStatus ``rejected_states``, PlantStatus ``commands_rejected``). The first count
+        is the baseline (a restarted consumer's lower count is a new one); a rise is a
+        refusal at ``now``."""
+        if consumer not in self.REFUSERS:
+            raise SupervisorError(f"unknown consumer {consumer!r} (one of {self.REFUSERS})")
+        total = int(total)
+        last = self._refusals.get(consumer)
+        if last is None or total < last[0]:
+            self._refusals[consumer] = (total, None if last is None else last[1])
+        elif total > last[0]:
+            self._refusals[consumer] = (total, now)
 
     def on_diagnostic(self, name: str, level: int, now: float | None = None) -> None:
         """One DiagnosticStatus (``name``: the node's name, e.g. its hardware_id) at ``now``
@@ -438,6 +467,9 @@ class Supervisor:
         if fresh["mpc"] and abs(self.cross_track) > c.max_cross_track_m:
             degrade.append("off_path")
         self.advisory = []
+        for consumer, (_n, rose) in sorted(self._refusals.items()):
+            if rose is not None and now - rose < c.refusal_hold_s:
+                self.advisory.append(f"{consumer}_refusing")
         mpc = self.inputs["mpc"]
         if (fresh["mpc"] and self.mode != STARTUP
                 and now - mpc.last > (1.0 + c.mpc_late_cycles) * c.mpc_period_s + 1e-9):
@@ -456,6 +488,10 @@ class Supervisor:
                 degrade.append(f"{name}_error")
             elif now - self._diag_error_since.setdefault(name, now) >= c.diag_stop_hold_s - 1e-9:
                 stop.append(f"{name}_error")
+        for r in self.advisory:
+            if r not in self._advisory_prev and len(self.advisory_history) < 1000:
+                self.advisory_history.append((now, r))
+        self._advisory_prev = set(self.advisory)
         return self._fatal(), stop, degrade
 
     def _ready(self, now: float) -> bool:

@@ -125,6 +125,10 @@ PARAMS = (
     ParamSpec("diag_timeout_s", _D.diag_timeout_s, "a watched node's /diagnostics silent this "
               "long: DEGRADED (real time; in lockstep the 1 Hz diagnostics run on the wall "
               "clock and their age is not watched) [s]", 1.5, 60.0),
+    ParamSpec("refusal_hold_s", _D.refusal_hold_s, "balance, the MPC or the plant refused an "
+              "input (NaN, Inf) in the last this long: the advisory reason "
+              "<consumer>_refusing [s]",
+              0.1, 10.0),
     ParamSpec("operator_release", False, "offer ~/release_estop (the operator's e-stop "
               "release); false: the e-stop stays latched"),
     ParamSpec("require_arm", False, "STARTUP -> TRACKING only after the operator's arm "
@@ -142,7 +146,7 @@ def _config(p: dict) -> SupervisorConfig:
              "soft_start_lean_rate", "degraded_speed",
              "decel_degraded", "decel_stopping", "stopped_speed", "fallback_max_s",
              "max_cross_track_m", "overspeed_factor", "overspeed_hold_s", "mpc_period_s",
-             "mpc_late_cycles", "diag_timeout_s")
+             "mpc_late_cycles", "diag_timeout_s", "refusal_hold_s")
     return SupervisorConfig(timeouts=timeouts, max_speed=p["max_speed"] or math.inf,
                             require_arm=p["require_arm"], **{k: p[k] for k in names})
 
@@ -196,13 +200,11 @@ class SupervisorNode(Node):
                                  SENSOR_QOS, raw=True)
         self.create_subscription(NavSatFix, topics.GNSS, self.on_gnss, SENSOR_QOS)
         self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
-        self.create_subscription(MpcStatus, topics.MPC_STATUS,
-                                 lambda m: c.on_mpc_status(now(), m.status,
-                                                           m.cross_track_error), DEFAULT_QOS)
-        self.create_subscription(BalanceStatus, topics.BALANCE_STATUS,
-                                 lambda m: c.on_balance_status(now(), m.state), DEFAULT_QOS)
-        self.create_subscription(PlantStatus, topics.PLANT_STATUS,
-                                 lambda m: c.on_plant_status(now(), m.fallen), DEFAULT_QOS)
+        self.create_subscription(MpcStatus, topics.MPC_STATUS, self.on_mpc_status, DEFAULT_QOS)
+        self.create_subscription(BalanceStatus, topics.BALANCE_STATUS, self.on_balance_status,
+                                 DEFAULT_QOS)
+        self.create_subscription(PlantStatus, topics.PLANT_STATUS, self.on_plant_status,
+                                 DEFAULT_QOS)
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diag, DEFAULT_QOS)
         self.create_service(Trigger, "~/estop", self.on_estop)
         self.create_service(Trigger, "~/arm", self.on_arm)
@@ -213,6 +215,7 @@ class SupervisorNode(Node):
         self._msg = SupervisorStatus()
         self._msg.header.frame_id = topics.BASE_FRAME
         self._logged_mode = STARTUP
+        self._advisories_logged = 0
         self._said_waiting = False
         self._grid_ns = int(round(1e9 / p["rate_hz"]))
         if not p["lockstep"]:
@@ -222,6 +225,21 @@ class SupervisorNode(Node):
                                "is fresh and the estimate has converged")
 
     # ------------------------------------------------------------------ inputs
+    def on_mpc_status(self, m: MpcStatus) -> None:
+        t = self._now()
+        self.core.on_mpc_status(t, m.status, m.cross_track_error)
+        self.core.on_refusals(t, "mpc", m.rejected_states)
+
+    def on_balance_status(self, m: BalanceStatus) -> None:
+        t = self._now()
+        self.core.on_balance_status(t, m.state)
+        self.core.on_refusals(t, "balance", m.rejected_nan)
+
+    def on_plant_status(self, m: PlantStatus) -> None:
+        t = self._now()
+        self.core.on_plant_status(t, m.fallen)
+        self.core.on_refusals(t, "plant", m.commands_refused)
+
     def on_gnss(self, msg: NavSatFix) -> None:
         self.core.on_gnss(self._now(), msg.status.status >= NavSatStatus.STATUS_FIX)
 
@@ -321,6 +339,10 @@ class SupervisorNode(Node):
         if waiting and not self._said_waiting:
             self.get_logger().warn("ready: waiting for the operator's arm (~/arm, bike arm)")
         self._said_waiting = waiting
+        onsets = self.core.advisory_history
+        while self._advisories_logged < len(onsets):
+            self.get_logger().warn(f"advisory: {onsets[self._advisories_logged][1]}")
+            self._advisories_logged += 1
         if snap.mode != self._logged_mode:
             self._logged_mode = snap.mode
             t, name, reason = self.core.history[-1]
@@ -346,6 +368,7 @@ class SupervisorNode(Node):
         c = self.core
         t0 = c.history[0][0]
         summary = {"modes": [[round(t - t0, 3), name, reason] for t, name, reason in c.history],
+                   "advisories": [[round(t - t0, 3), r] for t, r in c.advisory_history],
                    "transitions": c.transitions, "inputs_stale": c.inputs_stale,
                    "rejected_inputs": c.rejected_inputs}
         print("supervisor summary " + json.dumps(summary), flush=True)

@@ -387,6 +387,35 @@ def test_two_metres_off_the_path_degrades_and_back_on_it_recovers():
     assert g.run(1.2).mode == TRACKING        # recover_hold_s (1 s) without a reason
 
 
+@pytest.mark.parametrize("consumer", ["balance", "mpc", "plant"])
+def test_a_consumer_refusing_inputs_is_reported_and_changes_no_mode(consumer):
+    """Issue 25 item 3: a node that publishes NaN is noticed where its consumers refuse it
+    (BalanceStatus ``rejected_nan``, MpcStatus ``rejected_states``, PlantStatus
+    ``commands_refused``): the advisory reason ``<consumer>_refusing`` while a count rose in
+    the last ``refusal_hold_s`` (1 s), with its onset kept; the mode stays TRACKING (the
+    consumers ride it out on their fallbacks). The first count is the baseline; a restarted
+    consumer's lower count is a new baseline, not a refusal."""
+    g = Graph()
+    g.sup.on_refusals(g.t, consumer, 7)          # refused before: the baseline
+    g.tracking()
+    g.sup.on_refusals(g.t, consumer, 7)
+    assert g.run(0.5).reasons == ()
+    t_rise = g.t
+    g.sup.on_refusals(g.t, consumer, 12)         # five more
+    snap = g.run(0.1)
+    assert snap.mode == TRACKING and snap.reasons == (f"{consumer}_refusing",)
+    snap = g.run(0.8)                            # 0.9 s after the rise: still refusing
+    assert snap.mode == TRACKING and f"{consumer}_refusing" in snap.reasons
+    snap = g.run(0.3)
+    assert snap.mode == TRACKING and snap.reasons == ()
+    assert g.sup.advisory_history == [(pytest.approx(t_rise + 0.05, abs=0.051),
+                                       f"{consumer}_refusing")]
+    g.sup.on_refusals(g.t, consumer, 0)          # restarted: a new baseline
+    assert g.run(0.2).reasons == ()
+    with pytest.raises(SupervisorError, match="unknown consumer"):
+        g.sup.on_refusals(g.t, "viz", 1)
+
+
 def test_overspeed_by_ten_percent_for_half_a_second_stops():
     g = Graph(SupervisorConfig(max_speed=4.0))
     g.v = 3.9
