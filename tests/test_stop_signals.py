@@ -57,3 +57,39 @@ def test_stopped_nodes_finish_their_shutdown_and_exit_zero(procs, ros_env, tmp_p
                              f"(stop {len(codes)} of {ROUNDS * AT_ONCE})\n{p.log_text()}")
             assert done in p.log_text(), p.log_text()
     assert codes == [0] * ROUNDS * AT_ONCE
+
+
+#: a node whose construction takes a while after it said so: a signal lands inside it
+SLOW_START = """
+import sys, time
+from rclpy.node import Node
+from bike_common.node import run_node
+
+class Slow(Node):
+    def __init__(self):
+        super().__init__("slow_start")
+        print("building", flush=True)
+        time.sleep(1.0)
+        print("built", flush=True)
+
+    def on_shutdown(self):
+        print("shut down in order", flush=True)
+
+sys.exit(run_node(Slow))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_node_is_built_still_shuts_it_down(procs, ros_env, sig):
+    """A signal that comes while the node's constructor runs is held until the node exists,
+    and the node then goes straight to its shutdown (one CI run stopped a recorder just
+    after its start-up line: raised inside the constructor, the signal left no node to shut
+    down, and the recording was never finished)."""
+    import sys
+
+    p = procs.start("slow_start", [sys.executable, "-c", SLOW_START], env=ros_env)
+    assert p.wait_for_log("building", timeout=60.0), p.log_text()
+    p.popen.send_signal(sig)
+    assert p.wait_exit(20.0) == 0, p.log_text()
+    text = p.log_text()
+    assert "built" in text and "shut down in order" in text, text

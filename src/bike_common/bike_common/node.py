@@ -287,12 +287,18 @@ class StopSignals:
     (``signal.set_wakeup_fd``) wakes the executor so that its wait returns to Python at once.
     The node then shuts down alone: executor, ``on_shutdown``, ``destroy_node``, and the
     context last. A second signal interrupts the shutdown, as a second Ctrl-C does.
+
+    While the node is being built (:meth:`defer` .. :meth:`resume`) a first signal is only
+    noted: raised there it would leave a half-built node that nobody shuts down (one CI run
+    stopped a recorder just after its start-up line, and its file was never finished); the
+    node then goes straight to its shutdown. A second signal still raises.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.received: int | None = None
+        self._deferring = False
         self._lock = threading.Lock()
         self._executor = None
         self._r, self._w = os.pipe()
@@ -304,8 +310,20 @@ class StopSignals:
         self._thread.start()
 
     def _handler(self, signum, _frame) -> None:
+        first = self.received is None
         self.received = signum
+        if first and self._deferring:
+            return
         raise KeyboardInterrupt
+
+    def defer(self) -> None:
+        """Note a first signal instead of raising it, until :meth:`resume`."""
+        self._deferring = True
+
+    def resume(self) -> bool:
+        """Raise signals again; True when one came while deferred (then stop at once)."""
+        self._deferring = False
+        return self.received is not None
 
     def _watch(self) -> None:
         while True:
@@ -353,6 +371,12 @@ class _RclpySignals:
     def detach(self) -> None:
         pass
 
+    def defer(self) -> None:
+        pass
+
+    def resume(self) -> bool:
+        return False
+
     def close(self) -> None:
         pass
 
@@ -385,12 +409,19 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.init(args=args)
     else:
         stops = StopSignals()
+        stops.defer()   # from before rclpy.init until the node is built
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     code = 0
     try:
-        node = factory()
+        stops.defer()
+        try:
+            node = factory()
+        finally:
+            stopped = stops.resume()
+        if stopped:   # a signal while the node was built: no spin, straight to the shutdown
+            raise KeyboardInterrupt
         if sched != "normal scheduling":
             node.get_logger().info(sched)
         # everything built at start-up moves out of the collector's way: later collections
