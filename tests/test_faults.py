@@ -407,7 +407,12 @@ def test_a_node_publishing_nan_for_half_a_second_leaves_the_ride_going(tmp_path,
         published = _summary(rep, node)["nan_fault"]["published"]
         assert 45 <= published <= 52, published
     if node == "estimator_node":
-        assert _summary(rep, "balance_node")["rejected_nan"] >= 45, _why(rep)
+        # balance refuses each NaN state it takes; the states on the MPC's 100 ms grid wait
+        # for the MPC's answer first, and in balance's fallback the plant may go on before
+        # that answer, so up to one grid state per 100 ms of the window (6) may go uncounted
+        # (seen: 43 of 49 in a fresh-clone CI run, 47 of 50 here; docs/graph.md, lockstep)
+        published = _summary(rep, node)["nan_fault"]["published"]
+        assert _summary(rep, "balance_node")["rejected_nan"] >= published - 6, _why(rep)
     if node == "balance_node":
         assert _summary(rep, "plant_node")["rejected"] >= 45, _why(rep)
     if node == "mpc_node":   # 10 Hz: 5 or 6 commands

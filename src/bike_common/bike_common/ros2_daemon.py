@@ -95,12 +95,13 @@ class _Graph:
         self.executor.add_node(self.node)
         self.clients: dict[tuple[str, str], object] = {}
         self.lock = threading.Lock()
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
         try:
-            while self.context.ok():
+            while not self._stop.is_set() and self.context.ok():
                 self.executor.spin_once(timeout_sec=0.1)
         except Exception:  # noqa: BLE001 - shutting down
             pass
@@ -155,6 +156,11 @@ class _Graph:
         return plain(future.result())
 
     def close(self) -> None:
+        """The spin thread ends first, then the executor, the node and the context, in this
+        one thread (destroying them under a spinning thread ended the daemon in
+        std::terminate once in CI)."""
+        self._stop.set()
+        self.thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
