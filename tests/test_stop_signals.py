@@ -1,5 +1,6 @@
 """Issue 25 item 7: a node stopped by SIGINT or SIGTERM finishes its shutdown and exits 0,
-every time: no SIGSEGV at the stop.
+every time: no SIGSEGV at the stop, and a recorder's file holds every message it counted
+(a signal raised inside its write once lost the chunk being closed).
 
 With rclpy's own signal handler a thread of rclpy shut the context down while the main
 thread destroyed the node's entities, and a stopped node died of SIGSEGV now and then (the
@@ -57,6 +58,15 @@ def test_stopped_nodes_finish_their_shutdown_and_exit_zero(procs, ros_env, tmp_p
                              f"(stop {len(codes)} of {ROUNDS * AT_ONCE})\n{p.log_text()}")
             assert done in p.log_text(), p.log_text()
     assert codes == [0] * ROUNDS * AT_ONCE
+    if node == "recorder":   # every message it counted is in the file's chunks
+        from mcap.reader import make_reader
+
+        from bike_bag.salvage import scan
+
+        for f in sorted(tmp_path.glob("r*.mcap")):
+            with open(f, "rb") as fh:
+                counted = make_reader(fh).get_summary().statistics.message_count
+            assert scan(f).messages == counted, f
 
 
 #: a node whose construction takes a while after it said so: a signal lands inside it

@@ -276,29 +276,26 @@ SIGNALS_ENV = "BIKE_SIGNALS"
 
 
 class StopSignals:
-    """SIGINT and SIGTERM stop a node in order, on its main thread.
+    """SIGINT and SIGTERM stop a node in order, on its main thread, between two callbacks.
 
     rclpy's own handler hands a signal to a thread of its own, which shuts the context down
     while the main thread goes on through the node's shutdown (its exit summary, the
     recorder's file, ``destroy_node``): the two ran at the same time, and a node died of
     SIGSEGV at its stop now and then (issue 25 item 7; bench/bench_stop_signals.py,
-    tests/test_stop_signals.py). Here, instead, the signal raises KeyboardInterrupt in
-    the main thread (Python's handler), and a watcher thread woken by the signal
-    (``signal.set_wakeup_fd``) wakes the executor so that its wait returns to Python at once.
-    The node then shuts down alone: executor, ``on_shutdown``, ``destroy_node``, and the
-    context last. A second signal interrupts the shutdown, as a second Ctrl-C does.
-
-    While the node is being built (:meth:`defer` .. :meth:`resume`) a first signal is only
-    noted: raised there it would leave a half-built node that nobody shuts down (one CI run
-    stopped a recorder just after its start-up line, and its file was never finished); the
-    node then goes straight to its shutdown. A second signal still raises.
+    tests/test_stop_signals.py). Here a first signal is only noted: a watcher thread woken
+    by it (``signal.set_wakeup_fd``) wakes the executor, :meth:`spin` returns after the
+    callback that runs, and the node shuts down alone: executor, ``on_shutdown``,
+    ``destroy_node``, and the context last. Nothing is raised inside a callback or inside
+    the node's constructor (a KeyboardInterrupt raised inside the recorder's write lost the
+    chunk it was closing, about a second of a ride, in a fresh-clone CI run; one raised in a
+    constructor left no node to shut down). A second signal raises KeyboardInterrupt
+    wherever the main thread is, as a second Ctrl-C does.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.received: int | None = None
-        self._deferring = False
         self._lock = threading.Lock()
         self._executor = None
         self._r, self._w = os.pipe()
@@ -309,21 +306,19 @@ class StopSignals:
                                         daemon=True)
         self._thread.start()
 
+    #: the longest wait of one :meth:`spin` step: the stop's latency when a wake-up is lost
+    STEP_S = 0.05
+
     def _handler(self, signum, _frame) -> None:
-        first = self.received is None
-        self.received = signum
-        if first and self._deferring:
+        if self.received is None:
+            self.received = signum   # the spin ends after the callback that runs
             return
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt      # a second signal: now
 
-    def defer(self) -> None:
-        """Note a first signal instead of raising it, until :meth:`resume`."""
-        self._deferring = True
-
-    def resume(self) -> bool:
-        """Raise signals again; True when one came while deferred (then stop at once)."""
-        self._deferring = False
-        return self.received is not None
+    def spin(self, executor) -> None:
+        """Spin ``executor`` until a signal came (or the context went)."""
+        while self.received is None and rclpy.ok(context=executor.context):
+            executor.spin_once(timeout_sec=self.STEP_S)
 
     def _watch(self) -> None:
         while True:
@@ -371,11 +366,10 @@ class _RclpySignals:
     def detach(self) -> None:
         pass
 
-    def defer(self) -> None:
-        pass
+    received = None
 
-    def resume(self) -> bool:
-        return False
+    def spin(self, executor) -> None:
+        executor.spin()
 
     def close(self) -> None:
         pass
@@ -409,18 +403,13 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.init(args=args)
     else:
         stops = StopSignals()
-        stops.defer()   # from before rclpy.init until the node is built
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     code = 0
     try:
-        stops.defer()
-        try:
-            node = factory()
-        finally:
-            stopped = stops.resume()
-        if stopped:   # a signal while the node was built: no spin, straight to the shutdown
+        node = factory()
+        if stops.received is not None:   # a signal while the node was built: no spin
             raise KeyboardInterrupt
         if sched != "normal scheduling":
             node.get_logger().info(sched)
@@ -432,7 +421,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         executor = make_executor(kind)
         executor.add_node(node)
         stops.attach(executor)
-        executor.spin()
+        stops.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except ParameterError as exc:
