@@ -66,9 +66,9 @@ lint: setup
 # cores, then the real-time rides and the nodes' rate and timing tests (markers ride,
 # realtime: they need the cores to themselves) one at a time (docs/decisions.md)
 test: setup
-	$(ENV) && ruff check . && python -m pytest -m "not ros" -n 2 $(PYTEST_ARGS) \
+	$(ENV) && ruff check . && python -m pytest -m "not ros and not realtime" -n 2 $(PYTEST_ARGS) \
 	  && python -m pytest -m "ros and not ride and not realtime" -n 2 $(PYTEST_ARGS) \
-	  && python -m pytest -m "ros and (ride or realtime)" $(PYTEST_ARGS)
+	  && python -m pytest -m "ride or realtime" $(PYTEST_ARGS)
 
 # Only the real-time rides of the whole graph (integration, replay, interop, CAN end to end),
 # also where SCHED_FIFO is refused (`make test` skips them there: docs/graph.md).

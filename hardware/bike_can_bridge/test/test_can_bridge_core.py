@@ -326,11 +326,15 @@ def test_raising_listener_and_recv_errors_do_not_kill_reception():
 
 
 # ------------------------------------------------------------------------- watchdog (bus)
+@pytest.mark.realtime   # wall-clock timing: make test runs it in the one-at-a-time phase
 def test_watchdog_latency_measured_with_frame_timestamps():
     """Commands at 100 Hz, then none: the first drive stop frame on the bus follows the last
     enabled steer frame by at most 60 ms (frame timestamps of the virtual bus).
 
-    64 ms was measured once in a CI rehearsal (cause not proven). The pytest process holds
+    64 ms was measured once in a CI rehearsal (cause not proven), and 63 ms in a fresh-clone
+    run beside the other node-free tests on two workers: it runs with the timing tests, one
+    at a time (marker ``realtime``; the 50 ms itself is tested on an injected clock,
+    ``test_watchdog_fires_at_50_ms_and_recovers``). The pytest process holds
     every earlier test's objects, and a full garbage collection there can pause the safety
     thread for several ms; the node freezes its start-up objects (``run_node``:
     ``gc.freeze()``), and the test does the same for its window."""
