@@ -31,7 +31,7 @@ from bike_bringup.faults import (
     run_fault,
     unjump,
 )
-from bike_sim.lockstep import DROPPABLE
+from bike_common.lockstep import DROPPABLE
 
 
 def test_fault_specs():
@@ -82,11 +82,14 @@ def test_fault_specs():
 
 def test_lockstep_takes_the_faults_it_can_go_on_without():
     """Balance answers every tick (a lockstep plant would wait for it for good); the CAN
-    path has no lockstep; a clock step would move the lockstep graph's own clock. The MPC,
+    path's bridge holds no process back (no kill there) and a silent ECU leaves the graph
+    nothing to answer; a clock step would move the lockstep graph's own clock. The MPC,
     the supervisor, the recorder and the estimator can go: the plant holds while one is
-    killed and goes on without it (bike_sim.lockstep.DROPPABLE)."""
+    killed and goes on without it (bike_common.lockstep.DROPPABLE). The ECU's gnss-loss,
+    imu-dropout and bus-off run on its plant time."""
     for fault, plant in (("kill:balance_node", "sim"), ("kill:mpc_node", "can"),
-                         ("gnss-loss:1", "can"), ("clock-jump:10", "sim")):
+                         ("ecu-silent", "can"), ("kill:can_bridge_node", "can"),
+                         ("clock-jump:10", "sim")):
         assert not lockstep_takes(parse_fault(fault), plant)
         with pytest.raises(FaultError, match="needs the wall clock"):
             run_fault(parse_fault(fault), 1.0, plant=plant, lockstep=True)
@@ -94,6 +97,8 @@ def test_lockstep_takes_the_faults_it_can_go_on_without():
                   "kill:estimator_node", "disk-full",
                   "gnss-loss:1", "imu-dropout:0.1", "steer-encoder-loss"):
         assert lockstep_takes(parse_fault(fault)), fault
+    for fault in ("gnss-loss:1", "imu-dropout:0.1", "can-bus-off:0.2"):
+        assert lockstep_takes(parse_fault(fault), "can"), fault
     assert set(LOCKSTEP_KILLS) == set(DROPPABLE)
 
 

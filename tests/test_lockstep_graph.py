@@ -1,5 +1,5 @@
 """The lockstep graph (``bike run --lockstep``): every node its own process over Fast DDS, the
-plant stepped by the answers (bike_sim.lockstep). What a user relies on: the ride's outcome
+plant stepped by the answers (bike_common.lockstep). What a user relies on: the ride's outcome
 is the same in every ride of a seed (the same control messages, value for value), a silent
 node ends the ride with a line naming it, and the recording is complete up to there. The MSE
 bound is a reviewed regression (docs/graph.md, "Lockstep"): short at 14 km/h, seed 0,

@@ -32,8 +32,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from bike_sim.sim_setup import SimSetupError, load_setup
 
     try:
-        if args.lockstep and args.plant != "sim":
-            raise ValueError("--lockstep needs --plant sim (the virtual ECU has no lockstep)")
         load_setup(args.config)
         for f in args.params_file:
             _check_ros_params_file(f)
@@ -175,7 +173,8 @@ def _register_faults(subparsers) -> None:
                    "imu-dropout, steer-encoder-loss, wheel-encoder-loss, the value faults), "
                    "disk-full and "
                    "kill:NODE of mpc_node, estimator_node, supervisor, recorder (the plant "
-                   "holds while the fault is injected, then goes on without the node)")
+                   "holds while the fault is injected, then goes on without the node); "
+                   "with --plant can the ECU's gnss-loss, imu-dropout and can-bus-off")
     r.add_argument("--json", action="store_true", help="one JSON line, no progress")
     r.set_defaults(func=_cmd_faults_run)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -215,9 +214,9 @@ def register(subparsers) -> None:
                    "(default: %(default)s)")
     p.add_argument("--lockstep", action="store_true",
                    help="the plant publishes /clock and advances each 10 ms tick only when "
-                   "the commands answering it have arrived (every node on sim time; sim "
-                   "plant only): a ride is the same on any host and runs as fast as the "
-                   "chain answers")
+                   "the commands answering it have arrived (every node on sim time; with "
+                   "--plant can the bridge steps the virtual ECU): a ride is the same on "
+                   "any host and runs as fast as the chain answers")
     p.add_argument("--params-file", action="append", default=[], metavar="FILE",
                    help="a ROS 2 parameter file given to every node (its values win over the "
                    "setup's and the graph's; repeatable)")

@@ -35,9 +35,11 @@ ride is the same on any host: the faults the sim plant injects itself into its s
 (:data:`LOCKSTEP_FAULTS`), and the kills of :data:`LOCKSTEP_KILLS`, ``disk-full`` and
 ``nan:NODE``, which the orchestrator injects while the plant holds between two answered ticks
 (``lockstep_hold_at_s``); the plant then goes on without the killed node (``lockstep_drop``,
-bike_sim.lockstep). A kill of balance (every tick waits for its command), a frozen
-process, a clock step or a CAN fault needs the wall clock (a clock step would move the
-lockstep graph's own clock) and is refused with that reason.
+bike_common.lockstep). On the CAN path (``--plant can --lockstep``: the bridge steps the
+lockstep virtual ECU) the ECU's own faults of :data:`CAN_LOCKSTEP_FAULTS`. A kill of balance
+(every tick waits for its command), a frozen process, a clock step, a kill on the CAN path
+and a silent ECU need the wall clock (a clock step would move the lockstep graph's own
+clock) and are refused with that reason.
 
 Ride time is plant time since the launcher released the bike. The plant keeps running (a
 fault never stops the physics) until the bike has stopped or fallen, the goal, or 20 s after
@@ -83,7 +85,12 @@ RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: (A clock step is not one: it would step the lockstep graph's own clock, /clock.)
 LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss",
                    *VALUE_FAULTS)
-#: The kills a lockstep ride can take: of the nodes no tick needs (bike_sim.lockstep.DROPPABLE).
+#: The faults a lockstep ride on the CAN path can take: the virtual ECU's own, on plant time,
+#: after which its sensor frames come again (the bridge holds no process back, so no kill; a
+#: silent ECU leaves nothing for the graph to answer, so its nodes, answering states only,
+#: would fall silent too).
+CAN_LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "can-bus-off")
+#: The kills a lockstep ride can take: of the nodes no tick needs (bike_common.lockstep.DROPPABLE).
 LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
 #: The nodes ``nan:NODE`` takes (bike_common.node.NanFault), and its default window [s]
 NAN_NODES = ("estimator_node", "mpc_node", "balance_node")
@@ -217,8 +224,8 @@ def _value_params(fault: Fault, at: float) -> dict:
 
 def lockstep_takes(fault: Fault, plant: str = "sim") -> bool:
     """True when a lockstep ride can take ``fault`` (see the module docstring)."""
-    if plant != "sim":
-        return False
+    if plant == "can":
+        return fault.kind in CAN_LOCKSTEP_FAULTS
     return (fault.kind in LOCKSTEP_FAULTS or fault.kind in ("disk-full", "nan")
             or (fault.kind == "kill" and fault.arg in LOCKSTEP_KILLS))
 

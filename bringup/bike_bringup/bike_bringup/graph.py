@@ -30,6 +30,7 @@ from bike_bringup.graph_spec import (  # noqa: F401 - the graph's public names, 
     NodeSpec,
     RunConfig,
     RunResult,
+    lockstep_bridge_params,
     node_specs,
     parse_node_param,
     parse_node_param_values,
@@ -311,7 +312,9 @@ def run_graph(cfg: RunConfig) -> RunResult:
 
             # the virtual ECU simulates the Table I bike (its firmware has no parameter file)
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
-                            seed=cfg.seed, bridge_params={"log_file": str(out / "can.log")},
+                            seed=cfg.seed, bridge_params={"log_file": str(out / "can.log"),
+                                                          **lockstep_bridge_params(cfg)},
+                            lockstep=cfg.lockstep,
                             realtime=cfg.realtime, plant_model=cfg.plant_model,
                             whipple_params=cfg.whipple_params, mu=cfg.mu, tyre=cfg.tyre,
                             steer=cfg.steer, truth_perturb=cfg.truth_perturb,
@@ -371,7 +374,7 @@ def run_graph(cfg: RunConfig) -> RunResult:
                         monitor.spin(LOCKSTEP_RECORDER_CATCH_UP_S)
                     _say(cfg, f"FAULT at ride time {rt:.2f} s{hooks.inject(monitor)}")
                     if hooks.lockstep_hold:   # the plant goes on without the killed node
-                        why = monitor.call_trigger("/plant_node/lockstep_resume",
+                        why = monitor.call_trigger(f"/{_stepper(cfg)}/lockstep_resume",
                                                    time.monotonic() + cfg.match_timeout_s)
                         if why:
                             raise RuntimeError(f"lockstep: the plant did not resume: {why}")
@@ -381,7 +384,8 @@ def run_graph(cfg: RunConfig) -> RunResult:
             dead = [p.name for p in group.procs if not p.alive() and p.name != cfg.fault_kill]
             if dead:
                 reason = "process-exit"
-                why = _lockstep_error(group) if cfg.lockstep and "plant" in dead else None
+                why = (_lockstep_error(group, cfg) if cfg.lockstep
+                       and _stepper_process(cfg) in dead else None)
                 if why:
                     reason = "lockstep-timeout"
                     _say(cfg, why)
@@ -452,7 +456,8 @@ LOCKSTEP_SETTLE_S = 1.0
 def _start_lockstep(monitor, group, cfg: RunConfig, deadline: float) -> None:
     """Once the recorder has every topic of the ride, the plant's first tick (its
     ``~/lockstep_start`` service). RuntimeError when that does not happen by ``deadline``."""
-    expect = {t: ([], ["recorder"]) for t in LOCKSTEP_RECORDED}
+    expect = {t: ([], ["recorder"]) for t in LOCKSTEP_RECORDED
+              if cfg.plant == "sim" or t != topics.GROUND_TRUTH}   # the CAN path has none
     missing = monitor.missing_matches(expect)
     while missing and time.monotonic() < deadline:
         monitor.spin(0.1)
@@ -462,15 +467,25 @@ def _start_lockstep(monitor, group, cfg: RunConfig, deadline: float) -> None:
     # its subscriptions are discovered here; their matching with each writer completes on
     # the recorder's side moments later (0.1-0.3 s seen): the first ticks must not precede it
     monitor.spin(LOCKSTEP_SETTLE_S)
-    why = monitor.call_trigger("/plant_node/lockstep_start", deadline)
+    why = monitor.call_trigger(f"/{_stepper(cfg)}/lockstep_start", deadline)
     if why:
         raise RuntimeError(f"lockstep: the plant did not start: {why}")
     _say(cfg, "lockstep: the plant's first tick")
 
 
-def _lockstep_error(group) -> str | None:
-    """The lockstep plant's one-line reason (it names the silent node), from its log."""
-    plant = next((p for p in group.procs if p.name == "plant"), None)
+def _stepper(cfg: RunConfig) -> str:
+    """The node that steps a lockstep ride: the sim plant, or the CAN bridge in front of the
+    lockstep virtual ECU."""
+    return "can_bridge_node" if cfg.plant == "can" else "plant_node"
+
+
+def _stepper_process(cfg: RunConfig) -> str:
+    return "can_bridge_node" if cfg.plant == "can" else "plant"
+
+
+def _lockstep_error(group, cfg: RunConfig) -> str | None:
+    """The lockstep stepper's one-line reason (it names the silent node), from its log."""
+    plant = next((p for p in group.procs if p.name == _stepper_process(cfg)), None)
     if plant is None:
         return None
     for line in plant.log_text().splitlines():

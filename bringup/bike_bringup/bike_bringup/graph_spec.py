@@ -249,8 +249,7 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
                                # slowest node's start-up (docs/graph.md)
                                "wait_for_start_s": PLANT_WAIT_FOR_START_S}))
     if cfg.lockstep:
-        if cfg.plant != "sim":
-            raise ValueError("lockstep needs the sim plant (the virtual ECU has no lockstep)")
+        # the CAN path: the bridge steps the lockstep ECU (lockstep_bridge_params)
         for s in specs:
             if s.name == "plant":
                 s.params.update(lockstep=True, lockstep_autostart=False,
@@ -269,6 +268,14 @@ def node_specs(cfg: RunConfig, mcap_path: Path) -> list[NodeSpec]:
         if cfg.realtime:
             s.rt_priority = RT_PRIORITIES.get(s.name)
     return specs
+
+
+def lockstep_bridge_params(cfg: RunConfig) -> dict:
+    """The CAN bridge's lockstep parameters (``bike run --plant can --lockstep``): it steps
+    the lockstep virtual ECU, started once the recorder listens (``~/lockstep_start``), and
+    waits for the supervisor from tick 0 (the graph always runs one)."""
+    return ({"lockstep": True, "lockstep_autostart": False, "lockstep_supervisor": True}
+            if cfg.lockstep else {})
 
 
 #: ROS node name of a graph process whose name differs (the rest are named as their process)

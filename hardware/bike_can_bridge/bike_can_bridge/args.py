@@ -42,6 +42,9 @@ def ecu_arguments(p: argparse.ArgumentParser) -> None:
                    help="inject a fault at ride time AT [s] (since the launch rig's "
                    f"release) for SECONDS (default: for good); NAME one of {ECU_FAULTS}; "
                    "repeatable (bike faults run)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="stepped by the bridge's SIM_STEP frames instead of the wall clock "
+                   "(bike run --plant can --lockstep)")
 
 
 #: fault names of the virtual ECU (VirtualEcu, docs/safety.md)

@@ -42,7 +42,14 @@ import can
 
 from bike_common.command_gate import CommandGate, GateConfig
 
-from .protocol import RX_REJECT_REASONS, Codec, RxValidator, interpret_error_frame, safe_send
+from .protocol import (
+    RX_NAMES,
+    RX_REJECT_REASONS,
+    Codec,
+    RxValidator,
+    interpret_error_frame,
+    safe_send,
+)
 
 __all__ = ["BridgeConfig", "BridgeCore", "ImuSample", "JointSample", "GnssSample",
            "OK", "WARN", "ERROR", "COUNTER_KEYS"]
@@ -149,6 +156,8 @@ class Sinks:
     joints: Callable[[JointSample], None] | None = None
     gnss: Callable[[GnssSample], None] | None = None
     event: Callable[[int, str], None] | None = None
+    #: lockstep: the virtual ECU's ``SIM_TICK`` (its tick number), bike_can_bridge.lockstep_link
+    tick: Callable[[int], None] | None = None
 
 
 class BridgeCore(can.Listener):
@@ -163,18 +172,22 @@ class BridgeCore(can.Listener):
         Monotonic seconds for watchdog and heartbeat ages (tests pass a fake clock).
     record : bool
         Keep every decoded sample in :attr:`samples` (tests, replay comparison).
+    lockstep : bool
+        Also take the lockstep ECU's ``SIM_TICK`` frames (to ``sinks.tick``); ``clock`` is
+        then plant time and the caller runs :meth:`tick` once per plant tick.
     """
 
     def __init__(self, codec: Codec | None = None, config: BridgeConfig | None = None,
                  sinks: Sinks | None = None, clock: Callable[[], float] = time.monotonic,
-                 record: bool = False):
+                 record: bool = False, lockstep: bool = False):
         self.codec = codec if codec is not None else Codec()
         self.cfg = config if config is not None else BridgeConfig()
         self.sinks = sinks if sinks is not None else Sinks()
         self.clock = clock
         self.record = record
         self._check_envelope()
-        self.rx = RxValidator(self.codec, counter_reset_gap_s=self.cfg.counter_reset_gap_s)
+        self.rx = RxValidator(self.codec, counter_reset_gap_s=self.cfg.counter_reset_gap_s,
+                              accept=RX_NAMES + (("SIM_TICK",) if lockstep else ()))
         self.counters = dict.fromkeys(COUNTER_KEYS, 0)
         self.samples: list = []
         self.rx_ages: list[float] = []
@@ -307,6 +320,11 @@ class BridgeCore(can.Listener):
             return True
         self.counters[err] += 1
         return False
+
+    def send_sim_step(self, tick: int) -> bool:
+        """Lockstep: let the virtual ECU integrate up to ``tick`` (``SIM_STEP``)."""
+        with self.lock:
+            return self._send("SIM_STEP", {"Tick": int(tick)})
 
     # ------------------------------------------------------------------ commands
     def command_steer(self, rate: float, enable: bool = True, now: float | None = None) -> str:
@@ -543,6 +561,10 @@ class BridgeCore(can.Listener):
                     self.bus_off_clear_since = now
                 elif now - self.bus_off_clear_since >= self.cfg.bus_off_holdoff_s:
                     self._clear_bus_off("traffic resumed")
+            return
+        if name == "SIM_TICK":
+            if self.sinks.tick is not None:
+                self.sinks.tick(int(v["Tick"]))
             return
         if name == "ESTOP":
             if v["EStopActive"] == "ACTIVE":

@@ -14,6 +14,18 @@ the speed of /bike/tracking_cmd and /bike/supervisor/status (the command gate of
 :class:`BridgeCore`; docs/safety.md). Service ``~/reset_estop`` (std_srvs/Trigger) clears a
 latched e-stop; it exists only with ``operator_estop_reset: true`` (an explicit operator
 choice, never a call any node can make by default).
+
+With ``lockstep`` (``bike run --plant can --lockstep``, in front of a lockstep virtual ECU)
+the bridge steps the ECU by its answers as the sim plant node steps itself
+(:mod:`bike_can_bridge.lockstep_link`): it publishes /clock from the ECU's ``SIM_TICK``
+frames, stamps each tick's samples with the tick's stamp, waits for the tick's answers
+(/bike/cmd/steer_rate, /bike/state, /bike/mpc/status, /bike/tracking_cmd,
+/bike/supervisor/status) and then lets the ECU integrate the next tick (``SIM_STEP``); its
+watchdogs, drive command and heartbeat run once per tick on plant time, its PlantStatus on
+every 10th tick. It starts once every sample has a reader and every answer a publisher
+(``lockstep_autostart``) or on ``~/lockstep_start`` (std_srvs/Trigger); an answer later than
+``lockstep_timeout_s`` (wall) ends the node with exit code 3 and one line naming the silent
+node.
 """
 
 from __future__ import annotations
@@ -26,12 +38,14 @@ import can
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix
 from std_srvs.srv import Trigger
 
 from bike_can_bridge.bridge_core import ERROR, BridgeConfig, BridgeCore, Sinks
 from bike_can_bridge.canlog import FrameLog, open_writer
 from bike_can_bridge.protocol import Codec, close_bus, delay_summary, load_dbc, open_bus
+from bike_common import lockstep as lockstep_grid
 from bike_common import msgconv, topics
 from bike_common.node import (
     CONTROL_QOS,
@@ -44,7 +58,14 @@ from bike_common.node import (
     run_node,
     stamp_to_ns,
 )
-from bike_msgs.msg import PlantStatus, SteerRateCommand, SupervisorStatus, TrackingCommand
+from bike_msgs.msg import (
+    BikeState,
+    MpcStatus,
+    PlantStatus,
+    SteerRateCommand,
+    SupervisorStatus,
+    TrackingCommand,
+)
 
 PARAMS = (
     ParamSpec("autostart", False, "configure and activate at start (bike run --plant can)"),
@@ -81,7 +102,19 @@ PARAMS = (
     ParamSpec("stop_decel", 1.0, "deceleration of the own STOPPING [m/s^2]", 0.05, 10.0),
     ParamSpec("operator_estop_reset", False, "offer ~/reset_estop (the operator's e-stop "
               "release); false: a latched e-stop needs a restart of the bridge"),
+    ParamSpec("lockstep", False, "step a lockstep virtual ECU by the graph's answers and "
+              "publish /clock (bike run --plant can --lockstep; never on the bike)"),
+    ParamSpec("lockstep_supervisor", False, "lockstep: a supervisor is in the graph (its "
+              "statuses answer from tick 0; else from its first status)"),
+    ParamSpec("lockstep_autostart", True, "lockstep: start once every sample has a reader and "
+              "every answer a publisher (false: on ~/lockstep_start)"),
+    ParamSpec("lockstep_timeout_s", 10.0, "lockstep: wall time an answer may take before the "
+              "bridge names the silent node and exits with code 3 [s]", 0.1, 600.0),
 )
+
+#: lockstep: what must read the samples and publish the answers before tick 0
+LOCKSTEP_READERS = (topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.CLOCK)
+LOCKSTEP_WRITERS = (topics.STATE, topics.STEER_RATE_CMD, topics.TRACKING_CMD)
 
 
 class CanBridgeNode(LifecycleNode):
@@ -124,6 +157,20 @@ class CanBridgeNode(LifecycleNode):
                                  DEFAULT_QOS)
         if p["operator_estop_reset"]:
             self.create_service(Trigger, "~/reset_estop", self.on_reset_estop)
+        self.link = None
+        self._ls_started = False
+        self._ls_start_timer = None
+        self._exit_code = 0
+        if p["lockstep"]:
+            from bike_can_bridge.lockstep_link import LockstepLink
+
+            self.link = LockstepLink(p["lockstep_timeout_s"], p["lockstep_supervisor"])
+            self.pub_clock = self.create_publisher(Clock, topics.CLOCK, DEFAULT_PUB_QOS)
+            self.create_subscription(BikeState, topics.STATE, self.on_state, CONTROL_QOS)
+            self.create_subscription(MpcStatus, topics.MPC_STATUS, self.on_mpc_status,
+                                     DEFAULT_QOS)
+            self.create_service(Trigger, "~/lockstep_start", self.on_lockstep_start)
+            self.create_timer(0.05, self.on_lockstep_watchdog)   # wall clock
         self.create_timer(0.1, self.on_status)
         self.create_timer(1.0, self.on_diag)
         self._autostart_timer = None
@@ -146,9 +193,18 @@ class CanBridgeNode(LifecycleNode):
                                     f"{exc}")
             self._diag(ERROR, f"cannot open CAN bus: {exc}")
             return TransitionCallbackReturn.FAILURE
-        self.core = BridgeCore(self.codec, self.cfg, Sinks(
-            imu=self.publish_imu, joints=self.publish_joints, gnss=self.publish_gnss,
-            event=self.on_event))
+        if self.link is not None:
+            link = self.link
+            sinks = Sinks(imu=lambda s: link.add("imu", s),
+                          joints=lambda s: link.add("joints", s),
+                          gnss=lambda s: link.add("gnss", s), event=self.on_event,
+                          tick=self._on_sim_tick)
+            self.core = BridgeCore(self.codec, self.cfg, sinks, clock=link.plant_time,
+                                   lockstep=True)
+        else:
+            self.core = BridgeCore(self.codec, self.cfg, Sinks(
+                imu=self.publish_imu, joints=self.publish_joints, gnss=self.publish_gnss,
+                event=self.on_event))
         self.get_logger().info(f"configured: {p['interface']} {p['channel']} "
                                f"{p['bitrate']} bit/s")
         return super().on_configure(state)
@@ -160,8 +216,11 @@ class CanBridgeNode(LifecycleNode):
         if self.p["log_file"]:
             self.log_writer = FrameLog(open_writer(self.p["log_file"]))
             listeners = (self.log_writer,)
-        self.core.start_streaming(self.bus, listeners=listeners)
+        self.core.start_streaming(self.bus, listeners=listeners,
+                                  thread=self.link is None)
         self.get_logger().info("active: streaming")
+        if self.link is not None and self.p["lockstep_autostart"] and not self._ls_started:
+            self._ls_start_timer = self.create_timer(0.1, self._lockstep_start)
         return ret
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
@@ -188,6 +247,8 @@ class CanBridgeNode(LifecycleNode):
             summary["actuation_latency"] = delay_summary(self.latencies)
             summary["imu_sample_age_at_publish"] = delay_summary(self.sample_ages)
             summary["imu_frame_age_at_rx"] = delay_summary(self.core.rx_ages)
+            if self.link is not None:
+                summary["lockstep"] = self.link.summary()
             print("can_bridge_node summary " + json.dumps(summary), flush=True)
         if self.log_writer is not None:
             self.log_writer.stop()
@@ -206,22 +267,23 @@ class CanBridgeNode(LifecycleNode):
 
     # ------------------------------------------------------------------ sinks (rx thread)
     @staticmethod
-    def _stamp(t: float):
-        return Time(nanoseconds=int(round(t * 1e9))).to_msg()
+    def _stamp(t: float, ns: int | None = None):
+        return Time(nanoseconds=int(round(t * 1e9)) if ns is None else ns).to_msg()
 
-    def publish_imu(self, s) -> None:
-        self.pub_imu.publish(msgconv.imu_msg(self._stamp(s.stamp), s.gyro, s.accel,
+    def publish_imu(self, s, ns: int | None = None) -> None:
+        self.pub_imu.publish(msgconv.imu_msg(self._stamp(s.stamp, ns), s.gyro, s.accel,
                                              self.gyro_var, self.accel_var))
-        self.sample_ages.append(time.time() - s.stamp)
+        if ns is None:
+            self.sample_ages.append(time.time() - s.stamp)
 
-    def publish_joints(self, s) -> None:
-        self.pub_joints.publish(msgconv.joint_msg(self._stamp(s.stamp), s.steer, s.steer_rate,
-                                                  s.wheel_angle, s.wheel_rate))
+    def publish_joints(self, s, ns: int | None = None) -> None:
+        self.pub_joints.publish(msgconv.joint_msg(self._stamp(s.stamp, ns), s.steer,
+                                                  s.steer_rate, s.wheel_angle, s.wheel_rate))
 
-    def publish_gnss(self, s) -> None:
+    def publish_gnss(self, s, ns: int | None = None) -> None:
         import numpy as np
 
-        m = msgconv.gnss_msg(self._stamp(s.stamp), s.lat, s.lon, s.alt,
+        m = msgconv.gnss_msg(self._stamp(s.stamp, ns), s.lat, s.lon, s.alt,
                              np.array(s.cov_enu()))
         if s.fix == "NO_FIX":
             m.status.status = m.status.STATUS_NO_FIX
@@ -248,9 +310,129 @@ class CanBridgeNode(LifecycleNode):
             self.get_logger().info(text)
         self._diag(level, text)
 
+    # ------------------------------------------------------------------ lockstep
+    def _lockstep_missing(self) -> list[str]:
+        writers = LOCKSTEP_WRITERS + ((topics.SUPERVISOR_STATUS,)
+                                      if self.p["lockstep_supervisor"] else ())
+        waits = [f"a reader of {t}" for t in LOCKSTEP_READERS if self.count_subscribers(t) == 0]
+        return waits + [f"a publisher of {t}" for t in writers if self.count_publishers(t) == 0]
+
+    def on_lockstep_start(self, request, response):
+        missing = self._lockstep_missing()
+        active = self.core is not None and self.core.active
+        response.success = self._ls_started or (active and not missing)
+        if self._ls_started:
+            response.message = "already started"
+        elif not active:
+            response.message = "waiting for the bridge to stream (lifecycle: active)"
+        elif missing:
+            response.message = "waiting for " + ", ".join(missing)
+        else:
+            response.message = "tick 0"
+            self._lockstep_start()
+        return response
+
+    def _lockstep_start(self) -> None:
+        """Tick 0 (``SIM_STEP 0``) once the bridge streams and the graph is up."""
+        if self._ls_started or self.core is None or not self.core.active \
+                or self._lockstep_missing():
+            return
+        self._ls_started = True
+        if self._ls_start_timer is not None:
+            self._ls_start_timer.cancel()
+        self.get_logger().info("lockstep: the graph is up; tick 0")
+        with self.core.lock:
+            self.core.send_sim_step(0)
+
+    def _on_sim_tick(self, tick: int) -> None:
+        """``SIM_TICK`` (receive thread, the core's lock held): publish the tick, wait for
+        its answers (or step on at once when it has no IMU sample)."""
+        core, link = self.core, self.link
+        got = link.on_tick(tick, released=core.last_enabled_steer_t is not None,
+                           wall=time.monotonic())
+        if got is None:
+            self.get_logger().warn(f"lockstep: SIM_TICK {tick} out of order (tick "
+                                   f"{link.tick} published): ignored",
+                                   throttle_duration_sec=1.0)
+            return
+        samples, waits = got
+        # as the sim plant node: /clock, its status, then the samples
+        self._publish_tick(samples, status=link.status_due())
+        if core.tilt:
+            link.end()
+        if not waits:
+            self._lockstep_step()
+
+    def _publish_tick(self, samples, status: bool = False) -> None:
+        ns = self.link.stamp_ns()
+        clk = Clock()
+        clk.clock = Time(nanoseconds=ns).to_msg()
+        self.pub_clock.publish(clk)
+        if status:
+            self.on_status(lockstep=True)
+        publish = {"imu": self.publish_imu, "joints": self.publish_joints,
+                   "gnss": self.publish_gnss}
+        for kind, s in samples:
+            publish[kind](s, ns)
+
+    def _lockstep_step(self) -> None:
+        """The tick is answered (the core's lock held): the safety step at its plant time
+        (watchdogs, drive command, heartbeat), then ``SIM_STEP`` of the next tick."""
+        self.core.tick(self.link.plant_time())
+        nxt = self.link.next_tick()
+        if nxt is None:
+            if not getattr(self, "_ls_end_said", False):
+                self._ls_end_said = True
+                self.get_logger().info(f"lockstep: the ride has ended; the ECU stops at "
+                                       f"t = {self.link.plant_time():.2f} s")
+            return
+        self.core.send_sim_step(nxt)
+
+    def _answered(self, done: bool) -> None:
+        if done:
+            self._lockstep_step()
+
+    def on_state(self, msg: BikeState) -> None:
+        if self.core is not None:
+            with self.core.lock:
+                self._answered(self.link.waits.on_state(stamp_to_ns(msg.header.stamp)))
+
+    def on_mpc_status(self, msg: MpcStatus) -> None:
+        if self.core is None:
+            return
+        with self.core.lock:
+            if msg.status == MpcStatus.STATUS_GOAL:
+                self.link.end()
+            self._answered(self.link.waits.on_mpc_status(
+                stamp_to_ns(msg.header.stamp), lockstep_grid.mpc_commands(msg.status)))
+
+    def on_lockstep_watchdog(self) -> None:
+        if self.core is None:
+            return
+        now = time.monotonic()
+        with self.core.lock:
+            if self.link.resend_due(now):
+                self.get_logger().warn(f"lockstep: tick {self.link.plant_time():.2f} s not "
+                                       "answered after 1 s: its samples sent again",
+                                       throttle_duration_sec=5.0)
+                self._publish_tick(self.link.current)
+            why = self.link.overdue(now)
+        if why and not self._exit_code:
+            self._exit_code = 3
+            self.get_logger().fatal(f"lockstep: {why} at plant time "
+                                    f"{self.link.plant_time():.2f} s; ending the ride")
+            raise SystemExit(3)
+
     # ------------------------------------------------------------------ ROS callbacks
     def on_steer(self, msg: SteerRateCommand) -> None:
         if self.core is None:
+            return
+        if self.link is not None:
+            with self.core.lock:
+                # sent at once: the ECU holds it over the tick it answers; a refused (NaN)
+                # one still answers its tick (the node did answer)
+                self.core.command_steer(msg.steer_rate, msg.enable)
+                self._answered(self.link.waits.on_command(stamp_to_ns(msg.state_stamp)))
             return
         self.core.command_steer(msg.steer_rate, msg.enable)
         if stamp_to_ns(msg.state_stamp) > 0:
@@ -259,15 +441,24 @@ class CanBridgeNode(LifecycleNode):
             self.latencies.append(self.last_latency)
 
     def on_tracking(self, msg: TrackingCommand) -> None:
-        if self.core is not None:
-            self.core.command_speed(msg.speed)
+        if self.core is None:
+            return
+        self.core.command_speed(msg.speed)
+        if self.link is not None:
+            with self.core.lock:
+                self._answered(self.link.waits.on_tracking(stamp_to_ns(msg.state_stamp)))
 
     def on_supervisor(self, msg: SupervisorStatus) -> None:
-        if self.core is not None and not self.core.on_supervisor(
-                msg.mode, msg.speed_limit, msg.lean_setpoint_limit, session=msg.session,
-                arm_seq=msg.arm_seq):
+        if self.core is None:
+            return
+        if not self.core.on_supervisor(msg.mode, msg.speed_limit, msg.lean_setpoint_limit,
+                                       session=msg.session, arm_seq=msg.arm_seq):
             self.get_logger().warn("supervisor status with a bad mode or limit, or of another "
                                    "supervisor session, rejected", throttle_duration_sec=1.0)
+        if self.link is not None:
+            with self.core.lock:
+                self.link.supervisor_seen()
+                self._answered(self.link.waits.on_supervisor(stamp_to_ns(msg.header.stamp)))
 
     def on_reset_estop(self, request, response):
         if self.core is None:
@@ -276,16 +467,22 @@ class CanBridgeNode(LifecycleNode):
         response.success, response.message = self.core.reset_estop()
         return response
 
-    def on_status(self) -> None:
-        if self.core is None or not self.core.active:
+    def on_status(self, lockstep: bool = False) -> None:
+        """PlantStatus: 10 Hz on the wall clock; in lockstep on every 10th tick only."""
+        if self.core is None or not self.core.active or (self.link is not None
+                                                         and not lockstep):
             return
         c = self.core.counters
         m = PlantStatus()
-        m.header.stamp = self.get_clock().now().to_msg()
         m.fallen = bool(self.core.tilt)
-        # bridge time since streaming started; "held" until the first enabled steer command
-        # went out (the ECU's launcher releases the bike on it)
-        m.sim_time = float(self.core.clock() - self.t_streaming)
+        if lockstep:
+            m.header.stamp = Time(nanoseconds=self.link.stamp_ns()).to_msg()
+            m.sim_time = float(self.link.plant_time())
+        else:
+            m.header.stamp = self.get_clock().now().to_msg()
+            # bridge time since streaming started; "held" until the first enabled steer
+            # command went out (the ECU's launcher releases the bike on it)
+            m.sim_time = float(self.core.clock() - self.t_streaming)
         m.held = self.core.last_enabled_steer_t is None
         m.distance = float(self.core.distance)
         m.actuation_latency = float(self.last_latency)

@@ -66,7 +66,8 @@ def make_ecu(channel: str, ecu_options: list[str]):
                               min_hold_s=a.min_hold, **sim_options(a))
     print(f"virtual_ecu: in the server on virtual {channel}, track '{a.track}', "
           f"{a.speed_kmh:.1f} km/h, seed {a.seed}, plant {a.plant_model}", flush=True)
-    return VirtualEcu(bus, sim, verbose=True, faults=dict(a.fault), wait_for_bridge=True), a
+    return VirtualEcu(bus, sim, verbose=True, faults=dict(a.fault), wait_for_bridge=True,
+                      lockstep=a.lockstep), a
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,6 +23,13 @@ It speaks ``bike.dbc`` exactly as the real bike's microcontrollers are specified
   the nodes start (a lost heartbeat, a gap in the speed commands) thus does not release the
   bike with its drive stopped or ramping down; the first DRIVE_CMD after the release sets the
   drive. An e-stop always stops the drive;
+* lockstep (``lockstep``: ``bike run --plant can --lockstep``, docs/can.md): plant time
+  is no longer the wall clock. The ECU sends nothing until the bridge's first ``SIM_STEP``
+  (tick 0); each ``SIM_STEP`` with the next tick number integrates one 10 ms tick with the
+  commands held (the commands answering the tick precede it on the bus), sends the tick's
+  frames, stamped ``LOCKSTEP_T0_S`` + plant time (the /clock the bridge publishes), and then
+  ``SIM_TICK``. The protections and the fault windows run on plant time; the two sim frames
+  are the simulator's own and pass any injected bus fault;
 * fault injection for ``bike faults run`` (``--fault NAME:AT[:SECONDS]``, ride time since the
   launch rig's release, :mod:`bike_common.fault_windows`): ``bus-off`` (no frame in or out
   for SECONDS, as a driver whose CAN controller went bus-off), ``silent`` (nothing sent
@@ -52,7 +59,12 @@ from bike_common.fault_windows import FaultSchedule
 from .args import sim_options
 from .protocol import TX_NAMES, Codec, RxValidator, close_bus, delay_summary, open_bus, safe_send
 
-__all__ = ["EcuConfig", "VirtualEcu", "main"]
+__all__ = ["EcuConfig", "LOCKSTEP_T0_S", "LOCKSTEP_TICK_S", "VirtualEcu", "main"]
+
+#: lockstep: plant time 0 is this stamp [s] (as the sim plant node's /clock: every stamp > 0)
+LOCKSTEP_T0_S = 1.0
+#: lockstep: one tick [s] (the sensors' 100 Hz)
+LOCKSTEP_TICK_S = 0.01
 
 
 @dataclass
@@ -92,29 +104,41 @@ class VirtualEcu:
         time the controllers took over than from the sim plant node (which starts with
         them), and the CAN rides that started past x = 15 m on the short track had 3-60x
         the MSE of those that started before it (11 rides, seed 1).
+    lockstep : bool
+        Stepped by the bridge's ``SIM_STEP`` frames (module docstring); ``clock`` is then
+        plant time and ``wait_for_bridge`` holds until tick 0.
     """
 
     def __init__(self, bus: can.BusABC, sim=None, codec: Codec | None = None,
                  config: EcuConfig | None = None, clock=time.monotonic, verbose: bool = False,
-                 faults: dict | None = None, wait_for_bridge: bool = False):
+                 faults: dict | None = None, wait_for_bridge: bool = False,
+                 lockstep: bool = False):
         self.bus = bus
+        self.lockstep = bool(lockstep)
+        self.ls_tick: int | None = None   # lockstep: the tick last sent (None: not started)
+        self.ls_t = 0.0                   # lockstep: plant time [s]
+        if self.lockstep:
+            clock, wait_for_bridge = (lambda: self.ls_t), True
         self.sim = sim if sim is not None else self.make_sim()
         self.codec = codec if codec is not None else Codec()
         self.cfg = config if config is not None else EcuConfig()
         self.clock = clock
         self.verbose = verbose
-        self.rx = RxValidator(self.codec, accept=(*TX_NAMES, "ESTOP"))
+        self.rx = RxValidator(self.codec, accept=(*TX_NAMES, "ESTOP")
+                              + (("SIM_STEP",) if self.lockstep else ()))
+        self._sim_step_id = self.codec.by_name["SIM_STEP"].frame_id
         self.t0 = clock()
         # wall time (time.time(), the ROS clock) of plant time 0: sensor frames carry the wall
-        # time of their sample (see _send_event)
-        self.wall_t0 = time.time()
+        # time of their sample (see _send_event); in lockstep the /clock of plant time 0
+        self.wall_t0 = LOCKSTEP_T0_S if self.lockstep else time.time()
         self.waiting_for_bridge = bool(wait_for_bridge)
         self.lock = threading.RLock()
         self.counters = dict.fromkeys((
             "rx_total", "rx_ok", "rx_rejected", "steer_cmds", "steer_enabled", "drive_run",
             "drive_stop", "bridge_heartbeats", "estop_frames", "tx_frames", "tx_failed",
             "saturated", "cmd_timeouts", "bridge_timeouts", "drive_timeouts",
-            "rx_fault_dropped", "tx_fault_dropped", "held_drive", "sensor_fault_dropped"), 0)
+            "rx_fault_dropped", "tx_fault_dropped", "held_drive", "sensor_fault_dropped",
+            "sim_steps", "sim_steps_ignored"), 0)
         self.rejects: dict[str, int] = {}
         #: injected faults (``bus-off``, ``silent``: FaultWindow by name)
         self.faults_injected = FaultSchedule(
@@ -178,6 +202,14 @@ class VirtualEcu:
         with self.lock:
             now = self.clock() if now is None else now
             self.counters["rx_total"] += 1
+            if self.lockstep and msg.arbitration_id == self._sim_step_id:
+                res = self.rx.check(msg)   # the simulator's own frame: no bus fault drops it
+                if res.status == "ok":
+                    self._sim_step(int(res.values["Tick"]))
+                else:
+                    self.counters["rx_rejected"] += 1
+                    self.rejects[res.status] = self.rejects.get(res.status, 0) + 1
+                return
             if self._fault("bus-off"):
                 self.counters["rx_fault_dropped"] += 1
                 return
@@ -188,16 +220,17 @@ class VirtualEcu:
                     self.rejects[res.status] = self.rejects.get(res.status, 0) + 1
                 return
             self.counters["rx_ok"] += 1
-            if self.waiting_for_bridge:
+            if self.waiting_for_bridge and not self.lockstep:
                 self._start_clock(now)
             v = res.values
-            if res.name in ("STEER_CMD", "DRIVE_CMD", "ESTOP"):
+            if res.name in ("STEER_CMD", "DRIVE_CMD", "ESTOP") and not self.lockstep:
                 # integrate up to the arrival with the previous command first (zero-order hold
-                # from the arrival on, like the sim plant node), sending what fell due
+                # from the arrival on, like the sim plant node), sending what fell due (in
+                # lockstep only SIM_STEP integrates: the command holds over the next tick)
                 self._advance(now)
             if res.name == "STEER_CMD":
                 self.counters["steer_cmds"] += 1
-                if msg.timestamp and msg.timestamp > 1e9:  # a wall-clock sender stamp
+                if msg.timestamp and msg.timestamp > 1e9 and not self.lockstep:
                     self.cmd_delays.append(time.time() - msg.timestamp)
                 enabled = v["SteerEnable"] == "ENABLED"
                 rate = float(v["SteerRateCmd"])
@@ -301,7 +334,8 @@ class VirtualEcu:
             self.counters["sensor_fault_dropped"] += 1
             return
         if ev.kind == "imu":
-            self.send_lags.append(time.time() - ts)
+            if not self.lockstep:
+                self.send_lags.append(time.time() - ts)
             c = self._group_counter["imu"] = (self._group_counter["imu"] + 1) & 0x0F
             g, a = ev.data.gyro, ev.data.accel
             self._send("IMU_GYRO", {f"Gyro{ax}": self._sat("IMU_GYRO", f"Gyro{ax}", g[i])
@@ -379,36 +413,68 @@ class VirtualEcu:
             now = self.clock() if now is None else now
             if self.waiting_for_bridge:
                 return
-            if self.last_steer_t is not None and not self.cmd_timeout \
-                    and now - self.last_steer_t > self.cfg.steer_cmd_timeout_s:
-                self.cmd_timeout = True
-                self.counters["cmd_timeouts"] += 1
-                self.sim.steer_rate_cmd = 0.0
-            if self.last_hb_t is not None and not self.bridge_timeout \
-                    and now - self.last_hb_t > self.cfg.bridge_timeout_s:
-                self.bridge_timeout = True
-                self.counters["bridge_timeouts"] += 1
-                self._say("bridge heartbeat lost: steer 0, drive stop")
-                self.sim.steer_rate_cmd = 0.0
-                self._drive_stop()
-            if self.last_drive_run_t is not None and not self.drive_timeout \
-                    and now - self.last_drive_run_t > self.cfg.drive_cmd_timeout_s:
-                self.drive_timeout = True
-                self.counters["drive_timeouts"] += 1
-                self._ramp = (self.last_drive_run_t + self.cfg.drive_cmd_timeout_s,
-                              self.sim.speed_cmd)
-                self._say("no drive command: the drive ramps down")
-            if self._ramp is not None:
-                t_r, v_r = self._ramp
-                v = max(0.0, v_r - self.cfg.drive_stop_decel * max(0.0, now - t_r))
-                self.sim.command(speed=min(v, self.sim.speed_cmd))
+            self._protect(now)
             self._advance(now)
-            if self.heartbeat_enabled and now - self.t0 >= self._next_status - 1e-6:
-                nxt = self._next_status + self.cfg.status_period_s
-                if nxt <= now - self.t0:  # far behind (machine load): resynchronise
-                    nxt = now - self.t0 + self.cfg.status_period_s
-                self._next_status = nxt
-                self.send_status()
+            self._status_due(now)
+
+    def _sim_step(self, tick: int) -> None:
+        """Lockstep: ``SIM_STEP`` ``tick``. Tick 0 starts the plant (its samples at plant
+        time 0); the next tick integrates one tick from the current one, the protections
+        applied at its start (the commands held over it); any other is counted and ignored
+        (a repeated frame). Then the tick's frames and ``SIM_TICK``."""
+        if self.ls_tick is None and tick == 0:
+            self.waiting_for_bridge = False
+            self.ls_tick, self.ls_t, self.t0 = 0, 0.0, 0.0
+            self._say("lockstep: tick 0, the launch rig rolls")
+        elif self.ls_tick is not None and tick == self.ls_tick + 1:
+            self._protect(self.ls_t)
+            self.ls_tick = tick
+            self.ls_t = tick * LOCKSTEP_TICK_S
+        else:
+            self.counters["sim_steps_ignored"] += 1
+            return
+        self.counters["sim_steps"] += 1
+        self._advance(self.ls_t)
+        self._status_due(self.ls_t)
+        msg = self.codec.encode("SIM_TICK", {"Tick": tick}, timestamp=self.wall_t0 + self.ls_t)
+        if safe_send(self.bus, msg) is None:
+            self.counters["tx_frames"] += 1
+        else:
+            self.counters["tx_failed"] += 1
+
+    def _protect(self, now: float) -> None:
+        """The driver's own protections at ``now`` (module docstring)."""
+        if self.last_steer_t is not None and not self.cmd_timeout \
+                and now - self.last_steer_t > self.cfg.steer_cmd_timeout_s:
+            self.cmd_timeout = True
+            self.counters["cmd_timeouts"] += 1
+            self.sim.steer_rate_cmd = 0.0
+        if self.last_hb_t is not None and not self.bridge_timeout \
+                and now - self.last_hb_t > self.cfg.bridge_timeout_s:
+            self.bridge_timeout = True
+            self.counters["bridge_timeouts"] += 1
+            self._say("bridge heartbeat lost: steer 0, drive stop")
+            self.sim.steer_rate_cmd = 0.0
+            self._drive_stop()
+        if self.last_drive_run_t is not None and not self.drive_timeout \
+                and now - self.last_drive_run_t > self.cfg.drive_cmd_timeout_s:
+            self.drive_timeout = True
+            self.counters["drive_timeouts"] += 1
+            self._ramp = (self.last_drive_run_t + self.cfg.drive_cmd_timeout_s,
+                          self.sim.speed_cmd)
+            self._say("no drive command: the drive ramps down")
+        if self._ramp is not None:
+            t_r, v_r = self._ramp
+            v = max(0.0, v_r - self.cfg.drive_stop_decel * max(0.0, now - t_r))
+            self.sim.command(speed=min(v, self.sim.speed_cmd))
+
+    def _status_due(self, now: float) -> None:
+        if self.heartbeat_enabled and now - self.t0 >= self._next_status - 1e-6:
+            nxt = self._next_status + self.cfg.status_period_s
+            if nxt <= now - self.t0:  # far behind (machine load): resynchronise
+                nxt = now - self.t0 + self.cfg.status_period_s
+            self._next_status = nxt
+            self.send_status()
 
     def next_due(self) -> float:
         """Clock time of the next thing to send: the next sensor sample (IMU/encoders at
@@ -430,6 +496,9 @@ class VirtualEcu:
         (:meth:`handle` integrates the plant up to the arrival first, as the sim plant node
         does). The plant itself is integrated at its own fixed step (1 kHz) in
         :meth:`step`, however long the sleep was."""
+        if self.lockstep:
+            self._run_lockstep(duration)
+            return
         end = None if duration is None else self.clock() + duration
         while not self._stop.is_set() and (end is None or self.clock() < end):
             due = min(self.next_due(), self.clock() + self.cfg.loop_period_s)
@@ -447,6 +516,24 @@ class VirtualEcu:
                 self.handle(msg)
             if msg is None or self.clock() >= due:
                 self.step()
+
+    def _run_lockstep(self, duration: float | None) -> None:
+        """Lockstep: apply each frame as it comes (the bridge's SIM_STEP advances the plant);
+        ``duration`` is wall time."""
+        end = None if duration is None else time.monotonic() + duration
+        while not self._stop.is_set() and (end is None or time.monotonic() < end):
+            try:
+                msg = self.bus.recv(timeout=0.05)
+            except Exception as exc:
+                if self._stop.is_set():
+                    break
+                if not isinstance(exc, can.CanError):
+                    raise
+                self._say(f"recv failed: {exc}")
+                time.sleep(0.05)
+                continue
+            if msg is not None:
+                self.handle(msg)
 
     def start_thread(self) -> threading.Thread:
         self._stop.clear()
@@ -468,7 +555,8 @@ class VirtualEcu:
                 "delta": round(float(s[6]), 4), "estop": self.estop,
                 "first_steer": self.first_steer, "rejects": self.rejects,
                 "steer_cmd_transport": delay_summary(self.cmd_delays),
-                "imu_send_lag": delay_summary(self.send_lags), **self.counters}
+                "imu_send_lag": delay_summary(self.send_lags), "lockstep": self.lockstep,
+                **self.counters}
 
     def _say(self, text: str) -> None:
         if self.verbose:
@@ -483,7 +571,8 @@ def run_from_args(args: argparse.Namespace) -> int:
     sim = VirtualEcu.make_sim(track=args.track or None, speed=kmh_to_ms(args.speed_kmh),
                               seed=args.seed, disturbance=not args.no_disturbance,
                               min_hold_s=args.min_hold, **sim_options(args))
-    ecu = VirtualEcu(bus, sim, verbose=True, faults=dict(args.fault), wait_for_bridge=True)
+    ecu = VirtualEcu(bus, sim, verbose=True, faults=dict(args.fault), wait_for_bridge=True,
+                     lockstep=args.lockstep)
     stop = ecu._stop
 
     def _on_signal(signum, frame):  # noqa: ARG001

@@ -200,7 +200,7 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
                     bridge_params: dict | None = None, port: int | None = None,
                     channel: str = "bike", prefix: str = "",
                     ecu_in_server: bool | None = None, realtime: bool = True,
-                    ecu_faults: list[str] | None = None) -> CanPlant:
+                    ecu_faults: list[str] | None = None, lockstep: bool = False) -> CanPlant:
     """Start the CAN plant side in ``procs``: the python-can-remote server (127.0.0.1), the
     virtual ECU (plant + sensors + motor driver, started at ``track``'s start pose rolling at
     ``speed_kmh``, ``seed`` for disturbance and sensor noise) and ``can_bridge_node``
@@ -217,6 +217,9 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     bike the ECU simulates (:func:`plant_model_options`).
 
     ``ecu_faults``: the ECU's ``--fault NAME:AT[:SECONDS]`` values (fault injection).
+
+    ``lockstep``: the ECU is stepped by the bridge (``--lockstep``; the bridge needs its
+    ``lockstep`` parameter in ``bridge_params``: bike_can_bridge.lockstep_link).
 
     ``ecu_in_server`` (None: ``$BIKE_CAN_ECU`` = ``server`` / ``process``, default
     :data:`ECU_IN_SERVER_DEFAULT`): the ECU runs as a thread of the server process on the
@@ -235,6 +238,8 @@ def start_can_plant(procs, env: dict, track: str = "short", speed_kmh: float = 1
     extra = plant_model_options(plant_model, whipple_params, mu, tyre, steer, truth_perturb)
     for f in ecu_faults or ():
         extra += ["--fault", str(f)]
+    if lockstep:
+        extra.append("--lockstep")
     opts = ecu_options(track, speed_kmh, seed, disturbance, min_hold_s, extra)
     server, port = start_server(procs, env, port=port, channel=channel,
                                 name=prefix + "can_server",

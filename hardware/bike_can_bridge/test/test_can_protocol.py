@@ -42,7 +42,9 @@ def test_dbc_ids_lengths_cycle_times(codec):
               "WHEEL_SPEED": (0x181, 6, 10), "IMU_GYRO": (0x190, 8, 10),
               "IMU_ACCEL": (0x191, 8, 10), "GNSS_LAT": (0x1A0, 8, 100),
               "GNSS_LON": (0x1A1, 8, 100), "GNSS_ACC": (0x1A2, 8, 100),
-              "DRIVER_STATUS": (0x300, 4, 20), "BRIDGE_HEARTBEAT": (0x310, 4, 20)}
+              "DRIVER_STATUS": (0x300, 4, 20), "BRIDGE_HEARTBEAT": (0x310, 4, 20),
+              # simulation only (lockstep): the lowest priority, never on the bike
+              "SIM_STEP": (0x7F0, 8, None), "SIM_TICK": (0x7F1, 8, None)}
     got = {m.name: (m.frame_id, m.length, m.cycle_time) for m in codec.db.messages}
     assert got == expect
 

@@ -378,7 +378,7 @@ class BalanceNode(Node):
             self._on_state(msg)
 
     def on_dropped(self, msg) -> None:
-        """Lockstep: the plant goes on without these nodes (bike_sim.lockstep): a state
+        """Lockstep: the plant goes on without these nodes (bike_common.lockstep): a state
         waiting for the MPC's answer goes on; without the estimator each IMU sample is
         answered, from the first after the hold (whenever this arrives: a wait only delays)."""
         names = lockstep_grid.dropped_nodes(msg.data)
@@ -475,7 +475,7 @@ class BalanceNode(Node):
     def _answer_imu(self, stamp_ns: int, t0: float) -> None:
         """Lockstep without the estimator: the IMU sample stamped ``stamp_ns`` answered on its
         own stamp (the fallback's command once the state is stale, else the command held),
-        as the plant waits for it (bike_sim.lockstep)."""
+        as the plant waits for it (bike_common.lockstep)."""
         self._imu_unanswered = None
         self._ls_now = stamp_ns * 1e-9
         self._sup_before(stamp_ns)

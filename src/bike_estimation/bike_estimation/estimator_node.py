@@ -505,7 +505,7 @@ class EstimatorNode(Node):
             self._ls_drain()
 
     def _ls_dropped(self, msg) -> None:
-        """The plant goes on without these nodes (bike_sim.lockstep): no grid state waits
+        """The plant goes on without these nodes (bike_common.lockstep): no grid state waits
         for the MPC any more (whenever this arrives: the wait only delays)."""
         if "mpc_node" in lockstep_grid.dropped_nodes(msg.data) and not self._ls_mpc_dropped:
             self._ls_mpc_dropped = True

@@ -341,7 +341,7 @@ class PlantNode(Node):
             self.create_service(Trigger, "~/start", self._on_start)
         self.lockstep = None
         if p["lockstep"]:
-            from bike_sim.lockstep import Lockstep
+            from bike_common.lockstep import Lockstep
 
             self.lockstep = Lockstep(p["lockstep_timeout_s"])
             self._drop = tuple(n.strip() for n in p["lockstep_drop"].split(",") if n.strip())

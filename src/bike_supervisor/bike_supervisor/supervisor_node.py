@@ -257,7 +257,7 @@ class SupervisorNode(Node):
 
     def on_imu(self, msg: Imu) -> None:
         """Lockstep: an IMU sample; without the estimator one on the grid gets the status
-        that a state of its stamp would have had (bike_sim.lockstep)."""
+        that a state of its stamp would have had (bike_common.lockstep)."""
         self.core.on_imu(self._now())
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if ns % self._grid_ns == 0:

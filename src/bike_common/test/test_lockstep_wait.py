@@ -1,8 +1,8 @@
-"""bike_sim.lockstep: what answers a tick (expected behaviour: the rules of its docstring)."""
+"""bike_common.lockstep.Lockstep: what answers a tick (expected: the rules of its docstring)."""
 
 import pytest
 
-from bike_sim.lockstep import Lockstep
+from bike_common.lockstep import Lockstep
 
 T = 1_230_000_000          # a tick off the MPC grid
 G = 1_300_000_000          # a tick on it
