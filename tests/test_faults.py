@@ -85,11 +85,12 @@ def test_lockstep_takes_the_faults_it_can_go_on_without():
     path's bridge holds no process back (no kill there) and a silent ECU leaves the graph
     nothing to answer; a clock step would move the lockstep graph's own clock. The MPC,
     the supervisor, the recorder and the estimator can go: the plant holds while one is
-    killed and goes on without it (bike_common.lockstep.DROPPABLE). The ECU's gnss-loss,
-    imu-dropout and bus-off run on its plant time."""
+    killed and goes on without it (bike_common.lockstep.DROPPABLE). The ECU's gnss-loss
+    and imu-dropout run on its plant time; a bus-off silences every frame, and with it the
+    lockstep graph (faults.CAN_LOCKSTEP_FAULTS)."""
     for fault, plant in (("kill:balance_node", "sim"), ("kill:mpc_node", "can"),
                          ("ecu-silent", "can"), ("kill:can_bridge_node", "can"),
-                         ("clock-jump:10", "sim")):
+                         ("can-bus-off:0.2", "can"), ("clock-jump:10", "sim")):
         assert not lockstep_takes(parse_fault(fault), plant)
         with pytest.raises(FaultError, match="needs the wall clock"):
             run_fault(parse_fault(fault), 1.0, plant=plant, lockstep=True)
@@ -97,7 +98,7 @@ def test_lockstep_takes_the_faults_it_can_go_on_without():
                   "kill:estimator_node", "disk-full",
                   "gnss-loss:1", "imu-dropout:0.1", "steer-encoder-loss"):
         assert lockstep_takes(parse_fault(fault)), fault
-    for fault in ("gnss-loss:1", "imu-dropout:0.1", "can-bus-off:0.2"):
+    for fault in ("gnss-loss:1", "imu-dropout:0.1"):
         assert lockstep_takes(parse_fault(fault), "can"), fault
     assert set(LOCKSTEP_KILLS) == set(DROPPABLE)
 
@@ -248,10 +249,11 @@ def test_gnss_loss_degrades_and_recovers(tmp_path, ros_env):
     _gnss_loss(_ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6", "--lockstep"))
 
 
-@ride_case
+@lockstep_case
 def test_gnss_loss_on_the_can_path_degrades_and_recovers(tmp_path, ros_env):
-    """The virtual ECU stops the GNSS frames (the CAN path has no lockstep)."""
-    _gnss_loss(_ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6", "--plant", "can"))
+    """The virtual ECU stops the GNSS frames for 3 s (lockstep: the bridge steps the ECU)."""
+    _gnss_loss(_ride(tmp_path, ros_env, "gnss-loss:3", 2.0, "--window", "6", "--plant", "can",
+                     "--lockstep"))
 
 
 def _imu_dropout(rep) -> None:
@@ -270,10 +272,14 @@ def test_imu_dropout_of_100ms_keeps_riding(tmp_path, ros_env):
     assert json.loads(line.split(" ", 2)[2])["lockstep"]["unanswered"] in (10, 11), line
 
 
-@ride_case
+@lockstep_case
 def test_imu_dropout_of_100ms_on_the_can_path_keeps_riding(tmp_path, ros_env):
-    _imu_dropout(_ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4",
-                       "--plant", "can"))
+    """No IMU frame for 100 ms (lockstep): the bridge steps on over the 10 ticks nothing
+    answers (its summary's ``unanswered``); the ride goes on in TRACKING, no fall."""
+    rep = _ride(tmp_path, ros_env, "imu-dropout:0.1", 2.0, "--window", "4", "--plant", "can",
+                "--lockstep")
+    _imu_dropout(rep)
+    assert _summary(rep, "can_bridge_node")["lockstep"]["unanswered"] in (10, 11), rep
 
 
 @lockstep_case

@@ -76,6 +76,47 @@ def test_two_rides_of_one_seed_record_the_same_control_messages(tmp_path):
     assert mq["mse"] == ms["mse"]
 
 
+#: the sim path's lockstep MSE of ``short`` at 14 km/h, seed 0 (reviewed regression, docs/graph.md)
+SIM_LOCKSTEP_MSE = 0.0014804
+
+
+def _summary(result, log: str, prefix: str) -> dict:
+    text = (result.out_dir / "logs" / log).read_text()
+    line = next(x for x in text.splitlines() if x.startswith(prefix + " "))
+    return json.loads(line[len(prefix) + 1:])
+
+
+def test_the_can_path_in_lockstep_rides_the_same_each_time_and_like_the_sim_path(tmp_path):
+    """The CAN path in lockstep (``bike run --plant can --lockstep``: the bridge steps the
+    lockstep virtual ECU over python-can-remote on 127.0.0.1, every node its own process): two
+    rides of seed 0 record the same control messages, value for value, and complete; the MSE
+    is within 1.25x of the sim path's lockstep ride of the same seed (SIM_LOCKSTEP_MSE;
+    measured 0.0015655 m^2, 1.06x: the DBC's quantisation of the samples and the drive
+    command on the bridge's 20 ms period are what differs, docs/can.md)."""
+    rides = [_ride(tmp_path / name, plant="can") for name in ("first", "second")]
+    for result, m in rides:
+        assert result.reason == "goal", (result.reason, result.exit_codes)
+        assert m["completed"] and not m["fell"], m
+        assert m["mse"] < 1.25 * SIM_LOCKSTEP_MSE, m["mse"]
+        assert all(c == 0 for c in result.exit_codes.values()), result.exit_codes
+        assert not (result.out_dir / "logs" / "plant.log").exists()   # no sim plant node
+        bridge = _summary(result, "can_bridge_node.log", "can_bridge_node summary")
+        ecu = _summary(result, "can_server.log", "virtual_ecu summary")
+        # ~39 s of 10 ms ticks, each integrated by the ECU on the bridge's SIM_STEP
+        assert bridge["lockstep"]["ticks"] > 3000 and ecu["lockstep"], bridge["lockstep"]
+        assert ecu["sim_steps"] >= bridge["lockstep"]["ticks"], ecu
+    (first, mf), (second, ms) = rides
+    a, b = _control_messages(first.mcap), _control_messages(second.mcap)
+    for topic in a:
+        ka = {row[:2]: row for row in a[topic]}
+        kb = {row[:2]: row for row in b[topic]}
+        common = sorted(set(ka) & set(kb))
+        assert len(common) >= 0.95 * max(len(ka), len(kb)) and len(common) > 300, topic
+        diff = [k for k in common if ka[k] != kb[k]]
+        assert not diff, (topic, diff[:3], [ka[k] for k in diff[:1]], [kb[k] for k in diff[:1]])
+    assert mf["mse"] == ms["mse"]
+
+
 def test_a_silent_node_ends_the_ride_with_its_name(tmp_path):
     from bike_bringup.graph import RunConfig, readable_recording, run_graph
     from bike_bringup.recording import read_run

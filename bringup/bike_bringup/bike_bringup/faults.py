@@ -85,11 +85,13 @@ RECORDING_FAULTS = ("kill:recorder", "disk-full")
 #: (A clock step is not one: it would step the lockstep graph's own clock, /clock.)
 LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "steer-encoder-loss", "wheel-encoder-loss",
                    *VALUE_FAULTS)
-#: The faults a lockstep ride on the CAN path can take: the virtual ECU's own, on plant time,
-#: after which its sensor frames come again (the bridge holds no process back, so no kill; a
-#: silent ECU leaves nothing for the graph to answer, so its nodes, answering states only,
-#: would fall silent too).
-CAN_LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout", "can-bus-off")
+#: The faults a lockstep ride on the CAN path can take: the virtual ECU's sensor faults, on
+#: plant time. Not a kill (the bridge holds no process back), nor a silent ECU or a bus-off:
+#: with every frame gone the graph's nodes, which answer samples in lockstep, fall silent too,
+#: so the supervisor's wall-clock timer that stops the ride in real time has nothing to run on
+#: (measured, ``bike faults run --fault can-bus-off:0.2 --at 2 --plant can --lockstep``: no
+#: mode change at all, only the bridge's own STOPPING; docs/can.md).
+CAN_LOCKSTEP_FAULTS = ("gnss-loss", "imu-dropout")
 #: The kills a lockstep ride can take: of the nodes no tick needs (bike_common.lockstep.DROPPABLE).
 LOCKSTEP_KILLS = ("mpc_node", "supervisor", "recorder", "estimator_node")
 #: The nodes ``nan:NODE`` takes (bike_common.node.NanFault), and its default window [s]
