@@ -154,10 +154,11 @@ def lockstep_case(test):
 
 
 def _ride(tmp_path, ros_env, fault: str, at: float, *extra: str, ends=None) -> dict:
+    # without viz_node: nothing here reads TF or markers, and one process less to start
     proc = subprocess.run([sys.executable, "-m", "bike_common.cli", "faults", "run",
                            "--fault", fault, "--at", str(at), "--out", str(tmp_path / "run"),
-                           "--json", *extra], capture_output=True, text=True, timeout=240,
-                          env=ros_env)
+                           "--json", "--no-viz", *extra], capture_output=True, text=True,
+                          timeout=240, env=ros_env)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     rep = json.loads(proc.stdout.strip().splitlines()[-1])
     # the ride ended for a reason of the ride (not a process that died, a lockstep plant that

@@ -35,7 +35,7 @@ def test_node_executable_is_where_ros2_run_looks(package, exe):
 @pytest.mark.ride
 def test_graph_rides_the_short_track(sim_short_ride):
     """The short track at 14 km/h through the whole graph (seed 1, the session's
-    ``sim_short_ride``, which the CAN ride is measured against too) passes every check of
+    ``sim_short_ride``, which test_graph_interop.py reads too) passes every check of
     :mod:`bike_bringup.ride_check` and the shared ``check_mcap.py``.
 
     Flake data behind ``reruns=2`` (sim-path rides at SCHED_FIFO, docs/decisions.md): 14 rides,

@@ -63,17 +63,22 @@ def test_two_rides_of_one_seed_record_the_same_control_messages(tmp_path):
         assert m["mse"] < 0.005, m["mse"]
         assert all(c == 0 for c in result.exit_codes.values()), result.exit_codes
     assert _lockstep_summary(quiet)["ticks"] > 3000           # ~39 s of 10 ms ticks
-    a, b = _control_messages(quiet.mcap), _control_messages(stalled.mcap)
+    _assert_same_control_messages(quiet.mcap, stalled.mcap)
+    assert mq["mse"] == ms["mse"]
+
+
+def _assert_same_control_messages(mcap_a, mcap_b) -> None:
+    """Every steer and tracking command and every state of the two recordings, matched by
+    stamp: the recording's first and last moments race the start and the stop of the graph
+    (not the ride); every message of a stamp both hold is identical."""
+    a, b = _control_messages(mcap_a), _control_messages(mcap_b)
     for topic in a:
-        # matched by stamp: the recording's first and last moments race the start and the
-        # stop of the graph (not the ride); every message of a stamp both hold is identical
         ka = {row[:2]: row for row in a[topic]}
         kb = {row[:2]: row for row in b[topic]}
         common = sorted(set(ka) & set(kb))
         assert len(common) >= 0.95 * max(len(ka), len(kb)) and len(common) > 300, topic
         diff = [k for k in common if ka[k] != kb[k]]
         assert not diff, (topic, diff[:3], [ka[k] for k in diff[:1]], [kb[k] for k in diff[:1]])
-    assert mq["mse"] == ms["mse"]
 
 
 #: the sim path's lockstep MSE of ``short`` at 14 km/h, seed 0 (reviewed regression, docs/graph.md)
@@ -106,14 +111,7 @@ def test_the_can_path_in_lockstep_rides_the_same_each_time_and_like_the_sim_path
         assert bridge["lockstep"]["ticks"] > 3000 and ecu["lockstep"], bridge["lockstep"]
         assert ecu["sim_steps"] >= bridge["lockstep"]["ticks"], ecu
     (first, mf), (second, ms) = rides
-    a, b = _control_messages(first.mcap), _control_messages(second.mcap)
-    for topic in a:
-        ka = {row[:2]: row for row in a[topic]}
-        kb = {row[:2]: row for row in b[topic]}
-        common = sorted(set(ka) & set(kb))
-        assert len(common) >= 0.95 * max(len(ka), len(kb)) and len(common) > 300, topic
-        diff = [k for k in common if ka[k] != kb[k]]
-        assert not diff, (topic, diff[:3], [ka[k] for k in diff[:1]], [kb[k] for k in diff[:1]])
+    _assert_same_control_messages(first.mcap, second.mcap)
     assert mf["mse"] == ms["mse"]
 
 

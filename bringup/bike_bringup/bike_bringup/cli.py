@@ -121,7 +121,7 @@ def _cmd_faults_run(args: argparse.Namespace) -> int:
                         seed=args.seed, out_dir=args.out, plant=args.plant,
                         window_s=args.window, progress=progress,
                         plant_model=args.plant_model, whipple_params=args.whipple_params,
-                        mu=args.mu, lockstep=args.lockstep,
+                        mu=args.mu, lockstep=args.lockstep, viz=not args.no_viz,
                         **plant_options(args, dest="plant_model"))
     except FaultError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -175,6 +175,8 @@ def _register_faults(subparsers) -> None:
                    "kill:NODE of mpc_node, estimator_node, supervisor, recorder (the plant "
                    "holds while the fault is injected, then goes on without the node); "
                    "with --plant can the ECU's gnss-loss, imu-dropout and can-bus-off")
+    r.add_argument("--no-viz", action="store_true",
+                   help="without viz_node (no TF, markers or odometry; as bike run --no-viz)")
     r.add_argument("--json", action="store_true", help="one JSON line, no progress")
     r.set_defaults(func=_cmd_faults_run)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

@@ -278,7 +278,8 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
               seed: int = 0, out_dir=None, plant: str = "sim", window_s: float = 20.0,
               progress=None, plant_model: str = "whipple", whipple_params: str = "paper",
               mu: float | None = None, tyre: str = "adams", steer: str = "motor",
-              truth_perturb: float = 0.0, lockstep: bool = False) -> dict:
+              truth_perturb: float = 0.0, lockstep: bool = False,
+              viz: bool = True) -> dict:
     """Run the graph with ``fault`` at ride time ``at`` and return :func:`fault_report`."""
     from bike_bringup.graph import RunConfig, run_graph
 
@@ -307,7 +308,7 @@ def run_fault(fault: Fault, at: float, track: str = "short", speed_kmh: float = 
                     fault_disk_full=fault.kind == "disk-full",
                     fault_nan=nan_node, fault_nan_s=nan_s,
                     fault_window_s=window_s, ecu_faults=ecu_faults(fault, at),
-                    lockstep=lockstep, realtime=not lockstep,
+                    lockstep=lockstep, realtime=not lockstep, viz=viz,
                     node_params={**({"plant": params} if plant == "sim" else {}),
                                  **({nan_node: {"fault_injection": True}} if nan_node
                                     else {})})

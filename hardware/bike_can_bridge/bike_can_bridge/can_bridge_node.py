@@ -314,21 +314,16 @@ class CanBridgeNode(LifecycleNode):
     def _lockstep_missing(self) -> list[str]:
         writers = LOCKSTEP_WRITERS + ((topics.SUPERVISOR_STATUS,)
                                       if self.p["lockstep_supervisor"] else ())
-        waits = [f"a reader of {t}" for t in LOCKSTEP_READERS if self.count_subscribers(t) == 0]
-        return waits + [f"a publisher of {t}" for t in writers if self.count_publishers(t) == 0]
+        return lockstep_grid.missing_peers(LOCKSTEP_READERS, writers, self.count_subscribers,
+                                           self.count_publishers)
 
     def on_lockstep_start(self, request, response):
-        missing = self._lockstep_missing()
+        started = self._ls_started
         active = self.core is not None and self.core.active
-        response.success = self._ls_started or (active and not missing)
-        if self._ls_started:
-            response.message = "already started"
-        elif not active:
-            response.message = "waiting for the bridge to stream (lifecycle: active)"
-        elif missing:
-            response.message = "waiting for " + ", ".join(missing)
-        else:
-            response.message = "tick 0"
+        response.success, response.message = lockstep_grid.start_reply(
+            started, self._lockstep_missing(),
+            "" if active else "waiting for the bridge to stream (lifecycle: active)")
+        if response.success and not started:
             self._lockstep_start()
         return response
 
@@ -480,10 +475,15 @@ class CanBridgeNode(LifecycleNode):
             m.sim_time = float(self.link.plant_time())
         else:
             m.header.stamp = self.get_clock().now().to_msg()
-            # bridge time since streaming started; "held" until the first enabled steer
-            # command went out (the ECU's launcher releases the bike on it)
+            # bridge time since streaming started
             m.sim_time = float(self.core.clock() - self.t_streaming)
-        m.held = self.core.last_enabled_steer_t is None
+        # "held" while the driver says its launch rig holds the bike (DRIVER_STATUS HELD: the
+        # rig lets go at the first enabled steer command, after at least its minimum hold;
+        # in lockstep that minimum is what counts, balance commands from the second tick);
+        # before any driver status, until the first enabled steer command went out
+        state = self.core.driver_values.get("DriverState")
+        m.held = (str(state) == "HELD" if state is not None
+                  else self.core.last_enabled_steer_t is None)
         m.distance = float(self.core.distance)
         m.actuation_latency = float(self.last_latency)
         m.commands_received = int(c["commands_steer"])

@@ -40,7 +40,8 @@ from __future__ import annotations
 import math
 
 __all__ = ["DROPPABLE", "Lockstep", "MPC_GRID_NS", "SILENT", "SUPERVISOR_GRID_NS",
-           "dropped_nodes", "mpc_commands", "on_mpc_grid", "on_supervisor_grid"]
+           "dropped_nodes", "missing_peers", "mpc_commands", "on_mpc_grid",
+           "on_supervisor_grid", "start_reply"]
 
 #: the MPC's sample time Ts on the stamps [ns] (Table III: 0.1 s)
 MPC_GRID_NS = 100_000_000
@@ -65,6 +66,27 @@ def on_mpc_grid(stamp_ns: int) -> bool:
 def on_supervisor_grid(stamp_ns: int) -> bool:
     """True for a state stamp the supervisor answers in lockstep."""
     return stamp_ns % SUPERVISOR_GRID_NS == 0
+
+
+def missing_peers(readers, writers, count_subscribers, count_publishers) -> list[str]:
+    """What the stepper's tick 0 still waits for: a reader of each sample topic in
+    ``readers`` and a publisher of each answer topic in ``writers`` (``count_subscribers`` and
+    ``count_publishers`` are the node's own, rclpy's ``Node.count_*``)."""
+    waits = [f"a reader of {t}" for t in readers if count_subscribers(t) == 0]
+    return waits + [f"a publisher of {t}" for t in writers if count_publishers(t) == 0]
+
+
+def start_reply(started: bool, missing: list[str], not_ready: str = "") -> tuple[bool, str]:
+    """The ``~/lockstep_start`` answer ``(success, message)``: a repeated call (its first
+    answer lost) succeeds as the first did; ``not_ready`` (non-empty) refuses with that
+    reason before the graph is looked at. ``(True, "tick 0")``: start now."""
+    if started:
+        return True, "already started"
+    if not_ready:
+        return False, not_ready
+    if missing:
+        return False, "waiting for " + ", ".join(missing)
+    return True, "tick 0"
 
 
 def dropped_nodes(text: str) -> frozenset[str]:

@@ -414,19 +414,14 @@ class PlantNode(Node):
                             else (LOCKSTEP_READERS, LOCKSTEP_WRITERS
                                   + ((topics.SUPERVISOR_STATUS,)
                                      if self.p["lockstep_supervisor"] else ())))
-        waits = [f"a reader of {t}" for t in readers if self.count_subscribers(t) == 0]
-        return waits + [f"a publisher of {t}" for t in writers if self.count_publishers(t) == 0]
+        return lockstep_grid.missing_peers(readers, writers, self.count_subscribers,
+                                           self.count_publishers)
 
     def _on_lockstep_start(self, request, response):
-        missing = self._lockstep_missing()
-        # a repeated call (its first answer lost) succeeds as the first did
-        response.success = self._started or not missing
-        if self._started:
-            response.message = "already started"
-        elif missing:
-            response.message = "waiting for " + ", ".join(missing)
-        else:
-            response.message = "tick 0"
+        started = self._started
+        response.success, response.message = lockstep_grid.start_reply(
+            started, self._lockstep_missing())
+        if response.success and not started:
             self._lockstep_start()
         return response
 
