@@ -419,14 +419,15 @@ def test_a_node_publishing_nan_for_half_a_second_leaves_the_ride_going(tmp_path,
         published = _summary(rep, node)["nan_fault"]["published"]
         assert 45 <= published <= 52, published
     if node == "estimator_node":
-        # balance refuses each NaN state it takes; the states on the MPC's 100 ms grid wait
-        # for the MPC's answer first, and in balance's fallback the plant may go on before
-        # that answer, so up to one grid state per 100 ms of the window (6) may go uncounted
-        # (seen: 43 of 49 in a fresh-clone CI run, 47 of 50 here; docs/graph.md, lockstep)
+        # balance refuses every NaN state (it answers each state, its fallback's command
+        # stamped with it, so the plant waits for every one; a tick sent again is refused
+        # again). Before the fallback's commands carried the state's stamp, the plant could
+        # go on before a grid state was taken: 43 of 49 counted in a fresh-clone CI run
         published = _summary(rep, node)["nan_fault"]["published"]
-        assert _summary(rep, "balance_node")["rejected_nan"] >= published - 6, _why(rep)
-    if node == "balance_node":
-        assert _summary(rep, "plant_node")["rejected"] >= 45, _why(rep)
+        assert _summary(rep, "balance_node")["rejected_nan"] >= published, _why(rep)
+    if node == "balance_node":   # every NaN command refused by the plant (and answering)
+        published = _summary(rep, node)["nan_fault"]["published"]
+        assert _summary(rep, "plant_node")["rejected"] >= published, _why(rep)
     if node == "mpc_node":   # 10 Hz: 5 or 6 commands
         assert "fault injection: publishing NaN for 0.5 s" in Path(
             rep["out_dir"], "logs", "mpc_node.log").read_text()

@@ -309,6 +309,8 @@ class BalanceNode(Node):
         self._state_dropped = False  # ... without the estimator: each IMU sample answered
         self._imu_unanswered: int | None = None   # ... the newest such sample's stamp
         self._answered_ns = 0        # the newest state stamp a command answered
+        self._ls_imu_ns: int | None = None     # lockstep: stamp of the newest IMU sample
+        self._ls_state_wait: BikeState | None = None   # ... a state before its IMU sample
         if self.lockstep:
             from std_msgs.msg import String
 
@@ -401,6 +403,13 @@ class BalanceNode(Node):
 
     def _on_state(self, msg: BikeState) -> None:
         t0 = time.perf_counter()
+        if self.lockstep and not self._state_dropped:
+            # a state is answered once its tick's IMU sample is in too (the fallback's input:
+            # in that order on any host, whichever of the two topics delivers first)
+            ns = stamp_to_ns(msg.header.stamp)
+            if self._ls_imu_ns is None or self._ls_imu_ns < ns:
+                self._ls_state_wait = msg
+                return
         if self.lockstep:
             ns = stamp_to_ns(msg.header.stamp)
             self._ls_now = ns * 1e-9
@@ -419,6 +428,13 @@ class BalanceNode(Node):
         mono = self._mono_ns()
         self.loop.lean_limit = self.gate.lean_limit_now(self._gate_now())
         cmd = self.loop.on_state(sample, now_ns, finite, msg.valid, msg.fallen, mono)
+        if cmd is None and self.lockstep and not self._state_dropped:
+            # refused or stale: past the state timeout the fallback answers this state, on
+            # its tick's IMU sample, stamped with it (never a command of no stamp, which would
+            # answer whichever tick it arrived in)
+            fb = self.loop.on_imu_sample(sample.stamp_ns, None)
+            if fb is not None:
+                cmd = replace(fb, state_stamp_ns=sample.stamp_ns)
         if cmd is not None:
             if self.loop.cfg.release_age_s > 0.0:
                 self._hold(sample.stamp_ns)
@@ -457,9 +473,20 @@ class BalanceNode(Node):
         w, a = msg.angular_velocity, msg.linear_acceleration
         st = msg.header.stamp
         now, mono = self._clock.now().nanoseconds, self._mono_ns()
-        if not self.loop.on_imu((w.x, w.y, w.z), (a.x, a.y, a.z),
-                                st.sec * 1_000_000_000 + st.nanosec, now, mono):
+        ok = self.loop.on_imu((w.x, w.y, w.z), (a.x, a.y, a.z),
+                              st.sec * 1_000_000_000 + st.nanosec, now, mono)
+        if not ok:
             self.get_logger().warn("IMU sample with NaN/Inf rejected", throttle_duration_sec=1.0)
+        if self.lockstep and not self._state_dropped:
+            # the state of this stamp answers it (with the fallback's command if it must)
+            self._ls_imu_ns = st.sec * 1_000_000_000 + st.nanosec
+            self._imu_unanswered = self._ls_imu_ns
+            waiting = self._ls_state_wait
+            if waiting is not None and stamp_to_ns(waiting.header.stamp) <= self._ls_imu_ns:
+                self._ls_state_wait = None
+                self._on_state(waiting)
+            return
+        if not ok:
             return
         if self.lockstep:
             self._imu_unanswered = st.sec * 1_000_000_000 + st.nanosec
@@ -507,8 +534,10 @@ class BalanceNode(Node):
                                    throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
-        if self._state_dropped:
-            return   # lockstep without the estimator: the IMU samples drive it (_answer_imu)
+        if self.lockstep:
+            # every answer is stamped: the states drive it (the fallback on their IMU
+            # sample), without the estimator the IMU samples (_answer_imu)
+            return
         t0 = time.perf_counter()
         mono = self._mono_ns()
         self.loop.lean_limit = self.gate.lean_limit_now(self._gate_now())
