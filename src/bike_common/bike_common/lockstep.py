@@ -13,9 +13,9 @@ feeds it stamps, statuses and the wall time.
 
 A tick is answered by
 
-* the balance node: the steer command whose ``state_stamp`` is the tick's (a command with no
-  state stamp, 0, from the balance node's IMU fallback or its zero command, answers the tick it
-  arrives in); while the launcher still holds the bike (no steer command yet) the estimator's
+* the balance node: the steer command whose ``state_stamp`` is the tick's (in lockstep the
+  balance node stamps every answer, its IMU fallback's too; a command with no state stamp, 0,
+  from another publisher, answers the tick it arrives in); while the launcher still holds the bike (no steer command yet) the estimator's
   state of that stamp stands in for it (the balance node answers valid states only);
 * on the MPC's ticks (the stamp on its grid) also the MPC: its status of that stamp and, when
   that status says it commanded, its tracking command answering the same state;
