@@ -51,18 +51,23 @@ def _control_messages(mcap) -> dict:
 
 
 def test_two_rides_of_one_seed_record_the_same_control_messages(tmp_path):
-    """Two lockstep rides of one seed: the same control messages, value for value, and both
-    complete. (The same with the estimator SIGSTOPped for 1.5 s mid-ride deadlocked once in
-    three fresh-clone runs, 2026-12-24: a known bug of the re-send path, docs/graph.md; it is
-    not asserted here until fixed.)"""
+    """Two lockstep rides of one seed, the second with the estimator stopped (SIGSTOP, as a
+    host stall of one process) for 1.5 s at 5 s of ride time: the same control messages,
+    value for value, and both complete. (Such a stall deadlocked the ride in one of three
+    fresh-clone runs before balance's lockstep answers carried their state's stamp; since, 8
+    of 8 stalled rides, of the estimator or of balance, six of them two at a time, recorded
+    the quiet ride's messages, 2026-12-24.)"""
     quiet, mq = _ride(tmp_path / "first")
-    stalled, ms = _ride(tmp_path / "second")
+    stalled, ms = _ride(tmp_path / "second", fault_at_s=5.0, fault_freeze="estimator_node",
+                        fault_freeze_s=1.5, fault_window_s=60.0)
     for result, m in ((quiet, mq), (stalled, ms)):
         assert result.reason == "goal", (result.reason, result.exit_codes)
         assert m["completed"] and not m["fell"], m
         assert m["mse"] < 0.005, m["mse"]
         assert all(c == 0 for c in result.exit_codes.values()), result.exit_codes
     assert _lockstep_summary(quiet)["ticks"] > 3000           # ~39 s of 10 ms ticks
+    # the stall did hold the plant: its tick went unanswered for over a second (re-sent)
+    assert _lockstep_summary(stalled)["resent"] >= 1, _lockstep_summary(stalled)
     _assert_same_control_messages(quiet.mcap, stalled.mcap)
     assert mq["mse"] == ms["mse"]
 

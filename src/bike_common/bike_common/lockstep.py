@@ -15,8 +15,9 @@ A tick is answered by
 
 * the balance node: the steer command whose ``state_stamp`` is the tick's (in lockstep the
   balance node stamps every answer, its IMU fallback's too; a command with no state stamp, 0,
-  from another publisher, answers the tick it arrives in); while the launcher still holds the bike (no steer command yet) the estimator's
-  state of that stamp stands in for it (the balance node answers valid states only);
+  from another publisher, answers the tick it arrives in); while the launcher still holds
+  the bike (no steer command yet) the estimator's state of that stamp stands in for it (the
+  balance node answers valid states only);
 * on the MPC's ticks (the stamp on its grid) also the MPC: its status of that stamp and, when
   that status says it commanded, its tracking command answering the same state;
 * on the supervisor's ticks also the supervisor's status of that stamp.
