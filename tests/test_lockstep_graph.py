@@ -156,3 +156,25 @@ def test_bike_run_json_prints_only_the_metrics_on_stdout(tmp_path, ros_env):
     assert "mse" in metrics and "completed" in metrics, metrics
     assert "graph matched after" in proc.stderr and "wrote " in proc.stderr, proc.stderr
     assert (out / "metrics.json").exists()
+
+
+def test_a_silent_node_on_the_can_path_ends_the_ride_with_its_name(tmp_path):
+    """The CAN path in lockstep, balance killed at 3 s (nothing answers the bridge's tick any
+    more): the bridge names the silent node in one line and exits 3 after its answer timeout
+    (1 s here), ``bike run`` reports ``lockstep-timeout``, and the recording holds the ride
+    up to that tick."""
+    from bike_bringup.graph import RunConfig, readable_recording, run_graph
+    from bike_bringup.recording import read_run
+
+    cfg = RunConfig(track="short", speed_kmh=14.0, seed=0, out_dir=tmp_path / "run",
+                    plant="can", lockstep=True, viz=False, realtime=False, progress=None,
+                    fault_at_s=3.0, fault_kill="balance_node", fault_window_s=30.0,
+                    node_params={"can_bridge_node": {"lockstep_timeout_s": 1.0}})
+    result = run_graph(cfg)
+    assert result.reason == "lockstep-timeout", (result.reason, result.exit_codes)
+    log = (result.out_dir / "logs" / "can_bridge_node.log").read_text()
+    line = next(x for x in log.splitlines() if "lockstep: no " in x)
+    assert "balance_node is silent" in line and "/bike/cmd/steer_rate" in line, line
+    assert result.exit_codes["can_bridge_node"] == 3, result.exit_codes
+    run = read_run(readable_recording(result))
+    assert run.counts.get("/bike/state", 0) >= 300, run.counts

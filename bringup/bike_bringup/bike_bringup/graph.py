@@ -313,7 +313,9 @@ def run_graph(cfg: RunConfig) -> RunResult:
             # the virtual ECU simulates the Table I bike (its firmware has no parameter file)
             start_can_plant(group, env, track=cfg.track, speed_kmh=cfg.speed_kmh,
                             seed=cfg.seed, bridge_params={"log_file": str(out / "can.log"),
-                                                          **lockstep_bridge_params(cfg)},
+                                                          **lockstep_bridge_params(cfg),
+                                                          **cfg.node_params.get(
+                                                              "can_bridge_node", {})},
                             lockstep=cfg.lockstep,
                             realtime=cfg.realtime, plant_model=cfg.plant_model,
                             whipple_params=cfg.whipple_params, mu=cfg.mu, tyre=cfg.tyre,
