@@ -97,7 +97,9 @@ def test_replayed_sensors_reproduce_the_estimate(tmp_path, procs, ros_env):
                            "--topics", *REPLAYED, "--wait-subscribers", "20", "--delay", "1.0"],
                           capture_output=True, text=True, timeout=120, env=ros_env)
     assert play.returncode == 0, play.stdout + play.stderr
-    time.sleep(0.5)
+    # no wait here: a stop finishes the callback that runs and what is queued, and the
+    # recorder, stopped after the estimator, writes every state it received; a state or two
+    # of the last sample lost would still leave the matched fraction far above its bound
     assert estimator.alive(), estimator.log_text()[-3000:]
     assert estimator.stop() == 0, estimator.log_text()[-3000:]
     assert recorder.stop() == 0, recorder.log_text()[-3000:]
