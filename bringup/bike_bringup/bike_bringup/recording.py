@@ -42,6 +42,25 @@ def stamp_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+#: the series kept by their own stamps (truth, states, MPC statuses): a message sent again
+#: (a lockstep tick re-sent after a stall, the estimator's state published again) is one sample
+_STAMPED = ("truth", "state", "mpc")
+
+
+def _once(rows: list) -> list:
+    """``rows`` in their order, each distinct row once: a message recorded twice (sent again,
+    identical) counts once; a sample of the same stamp with other values (a plant clock step
+    back onto stamps already used) is kept."""
+    seen: set = set()
+    out = []
+    for r in rows:
+        key = tuple(r)
+        if key not in seen:
+            seen.add(key)
+            out.append(r)
+    return out
+
+
 def read_run(mcap_path: str | Path) -> RunData:
     """Decode the topics the metrics need (a message that does not decode is counted in
     ``undecodable`` and left out)."""
@@ -85,7 +104,7 @@ def read_run(mcap_path: str | Path) -> RunData:
                                       ps.pose.position.y])
 
     def arr(name, width):
-        a = np.asarray(cols[name], dtype=float)
+        a = np.asarray(_once(cols[name]) if name in _STAMPED else cols[name], dtype=float)
         return a if a.size else np.zeros((0, width))
 
     truth, state, mpc = arr("truth", 9), arr("state", 9), arr("mpc", 3)

@@ -72,6 +72,30 @@ def test_an_unfinished_recording_is_evaluated_from_its_salvaged_records(tmp_path
         readable_recording(RunResult(tmp_path, junk, {}, "goal", 1.0))
 
 
+def test_a_sample_recorded_twice_counts_once_and_a_stepped_back_stamp_stays(tmp_path):
+    """A lockstep tick sent again after a stall is recorded twice (the same message, a second
+    later in the file): read_run keeps it once, in its first place. With the copy in the
+    series a fresh-clone CI run's stalled ride evaluated to MSE 0.00187 against 0.00148 for
+    the same trajectory. A sample whose stamp repeats with other values (a plant clock
+    stepped back onto stamps already used, ``clock-jump:-5``) is a sample and stays."""
+    from bike_bag.bagfile import BagWriter
+    from bike_bag.synthetic import encoder, stamp
+    from bike_bringup.recording import read_run
+
+    path = tmp_path / "run.mcap"
+    w = BagWriter(path, chunk_seconds=1e9, overwrite=True)
+    enc, text = encoder("bike_msgs/msg/BikeState")
+    cid = w.add_topic("/sim/ground_truth", "bike_msgs/msg/BikeState", text, {})
+    rows = [(k, float(k)) for k in range(10)] + [(5, 5.0), (3, 99.0)]
+    for i, (k, x) in enumerate(rows):
+        w.write(cid, 1_000 + i, bytes(enc({"header": {"stamp": stamp(10_000_000 * (k + 1))},
+                                           "x": x, "covariance": [0.0] * 64})))
+    w.finish()
+    run = read_run(path)
+    assert list(run.truth[:, 0]) == [float(k) for k in range(10)] + [99.0]
+    assert run.counts["/sim/ground_truth"] == 12     # what the file holds, all counted
+
+
 @pytest.mark.ros   # the message definitions come from the installed bike_msgs
 def test_evaluate_reads_the_start_figures_from_the_salvaged_file_too(tmp_path, monkeypatch):
     """A recording cut mid-chunk (the recorder's crash at shutdown, issue 25): the start
