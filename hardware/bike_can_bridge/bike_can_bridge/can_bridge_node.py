@@ -112,10 +112,6 @@ PARAMS = (
               "bridge names the silent node and exits with code 3 [s]", 0.1, 600.0),
 )
 
-#: lockstep: what must read the samples and publish the answers before tick 0
-LOCKSTEP_READERS = (topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.CLOCK)
-LOCKSTEP_WRITERS = (topics.STATE, topics.STEER_RATE_CMD, topics.TRACKING_CMD)
-
 
 class CanBridgeNode(LifecycleNode):
     def __init__(self):
@@ -312,9 +308,9 @@ class CanBridgeNode(LifecycleNode):
 
     # ------------------------------------------------------------------ lockstep
     def _lockstep_missing(self) -> list[str]:
-        writers = LOCKSTEP_WRITERS + ((topics.SUPERVISOR_STATUS,)
+        writers = lockstep_grid.ANSWERS + ((topics.SUPERVISOR_STATUS,)
                                       if self.p["lockstep_supervisor"] else ())
-        return lockstep_grid.missing_peers(LOCKSTEP_READERS, writers, self.count_subscribers,
+        return lockstep_grid.missing_peers(lockstep_grid.SAMPLES, writers, self.count_subscribers,
                                            self.count_publishers)
 
     def on_lockstep_start(self, request, response):
@@ -374,10 +370,10 @@ class CanBridgeNode(LifecycleNode):
         """The tick is answered (the core's lock held): the safety step at its plant time
         (watchdogs, drive command, heartbeat), then ``SIM_STEP`` of the next tick."""
         self.core.tick(self.link.plant_time())
+        ended_before = self.link.ended
         nxt = self.link.next_tick()
         if nxt is None:
-            if not getattr(self, "_ls_end_said", False):
-                self._ls_end_said = True
+            if not ended_before:
                 self.get_logger().info(f"lockstep: the ride has ended; the ECU stops at "
                                        f"t = {self.link.plant_time():.2f} s")
             return

@@ -299,8 +299,10 @@ class VirtualEcu:
 
     # ------------------------------------------------------------------ transmit
     def _send(self, name: str, signals: dict, counter: int | None = None,
-              timestamp: float | None = None) -> None:
-        if self._fault("bus-off") or self._fault("silent"):
+              timestamp: float | None = None, sim: bool = False) -> None:
+        """One frame; dropped (counted) under an injected bus-off or silence, unless it is
+        one of the simulator's own lockstep frames (``sim``)."""
+        if not sim and (self._fault("bus-off") or self._fault("silent")):
             self.counters["tx_fault_dropped"] += 1
             return
         msg = self.codec.encode(name, signals, counter=counter,
@@ -436,11 +438,7 @@ class VirtualEcu:
         self.counters["sim_steps"] += 1
         self._advance(self.ls_t)
         self._status_due(self.ls_t)
-        msg = self.codec.encode("SIM_TICK", {"Tick": tick}, timestamp=self.wall_t0 + self.ls_t)
-        if safe_send(self.bus, msg) is None:
-            self.counters["tx_frames"] += 1
-        else:
-            self.counters["tx_failed"] += 1
+        self._send("SIM_TICK", {"Tick": tick}, timestamp=self.wall_t0 + self.ls_t, sim=True)
 
     def _protect(self, now: float) -> None:
         """The driver's own protections at ``now`` (module docstring)."""

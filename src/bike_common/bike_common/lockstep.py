@@ -40,9 +40,16 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["DROPPABLE", "Lockstep", "MPC_GRID_NS", "SILENT", "SUPERVISOR_GRID_NS",
-           "dropped_nodes", "missing_peers", "mpc_commands", "on_mpc_grid",
-           "on_supervisor_grid", "start_reply"]
+from bike_common import topics
+
+__all__ = ["ANSWERS", "DROPPABLE", "Lockstep", "MPC_GRID_NS", "SAMPLES", "SILENT",
+           "SUPERVISOR_GRID_NS", "dropped_nodes", "missing_peers", "mpc_commands",
+           "on_mpc_grid", "on_supervisor_grid", "start_reply"]
+
+#: the stepper's tick 0 waits for a reader of each of these (what it publishes per tick) ...
+SAMPLES = (topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.CLOCK)
+#: ... and a publisher of each of these (the answers; the supervisor's status where one runs)
+ANSWERS = (topics.STATE, topics.STEER_RATE_CMD, topics.TRACKING_CMD)
 
 #: the MPC's sample time Ts on the stamps [ns] (Table III: 0.1 s)
 MPC_GRID_NS = 100_000_000

@@ -90,8 +90,7 @@ LOCKSTEP_RESEND_S = 1.0
 #: rides through the goal circle, as it does in real time while the graph stops)
 LOCKSTEP_END_S = 2.0
 #: lockstep starts when each sample has a reader and each answer a publisher
-LOCKSTEP_READERS = (topics.IMU, topics.JOINT_STATES, topics.GNSS, topics.CLOCK)
-LOCKSTEP_WRITERS = (topics.STATE, topics.STEER_RATE_CMD, topics.TRACKING_CMD)
+LOCKSTEP_READERS, LOCKSTEP_WRITERS = lockstep_grid.SAMPLES, lockstep_grid.ANSWERS
 #: the status period [s]: a timer in real time, every 10th tick in lockstep
 STATUS_PERIOD_S = 0.1
 STATUS_PERIOD_NS = 100_000_000
