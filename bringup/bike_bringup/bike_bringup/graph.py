@@ -50,9 +50,9 @@ class _Monitor:
 
     def __init__(self, with_state: bool = False):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
+        from bike_common.executor import make_executor
         from bike_common.node import DEFAULT_QOS
         from bike_msgs.msg import BikeState, MpcStatus, PlantStatus, SupervisorStatus
 
@@ -60,7 +60,9 @@ class _Monitor:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
         self.node = Node("bike_run_monitor", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the nodes' executor: the ground truth arrives at 100 Hz, and rclpy's own executor
+        # spent about a sixth of a core on it in a lockstep ride (docs/graph.md)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self.mpc: MpcStatus | None = None
         self.plant: PlantStatus | None = None

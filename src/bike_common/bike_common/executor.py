@@ -192,12 +192,10 @@ class LeanExecutor(SingleThreadedExecutor):
             if deadline is not None and time.monotonic() >= deadline:
                 return
 
-    def _spin_once_lean(self, timeout_sec: float | None) -> bool:
-        """One wait and the callbacks it made ready; True when any ran (or the standard path
-        was given work)."""
-        now = time.monotonic()
-        plan = self._current_plan(now)
-        ws = plan.wait_set
+    @staticmethod
+    def _fill(plan: _Plan, ws) -> None:
+        """Put the plan's subscriptions, timers, clients, services and guard conditions in
+        ``ws`` (emptied first)."""
         ws.clear_entities()
         for sub in plan.all_subs:
             ws.add_subscription(sub.handle)
@@ -213,6 +211,20 @@ class LeanExecutor(SingleThreadedExecutor):
             ws.add_guard_condition(gc.handle)
         for gc in plan.own_guards:
             ws.add_guard_condition(gc.handle)
+
+    def _spin_once_lean(self, timeout_sec: float | None) -> bool:
+        """One wait and the callbacks it made ready; True when any ran (or the standard path
+        was given work)."""
+        now = time.monotonic()
+        plan = self._current_plan(now)
+        ws = plan.wait_set
+        try:
+            self._fill(plan, ws)
+        except RuntimeError as exc:
+            # an entity destroyed since the plan was made, before the executor's guard
+            # condition woke a wait (a client made and destroyed between two spins): rcl says
+            # "... argument is null"; the caller rebuilds the plan as for InvalidHandle
+            raise InvalidHandle(str(exc)) from exc
         timeout_ns = -1 if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9)
         slow = False
         poll_events = bool(plan.waitables) and now >= self._next_event_poll

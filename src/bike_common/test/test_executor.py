@@ -82,6 +82,36 @@ def test_parameter_services_and_clients_work_through_the_standard_path(rcl):
     server.destroy_node()
 
 
+def test_a_client_made_and_destroyed_between_spins_leaves_the_executor_spinning(rcl):
+    """bike run's orchestrator calls each service with a client of its own and destroys it
+    after the answer; the next spin_once must rebuild its wait set rather than hand rcl the
+    destroyed client ("client argument is null", seen when the orchestrator moved to this
+    executor), and a timer keeps running meanwhile."""
+    from std_srvs.srv import Trigger
+
+    from bike_common.executor import LeanExecutor
+
+    node = rcl.create_node("lean_test_clients")
+    node.create_service(Trigger, "/lean_test/trigger",
+                        lambda req, res: setattr(res, "success", True) or res)
+    ticks = []
+    node.create_timer(0.01, lambda: ticks.append(1))
+    ex = LeanExecutor()
+    ex.add_node(node)
+    assert _spin_until(ex, lambda: len(ticks) >= 3)
+    for _ in range(3):
+        cli = node.create_client(Trigger, "/lean_test/trigger")
+        ex.spin_once(timeout_sec=0.05)       # the new client enters the executor's plan
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(Trigger.Request())
+        assert _spin_until(ex, fut.done) and fut.result().success
+        node.destroy_client(cli)
+        n = len(ticks)
+        assert _spin_until(ex, lambda n=n: len(ticks) > n)   # no RuntimeError from rcl
+    ex.shutdown()
+    node.destroy_node()
+
+
 def test_coroutine_callbacks_late_subscriptions_and_callback_exceptions(rcl):
     from std_msgs.msg import Int32
 
