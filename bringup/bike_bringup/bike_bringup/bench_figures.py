@@ -44,17 +44,24 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
     - MPC missed cycles: gaps > 150 ms between the header stamps of /bike/tracking_cmd (the
       MPC's own cycle times); ``mpc_rx_*`` the same from the recorder's receive times, which
       include the recorder's scheduling (it runs without real-time priority).
+
+    In a lockstep recording (one with ``/clock``) the stamps are the plant's clock and the
+    receive times the wall clock: the recorder-side latency is then undefined (NaN), and the
+    ``_rx`` periods are the pace of the graph, not a timing figure.
     """
     from mcap.reader import make_reader
 
     from bike_bag.reading import iter_decoded
 
     steer_stamp, steer_log, steer_lat, track_log, track_stamp = [], [], [], [], []
+    lockstep = False
     with open(mcap_path, "rb") as f:
         reader = make_reader(f)
         for _s, ch, msg, m in iter_decoded(reader,
-                topics=[topics.STEER_RATE_CMD, topics.TRACKING_CMD]):
-            if ch.topic == topics.STEER_RATE_CMD:
+                topics=[topics.STEER_RATE_CMD, topics.TRACKING_CMD, topics.CLOCK]):
+            if ch.topic == topics.CLOCK:
+                lockstep = True
+            elif ch.topic == topics.STEER_RATE_CMD:
                 steer_stamp.append(stamp_s(m.header.stamp))
                 steer_log.append(msg.log_time * 1e-9)
                 st = stamp_s(m.state_stamp)
@@ -71,7 +78,7 @@ def bench_figures(mcap_path: str | Path, log_dir: str | Path | None = None) -> d
         out[f"{name}_period_p99_ms"] = _pct(period, 99)
         out[f"{name}_period_max_ms"] = float(period.max()) if len(period) else math.nan
         out[f"{name}_jitter_p99_ms"] = _pct(jitter, 99)
-    lat = np.asarray(steer_lat) * 1e3
+    lat = np.asarray([] if lockstep else steer_lat) * 1e3
     out["recorder_latency_p50_ms"] = _pct(lat, 50)
     out["recorder_latency_p99_ms"] = _pct(lat, 99)
     for name, times in (("mpc", np.sort(track_stamp)), ("mpc_rx", np.asarray(track_log))):

@@ -8,6 +8,10 @@ supervisor's gate), the largest the MPC commanded (``/bike/tracking_cmd``), the 
 ``|steer|`` (``/sim/ground_truth``; the state estimate where there is no ground truth) and the
 supervisor's mode changes (``/bike/supervisor/status``). Issue 16's goal: lean setpoint
 <= 2 deg and steer <= 3 deg (docs/safety.md).
+
+Times are the recorder's receive times, except in a lockstep recording (one with ``/clock``):
+there the graph runs as fast as it answers, so 3 s of receive time held 4-5 s of ride, and
+the times are the messages' header stamps (every node stamps on the plant's clock).
 """
 
 from __future__ import annotations
@@ -30,11 +34,16 @@ def start_figures(mcap_path: str | Path, window_s: float = 3.0) -> dict:
     wanted = [topics.STEER_RATE_CMD, topics.BALANCE_STATUS, topics.TRACKING_CMD,
               topics.GROUND_TRUTH, topics.STATE, topics.SUPERVISOR_STATUS]
     rows: dict[str, list] = {k: [] for k in wanted}
+    lockstep = False
     with open(mcap_path, "rb") as f:
         reader = make_reader(f)
-        for _s, channel, message, m in iter_decoded(reader, topics=wanted):
-            t = message.log_time * 1e-9
+        for _s, channel, message, m in iter_decoded(reader, topics=wanted + [topics.CLOCK]):
             topic = channel.topic
+            if topic == topics.CLOCK:
+                lockstep = True
+                continue
+            # both times; the time base is chosen once the whole file is read
+            t = (message.log_time * 1e-9, m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
             if topic == topics.STEER_RATE_CMD:
                 rows[topic].append((t, 0.0))
             elif topic in (topics.BALANCE_STATUS, topics.TRACKING_CMD):
@@ -46,6 +55,8 @@ def start_figures(mcap_path: str | Path, window_s: float = 3.0) -> dict:
                 rows[topic].append((t, m.mode_name))
     if not rows[topics.STEER_RATE_CMD]:
         return {"released": False}
+    base = 1 if lockstep else 0
+    rows = {k: [(t[base], v) for t, v in r] for k, r in rows.items()}
     t0 = rows[topics.STEER_RATE_CMD][0][0]
 
     def peak(topic):
@@ -59,6 +70,7 @@ def start_figures(mcap_path: str | Path, window_s: float = 3.0) -> dict:
             modes.append([round(t - t0, 3), name])
             last = name
     out = {"released": True, "window_s": window_s,
+           "time_base": "header stamps (lockstep)" if lockstep else "receive time",
            "max_lean_setpoint_deg": peak(topics.BALANCE_STATUS),
            "max_mpc_lean_setpoint_deg": peak(topics.TRACKING_CMD),
            "max_steer_deg": peak(steer_topic), "steer_from": steer_topic,

@@ -15,8 +15,12 @@ from bike_common import topics
 MS = 1_000_000
 
 
-def _recording(path, steer_pub_ms, state_ms, track_ms):
+def _recording(path, steer_pub_ms, state_ms, track_ms, clock: bool = False):
     w = BagWriter(path, chunk_seconds=1.0, clock=lambda: 0.0, overwrite=True)
+    if clock:   # a lockstep graph's recording: the plant's /clock is in it
+        enc_c, txt_c = encoder("rosgraph_msgs/msg/Clock")
+        cc = w.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock", txt_c, {})
+        w.write(cc, T0, bytes(enc_c({"clock": stamp(0)})))
     enc_s, txt_s = encoder("bike_msgs/msg/SteerRateCommand")
     enc_t, txt_t = encoder("bike_msgs/msg/TrackingCommand")
     meta = {METADATA_KEY: profiles_to_yaml(RELIABLE)}
@@ -76,6 +80,20 @@ def test_missing_plant_summary_gives_nan_not_an_error(tmp_path):
     f = bench_figures(tmp_path / "run.mcap", tmp_path / "logs")
     assert np.isnan(f["plant_latency_p99_ms"]) and np.isnan(f["plant_arrival_jitter_p99_ms"])
     assert f["mpc_missed_cycles"] == 0
+
+
+def test_a_lockstep_recording_has_no_recorder_latency(tmp_path):
+    """Lockstep: the stamps run on the plant's clock, the receive times on the wall clock
+    (in a ride: 1.8e12 ms apart), so their difference is no latency. The same stamps and
+    receive times as a real-time recording give 2.5 ms (above); with /clock in the file the
+    figure is NaN, and the stamp figures stay."""
+    state = np.arange(50) * 10.0
+    _recording(tmp_path / "run.mcap", state + 2.0, state, [0.0, 100.0], clock=True)
+    (tmp_path / "logs").mkdir()
+    f = bench_figures(tmp_path / "run.mcap", tmp_path / "logs")
+    assert f["steer_commands"] == 50
+    assert np.isnan(f["recorder_latency_p50_ms"]) and np.isnan(f["recorder_latency_p99_ms"])
+    assert f["balance_period_p50_ms"] == pytest.approx(10.0, abs=1e-3)
 
 
 def test_slow_cycles_name_the_step_that_took_the_time(tmp_path):

@@ -127,6 +127,47 @@ def test_start_figures_from_the_recording(tmp_path):
     assert s["first_tracking_cmd_s"] == pytest.approx(0.5, abs=0.02)
 
 
+def test_start_figures_of_a_lockstep_recording_are_on_the_plant_clock(tmp_path):
+    """A lockstep graph runs faster than real time: here the recorder receives each message
+    at half its stamp (twice real time). The lean setpoint is 0.5 deg until stamp 4.05 s
+    (ride time 3.05 s) and 5 deg after; the 3 s window must be 3 s of the plant's clock (the
+    stamps, as a recording with /clock has them), not 3 s of receive time (which would reach
+    stamp 7 s and see the 5 deg)."""
+    from bike_bag.bagfile import BagWriter
+    from bike_bag.synthetic import encoder, stamp
+    from bike_bringup.start_metrics import start_figures
+
+    path = tmp_path / "run.mcap"
+    now = {"t": 0.0}
+    w = BagWriter(path, chunk_seconds=0.5, clock=lambda: now["t"], overwrite=True)
+    chans = {}
+    for topic, typ in (("/clock", "rosgraph_msgs/msg/Clock"),
+                       ("/sim/ground_truth", "bike_msgs/msg/BikeState"),
+                       ("/bike/cmd/steer_rate", "bike_msgs/msg/SteerRateCommand"),
+                       ("/bike/balance/status", "bike_msgs/msg/BalanceStatus")):
+        enc, text = encoder(typ)
+        chans[topic] = (w.add_topic(topic, typ, text, {}), enc)
+    for k in range(800):   # 8 s of plant time at 100 Hz, received in 4 s
+        t = k * 0.01
+        st = stamp(int(round(t * 1e9)))
+        msgs = [("/clock", {"clock": st}),
+                ("/sim/ground_truth", {"header": {"stamp": st}, "delta": math.radians(1.0),
+                                       "covariance": [0.0] * 64})]
+        if t >= 1.0 - 1e-9:
+            msgs += [("/bike/cmd/steer_rate", {"header": {"stamp": st}, "enable": True}),
+                     ("/bike/balance/status", {"header": {"stamp": st}, "lean_setpoint":
+                                               math.radians(0.5 if t < 4.05 else 5.0)})]
+        now["t"] = 0.5 * t
+        for topic, msg in msgs:
+            cid, enc = chans[topic]
+            w.write(cid, T0 + int(round(0.5 * t * 1e9)), bytes(enc(msg)))
+    w.finish()
+    s = start_figures(path)
+    assert s["time_base"].startswith("header stamps")
+    assert s["max_lean_setpoint_deg"] == pytest.approx(0.5)
+    assert s["max_steer_deg"] == pytest.approx(1.0) and s["goal_met"] is True
+
+
 def test_bridge_stop_ms_from_a_log_of_both_directions(tmp_path):
     """The bridge's CAN log (FrameLog: received frames and, through ``sent``, its own):
     enabled steer frames every 10 ms until t = 1.00 s, then the watchdog's DISABLED steer at
