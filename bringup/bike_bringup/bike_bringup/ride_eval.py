@@ -32,7 +32,7 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     from bike_bringup import run_plot
     from bike_bringup.bench_figures import bench_figures
     from bike_bringup.recording import read_run
-    from bike_bringup.run_metrics import metrics, rates, timing, write_metrics
+    from bike_bringup.run_metrics import metrics, rates, timing, tyre_figures, write_metrics
     from bike_bringup.start_metrics import start_figures
     from bike_model.track import load_track
 
@@ -46,7 +46,7 @@ def evaluate(result: RunResult, track: str, wall_time_s: float = math.nan,
     result.counts = dict(run.counts)
     result.metrics = write_metrics(
         result.out_dir / "metrics.json", m,
-        {"reason": result.reason, "exit_codes": result.exit_codes,
+        {**tyre_figures(mcap), "reason": result.reason, "exit_codes": result.exit_codes,
          "recording": result.recording,
          "cross_track_max_m": m.cross_track_max_m, "timing": result.timing,
          "start": start_figures(mcap)})   # the readable file, as every reader here

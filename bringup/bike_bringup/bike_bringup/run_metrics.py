@@ -110,6 +110,32 @@ def timing(run: RunData, figures: dict | None = None) -> dict:
     return out
 
 
+def tyre_figures(mcap_path: str | Path) -> dict:
+    """The keys of ``bike sim --json`` that the plant's status carries
+    (``bike_msgs/PlantStatus``): ``friction_use`` (the peak over the ride and both wheels of
+    ``|F_lat| / (mu N)``), ``friction_use_wheels`` (``rear``, ``front``) and ``fall_reason``
+    (the last non-empty one). None where the recording has none: the point mass, the CAN path
+    (no tyre forces), a recording made before the status had them."""
+    from mcap.reader import make_reader
+
+    from bike_bag.reading import iter_decoded
+
+    peak = {"rear": -math.inf, "front": -math.inf}
+    reason = None
+    with open(mcap_path, "rb") as f:
+        for _s, _c, _m, m in iter_decoded(make_reader(f), topics=[topics.PLANT_STATUS]):
+            for wheel in peak:
+                v = float(getattr(m, f"friction_use_{wheel}", math.nan))
+                if math.isfinite(v):
+                    peak[wheel] = max(peak[wheel], v)
+            reason = getattr(m, "fall_reason", "") or reason
+    wheels = ({k: round(v, 4) for k, v in peak.items()}
+              if all(math.isfinite(v) for v in peak.values()) else None)
+    return {"fall_reason": reason,
+            "friction_use": max(wheels.values()) if wheels else None,
+            "friction_use_wheels": wheels}
+
+
 def write_metrics(path: str | Path, m: RunMetrics, extra: dict | None = None) -> dict:
     """metrics.json: the keys of ``bike sim --json`` first, then ``extra``."""
     d = {k: m.to_dict()[k] for k in ("completed", "fell", "mse", "hausdorff_m",

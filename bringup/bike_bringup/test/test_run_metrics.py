@@ -133,3 +133,40 @@ def test_evaluate_reads_the_start_figures_from_the_salvaged_file_too(tmp_path, m
     res = RunResult(tmp_path, cut, {}, "goal", 1.0)
     out = evaluate(res, "short", plot=False)
     assert res.recording.startswith("salvaged") and out["start"]["released"] is True, out
+
+
+@pytest.mark.ros   # the message definitions come from the installed bike_msgs
+def test_tyre_figures_from_the_plant_status(tmp_path):
+    """``bike run``'s metrics carry ``bike sim --json``'s tyre keys from the plant's status:
+    the peak per wheel over the ride, the worse wheel as ``friction_use``, the fall reason;
+    None where the statuses have NaN (the point mass, the CAN bridge)."""
+    import math
+
+    from bike_bag.bagfile import BagWriter
+    from bike_bag.synthetic import encoder, stamp
+    from bike_bringup.run_metrics import tyre_figures
+
+    def bag(name, rows):
+        path = tmp_path / name
+        w = BagWriter(path, chunk_seconds=1e9, overwrite=True)
+        enc, text = encoder("bike_msgs/msg/PlantStatus")
+        cid = w.add_topic("/bike/plant/status", "bike_msgs/msg/PlantStatus", text, {})
+        for i, (rear, front, reason) in enumerate(rows):
+            w.write(cid, 1_000 + i, bytes(enc({"header": {"stamp": stamp(100_000_000 * i)},
+                                               "friction_use_rear": rear,
+                                               "friction_use_front": front,
+                                               "fallen": bool(reason),
+                                               "fall_reason": reason})))
+        w.finish()
+        return path
+
+    f = tyre_figures(bag("whipple.mcap", [(0.1, 0.2, ""), (0.5, 0.97, ""), (0.3, 0.4, ""),
+                                          (1.0, 1.0, "slide-out")]))
+    assert f == {"fall_reason": "slide-out", "friction_use": 1.0,
+                 "friction_use_wheels": {"rear": 1.0, "front": 1.0}}
+    f = tyre_figures(bag("upright.mcap", [(0.1, 0.2, ""), (0.5, 0.97, "")]))
+    assert f == {"fall_reason": None, "friction_use": 0.97,
+                 "friction_use_wheels": {"rear": 0.5, "front": 0.97}}
+    f = tyre_figures(bag("pointmass.mcap", [(math.nan, math.nan, ""), (math.nan, math.nan,
+                                                                       "lean")]))
+    assert f == {"fall_reason": "lean", "friction_use": None, "friction_use_wheels": None}

@@ -31,6 +31,7 @@ node.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -486,6 +487,9 @@ class CanBridgeNode(LifecycleNode):
         m.commands_rejected = int(c["commands_rejected"] + c["clamped_steer"]
                                   + c["clamped_speed"])
         m.commands_refused = int(c["commands_rejected"])
+        # the real bike measures no tyre forces; a tilt is a fall of unknown cause
+        m.friction_use_rear = m.friction_use_front = math.nan
+        m.fall_reason = "lean" if m.fallen else ""
         self.pub_status.publish(m)
 
     def _diag(self, level: int, message: str, values: dict | None = None) -> None:

@@ -773,6 +773,9 @@ class ContactReport:
     saturated_s_front: float = 0.0
     slide_max_rear: float = 0.0
     slide_max_front: float = 0.0
+    #: peak friction use per wheel since the last :meth:`WhippleModel.take_friction_window`
+    window_rear: float = 0.0
+    window_front: float = 0.0
 
 
 #: a wheel whose normal force is below this fraction of its upright static load has lifted
@@ -941,6 +944,14 @@ class WhipplePlant:
         """Max ``|F| / (mu N)`` per wheel since the last reset."""
         return {"rear": self.contact.friction_use_rear, "front": self.contact.friction_use_front}
 
+    def take_friction_window(self) -> dict:
+        """Peak ``|F| / (mu N)`` per wheel since the previous call (or the last reset), and
+        start a new window: what a status at a lower rate than the steps reports."""
+        c = self.contact
+        out = {"rear": c.window_rear, "front": c.window_front}
+        c.window_rear = c.window_front = 0.0
+        return out
+
     @property
     def tyre_report(self) -> dict:
         """Per wheel since the last reset: peak friction use, time saturated (s), longest
@@ -967,6 +978,8 @@ class WhipplePlant:
         c.lateral_rear, c.lateral_front = o["lat_rear"], o["lat_front"]
         c.friction_use_rear = max(c.friction_use_rear, o["fu_rear"])
         c.friction_use_front = max(c.friction_use_front, o["fu_front"])
+        c.window_rear = max(c.window_rear, o["fu_rear"])
+        c.window_front = max(c.window_front, o["fu_front"])
         c.demand_peak_rear = max(c.demand_peak_rear, o["raw_rear"])
         c.demand_peak_front = max(c.demand_peak_front, o["raw_front"])
         c.saturated_s_rear += o["sat_rear_steps"] * self.dt

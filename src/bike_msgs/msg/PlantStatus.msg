@@ -10,3 +10,9 @@ uint32 commands_received      # [-]
 uint32 commands_rejected      # [-] NaN/Inf or out-of-envelope commands
 uint32 commands_refused       # [-] of those, the NaN/Inf ones (dropped, not clamped)
 bool lockstep_held             # lockstep: the plant holds at a fault's tick until ~/lockstep_resume
+# the tyres (sim plant with the Whipple bicycle): peak lateral friction use |F_lat| / (mu N) of
+# each wheel since the previous status; NaN where the plant has no tyre model (the point mass,
+# the CAN bridge: the real bike measures no tyre forces)
+float64 friction_use_rear     # [-]
+float64 friction_use_front    # [-]
+string fall_reason            # "" (not fallen), "lean", "slide-out", ... (bike_model.plants); "" on the CAN bridge

@@ -779,6 +779,10 @@ class PlantNode(Node):
         m.commands_rejected = self.rejected + self.clamped
         m.commands_refused = self.rejected
         m.lockstep_held = bool(self.lockstep is not None and self._held)
+        take = getattr(self.sim.plant, "take_friction_window", None)   # the Whipple plant's
+        fu = take() if take is not None else {"rear": math.nan, "front": math.nan}
+        m.friction_use_rear, m.friction_use_front = float(fu["rear"]), float(fu["front"])
+        m.fall_reason = (self.sim.plant.fall_reason or "lean") if self.sim.fallen else ""
         self._publish(self.pub_status, m)
 
     def on_diag(self) -> None:

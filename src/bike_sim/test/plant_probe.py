@@ -32,7 +32,14 @@ def main():
             first.setdefault(name, time.monotonic())
             if name == topics.PLANT_STATUS:
                 status.update(fallen=msg.fallen, rejected=msg.commands_rejected,
-                              received=msg.commands_received, sim_time=msg.sim_time)
+                              received=msg.commands_received, sim_time=msg.sim_time,
+                              fall_reason=msg.fall_reason)
+                # the tyres' friction use: the largest of the statuses (None: NaN, no tyres)
+                for wheel in ("rear", "front"):
+                    v = getattr(msg, f"friction_use_{wheel}")
+                    key = f"friction_use_{wheel}"
+                    status[key] = (None if v != v
+                                   else max(v, status.get(key) or 0.0))
         return cb
 
     for name, typ, qos in ((topics.IMU, Imu, SENSOR_QOS),

@@ -32,7 +32,7 @@ def test_sensor_topics_at_their_rates(procs, ros_env):
     for name, hz in ((topics.IMU, 100), (topics.JOINT_STATES, 100), (topics.GNSS, 10),
                      (topics.GROUND_TRUTH, 100), (topics.PLANT_STATUS, 10)):
         assert abs(rates[name] - hz) / hz < 0.1, (name, rates)
-    assert out["status"]["fallen"] is False
+    assert out["status"]["fallen"] is False and out["status"]["fall_reason"] == ""
     # the exit summary reports the longest publish call per topic (a reliable writer can
     # block in publish: see bike_common.node.PUBLISH_DEPTH)
     line = next(ln for ln in log.splitlines() if ln.startswith("plant_node summary "))
@@ -57,6 +57,14 @@ def test_nan_commands_are_counted_and_the_plant_keeps_running(procs, ros_env):
     assert "rejected" in log
 
 
+def test_the_point_mass_reports_no_tyre_figures(procs, ros_env):
+    """The point mass has no tyres: its status's friction use is NaN (the markers and the
+    ride's metrics then say nothing about the tyres rather than 0)."""
+    out, _ = _run(procs, ros_env, "listen", 2.0, "plant_model:=pointmass")
+    assert out["status"]["friction_use_rear"] is None is out["status"]["friction_use_front"]
+    assert out["status"]["fall_reason"] == ""
+
+
 def test_refuses_out_of_range_parameter(procs, ros_env):
     p = procs.start("plant", [executable("bike_sim", "plant_node"), "--ros-args",
                               "-p", "imu_rate_hz:=5000.0"], env=ros_env)
@@ -70,9 +78,15 @@ def test_whipple_plant_model_publishes_and_falls_uncontrolled(procs, ros_env):
     out, _ = _run(procs, ros_env, "listen", 3.0, "plant_model:=whipple")
     for name, hz in ((topics.IMU, 100), (topics.GROUND_TRUTH, 100), (topics.GNSS, 10)):
         assert abs(out["rates"][name] - hz) / hz < 0.1, (name, out["rates"])
+    # held by the launcher the tyres carry the bike upright: no lateral demand to speak of
+    assert 0.0 <= out["status"]["friction_use_rear"] < 0.2, out["status"]
+    assert 0.0 <= out["status"]["friction_use_front"] < 0.2, out["status"]
     out, log = _run(procs, ros_env, "zero", 20.0, "plant_model:=whipple", "seed:=3")
     assert out["status"]["fallen"] is True, log
     assert "FALL at t =" in log and ("(lean)" in log or "(slide-out)" in log), log
+    # the status names the same reason as the log, and the falling bike loaded its tyres
+    assert f"({out['status']['fall_reason']})" in log, (out["status"], log)
+    assert max(out["status"]["friction_use_rear"], out["status"]["friction_use_front"]) > 0.2
 
 
 @pytest.mark.parametrize("param, word", [("plant_model:=rocket", "rocket"),

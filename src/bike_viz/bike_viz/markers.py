@@ -19,13 +19,16 @@ Namespaces of ``/bike/markers`` (all in ``map``):
   STARTUP and DEGRADED, orange STOPPING, grey STOPPED, red ESTOP). Without a status for
   ``timeout`` seconds (0.5 s, on the node's monotonic arrival times, never on stamps) it reads
   ``supervisor: no status`` in red (:func:`status_fresh`, :func:`supervisor_markers`);
-* ``friction_use``: a flat disc on the ground below the centre of mass, coloured by the
+* ``friction_use``: with the sim plant's Whipple bicycle, one flat disc per wheel at its
+  contact point, coloured by that tyre's ``|F_lat| / (mu N)`` as the plant's status
+  (``/bike/plant/status``, 10 Hz, the peak since the previous one) reports it
+  (:func:`plant_tyres`, :func:`tyre_markers`); ``friction_text`` then reads ``friction use
+  rear 0.42 front 0.61 (plant tyres)``. Without those figures (the point mass, the CAN
+  bridge, no fresh status): a flat disc on the ground below the centre of mass, coloured by the
   tyres' friction use (:func:`friction_color`: green below 0.7, yellow below 0.9, red from 0.9
   of the limit); ``friction_text``: ``friction use 0.42 (a_lat 2.89 m/s^2, mu 0.70, truth)``.
 
-  What is shown is the point-mass approximation, on either plant: no message on the graph
-  carries a friction use (``bike_msgs/PlantStatus`` has none; the Whipple plant's per-wheel
-  ``|F_lat| / (mu N)`` stays inside ``bike_sim``'s batch results), so the friction use is the
+  That fallback is the point-mass approximation: the friction use is the
   lateral acceleration of the rear contact point ``a_lat = v psi_dot``, ``psi_dot = v p
   tan(delta) / (b cos(phi))`` (:func:`lateral_accel`, the kinematics of
   :func:`bike_common.frames.body_twist`), against the friction limit ``mu g``
@@ -287,3 +290,41 @@ def friction_markers(stamp, x: float, y: float, psi: float, a_cog: float, use: f
     label.pose.position = Point(x=float(x), y=float(y), z=FRICTION_TEXT_Z)
     label.text = text
     return [disc, label]
+
+
+def tyre_text(uses: dict) -> str:
+    """``friction use rear 0.42 front 0.61 (plant tyres)``."""
+    return (f"friction use rear {uses['rear']:.2f} front {uses['front']:.2f} "
+            "(plant tyres)")
+
+
+def tyre_markers(stamp, x: float, y: float, psi: float, wheelbase: float, uses: dict,
+                 text: str) -> list[Marker]:
+    """Per wheel, a ``friction_use`` disc on the ground at its contact point, coloured by its
+    ``|F_lat| / (mu N)`` from the plant's status (id 0 the rear at ``(x, y)``, id 1 the front
+    ``wheelbase`` ahead along ``psi``: the steer's and the trail's offsets are left out, a few
+    centimetres), and the ``friction_text`` line above the bike."""
+    out = []
+    for mid, (wheel, ahead) in enumerate((("rear", 0.0), ("front", wheelbase))):
+        c = friction_color(uses[wheel])
+        disc = _marker(stamp, "friction_use", mid, Marker.CYLINDER, _color(c.r, c.g, c.b, 0.6),
+                       (FRICTION_DISC_M, FRICTION_DISC_M, 0.01))
+        disc.pose.position = Point(x=float(x + ahead * math.cos(psi)),
+                                   y=float(y + ahead * math.sin(psi)), z=0.005)
+        out.append(disc)
+    worst = friction_color(max(uses["rear"], uses["front"]))
+    label = _marker(stamp, "friction_text", 0, Marker.TEXT_VIEW_FACING, worst, (0, 0, 0.15))
+    label.pose.position = Point(x=float(x), y=float(y), z=FRICTION_TEXT_Z)
+    label.text = text
+    return out + [label]
+
+
+def plant_tyres(status, arrived: float | None, now: float, timeout: float) -> dict | None:
+    """The per-wheel friction use of a fresh ``bike_msgs/PlantStatus`` (arrived at
+    ``arrived``, monotonic) when both are finite, else None (the point mass, the CAN bridge,
+    an old status): then the markers show the point-mass approximation."""
+    if status is None or not status_fresh(arrived, now, timeout):
+        return None
+    uses = {"rear": float(getattr(status, "friction_use_rear", math.nan)),
+            "front": float(getattr(status, "friction_use_front", math.nan))}
+    return uses if all(math.isfinite(v) and v >= 0.0 for v in uses.values()) else None

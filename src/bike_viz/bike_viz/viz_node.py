@@ -59,7 +59,7 @@ from bike_common.node import (
 )
 from bike_model.params import BikeParams, ParamsError, load_params
 from bike_model.urdf import bike_joints, bike_urdf, default_imu_xyz
-from bike_msgs.msg import BikeState, SupervisorStatus, TrackingCommand
+from bike_msgs.msg import BikeState, PlantStatus, SupervisorStatus, TrackingCommand
 from bike_viz import markers, messages
 
 PARAMS = (
@@ -123,6 +123,8 @@ class VizNode(Node):
         self.supervisor_t: float | None = None   # time.monotonic() at its arrival
         self.truth: BikeState | None = None
         self.truth_t: float | None = None        # time.monotonic() at its arrival
+        self.plant: PlantStatus | None = None
+        self.plant_t: float | None = None        # time.monotonic() at its arrival
 
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, TF_QOS)
         self.pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
@@ -147,6 +149,7 @@ class VizNode(Node):
         self.create_subscription(Path, topics.MPC_PREDICTION, self.on_prediction, DEFAULT_QOS)
         self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self.on_supervisor,
                                  CHAIN_READ_QOS)
+        self.create_subscription(PlantStatus, topics.PLANT_STATUS, self.on_plant, DEFAULT_QOS)
         self.create_timer(1.0 / p["marker_rate_hz"], self.on_markers)
         self.create_timer(1.0, self.on_diag)
         self.get_logger().info(f"viz_node up: {len(self.joints)} joints, movable "
@@ -217,6 +220,9 @@ class VizNode(Node):
         self.counts["supervisor"] += 1
         self.supervisor, self.supervisor_t = m, time.monotonic()
 
+    def on_plant(self, m: PlantStatus) -> None:
+        self.plant, self.plant_t = m, time.monotonic()   # markers.plant_tyres checks it
+
     # ------------------------------------------------------------------ outputs
     def on_markers(self) -> None:
         if self.state is None:
@@ -243,12 +249,17 @@ class VizNode(Node):
         out += markers.supervisor_markers(stamp, s.x, s.y, text, sup.mode if sup else None)
         truth = markers.status_fresh(self.truth_t, now, markers.TRUTH_TIMEOUT_S)
         f = self.truth if truth else s
-        mu = self.get_parameter("mu").value
-        a_lat = markers.lateral_accel(f.v, f.phi, f.delta, self.p_sin, self.wheelbase)
-        use = markers.friction_use(a_lat, mu, self.g)
-        out += markers.friction_markers(stamp, s.x, s.y, s.psi, self.a_cog, use,
-                                        markers.friction_text(use, a_lat, mu,
-                                                              "truth" if truth else "estimate"))
+        tyres = markers.plant_tyres(self.plant, self.plant_t, now, markers.TRUTH_TIMEOUT_S)
+        if tyres is not None:   # the Whipple plant's own tyre forces
+            out += markers.tyre_markers(stamp, s.x, s.y, s.psi, self.wheelbase, tyres,
+                                        markers.tyre_text(tyres))
+        else:
+            mu = self.get_parameter("mu").value
+            a_lat = markers.lateral_accel(f.v, f.phi, f.delta, self.p_sin, self.wheelbase)
+            use = markers.friction_use(a_lat, mu, self.g)
+            out += markers.friction_markers(stamp, s.x, s.y, s.psi, self.a_cog, use,
+                                            markers.friction_text(
+                                                use, a_lat, mu, "truth" if truth else "estimate"))
         self.pub_markers.publish(markers.marker_array(out))
         self.counts["markers"] += 1
 

@@ -191,3 +191,34 @@ def test_friction_markers_disc_below_the_cog_and_the_text():
     assert label.text == text and label.color == markers.RED
     # the texts stack: lean_text below friction_text below supervisor_mode
     assert markers.ARROW_M + 0.3 < markers.FRICTION_TEXT_Z < markers.SUPERVISOR_TEXT_Z
+
+
+def test_tyre_markers_put_one_disc_per_wheel_at_its_contact_point():
+    """The plant's per-wheel friction use: the rear disc at the rear contact point, the front
+    one a wheelbase ahead along the heading, each in its own colour band; the text names both
+    and takes the worse wheel's colour."""
+    uses = {"rear": 0.31, "front": 0.93}
+    text = markers.tyre_text(uses)
+    assert text == "friction use rear 0.31 front 0.93 (plant tyres)"
+    rear, front, label = markers.tyre_markers(None, 1.0, 2.0, math.pi / 2, 1.0, uses, text)
+    assert (rear.ns, rear.id, front.ns, front.id) == ("friction_use", 0, "friction_use", 1)
+    assert (rear.pose.position.x, rear.pose.position.y) == pytest.approx((1.0, 2.0))
+    assert (front.pose.position.x, front.pose.position.y) == pytest.approx((1.0, 3.0))
+    assert (rear.color.r, rear.color.g, rear.color.b) == (markers.GREEN.r, markers.GREEN.g,
+                                                          markers.GREEN.b)
+    assert (front.color.r, front.color.g, front.color.b) == (markers.RED.r, markers.RED.g,
+                                                             markers.RED.b)
+    assert label.ns == "friction_text" and label.text == text and label.color == markers.RED
+
+
+def test_plant_tyres_only_from_a_fresh_status_with_finite_figures():
+    from bike_msgs.msg import PlantStatus
+
+    m = PlantStatus(friction_use_rear=0.2, friction_use_front=0.5)
+    assert markers.plant_tyres(m, 10.0, 10.3, 0.5) == {"rear": 0.2, "front": 0.5}
+    assert markers.plant_tyres(m, 10.0, 10.6, 0.5) is None          # stale
+    assert markers.plant_tyres(None, None, 10.0, 0.5) is None        # none yet
+    nan = PlantStatus(friction_use_rear=math.nan, friction_use_front=math.nan)
+    assert markers.plant_tyres(nan, 10.0, 10.1, 0.5) is None        # point mass, CAN bridge
+    neg = PlantStatus(friction_use_rear=-1.0, friction_use_front=0.5)
+    assert markers.plant_tyres(neg, 10.0, 10.1, 0.5) is None
