@@ -111,12 +111,18 @@ def main(argv=None) -> int:
                 return 1
             time.sleep(0.2)
     end = time.monotonic() + args.seconds if args.seconds > 0 else None
+    closed = None
     try:
         while not stop and (end is None or time.monotonic() < end):
             client.pump()
+    except (OSError, websocket.WebSocketConnectionClosedException) as exc:
+        # the live view went away (its graph ended): the end of what there is to see
+        closed = str(exc) or type(exc).__name__
     finally:
         client.close()
         print("view_client summary " + json.dumps(client.summary()), flush=True)
+    if closed is not None:
+        print(f"view_client: the live view closed the connection ({closed})", file=sys.stderr)
     return 0
 
 

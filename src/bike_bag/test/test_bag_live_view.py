@@ -124,6 +124,45 @@ def test_a_foxglove_client_sees_decodes_tf_and_state(procs, ros_env):
 
 
 
+def test_a_viewer_still_connected_when_the_live_view_ends_leaves_with_its_summary(tmp_path):
+    """``bike_bag.view_client`` without a time limit, its live view stopped under it (the
+    graph's ride ended): it prints its summary and exits 0, no traceback (it used to die in
+    websocket's recv with WebSocketConnectionClosedException). The server is foxglove-sdk's
+    own, in this process, with one JSON channel."""
+    import foxglove
+
+    from bike_common.waiting import wait_until
+
+    subscribed = []
+
+    class Listener(foxglove.ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.append(channel.topic)
+
+    server = foxglove.start_server(name="test", host="127.0.0.1", port=0,
+                                   server_listener=Listener())
+    client = None
+    try:
+        channel = foxglove.Channel("/demo", message_encoding="json")
+        client = subprocess.Popen([sys.executable, "-m", "bike_bag.view_client",
+                                   f"ws://127.0.0.1:{server.port}", "--seconds", "0"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_until(lambda: subscribed, 30.0, what="the client's subscription")
+        for k in range(3):
+            channel.log(json.dumps({"k": k}).encode())
+        server.stop()
+        out, err = client.communicate(timeout=30)
+    finally:
+        if client is not None and client.poll() is None:
+            client.kill()
+            client.wait()
+        server.stop()
+    assert client.returncode == 0, err
+    assert "Traceback" not in err and "closed the connection" in err, err
+    summary = json.loads(out.strip().splitlines()[-1].split(" ", 2)[2])
+    assert summary["subscribed"] == 1 and summary["messages"].get("/demo", 0) <= 3
+
+
 LAYOUT = Path(__file__).resolve().parents[3] / "config" / "foxglove_layout.json"
 MSG_DIR = Path(__file__).resolve().parents[2] / "bike_msgs" / "msg"
 PLOTTED = {"/bike/state": "BikeState", "/sim/ground_truth": "BikeState",
