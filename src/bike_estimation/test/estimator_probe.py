@@ -23,6 +23,8 @@ from bike_common.node import CONTROL_QOS, DEFAULT_QOS, SENSOR_QOS, stamp_to_ns
 from bike_msgs.msg import BikeState
 
 SETTLE_S = 1.0
+#: the probe injects nothing in its last QUIET_END_S seconds (see inject)
+QUIET_END_S = 1.0
 
 
 def _wrap(a):
@@ -83,6 +85,11 @@ def main():
         from the plant's so the probe does not feed them back to itself)."""
         imu, fix = last["imu"], last["gnss"]
         if mode != "inject" or imu is None or fix is None or not any(s[2] for s in states):
+            return
+        if time.monotonic() > t_end - QUIET_END_S:
+            # the last second injects nothing: everything injected has reached the estimator
+            # and been counted before the test stops it (a joints message injected in the
+            # run's last milliseconds was once still queued: counted 24 of 25)
             return
         kind = k[0] % 12
         k[0] += 1
@@ -146,8 +153,8 @@ def main():
             pub_gnss.publish(m)
         injected[name] = injected.get(name, 0) + 1
 
-    node.create_timer(0.023, inject)
     t_end = time.monotonic() + duration
+    node.create_timer(0.023, inject)
     while time.monotonic() < t_end:
         rclpy.spin_once(node, timeout_sec=0.01)
 

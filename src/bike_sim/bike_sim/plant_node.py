@@ -620,13 +620,9 @@ class PlantNode(Node):
             self.publish_slow += 1
 
     def publish_events(self, events) -> int:
-        """Publish the samples of ``events`` (the faults applied); the IMU samples published.
-
-        The ground truth of each IMU sample goes out after every sensor sample: no node of
-        the control chain waits for it (the recorder and the orchestrator read it)."""
+        """Publish the samples of ``events`` (the faults applied); the IMU samples published."""
         faults, held = self.faults, self.sim.held
         n_imu = 0
-        truths = []
         for ev in events:
             if not self.clock_jump_ns and faults.active("clock", ev.t, held):
                 self.clock_jump_ns = int(round(self.p["fault_clock_jump_s"] * 1e9))
@@ -634,7 +630,7 @@ class PlantNode(Node):
             st = Time(nanoseconds=ns).to_msg()
             if ev.kind in ("imu", "gnss") and faults.active(ev.kind, ev.t, held):
                 if ev.kind == "imu":   # the truth goes on: the physics is not the fault
-                    truths.append(msgconv.state_msg(
+                    self._publish(self.pub_truth, msgconv.state_msg(
                         st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
                 continue
             if ev.kind == "imu":
@@ -647,7 +643,7 @@ class PlantNode(Node):
                 n_imu += 1
                 if ride:
                     self.publish_done.add((self.plant_now() - ev.t) * 1e3, ns)
-                truths.append(msgconv.state_msg(
+                self._publish(self.pub_truth, msgconv.state_msg(
                     st, self.sim.plant.state, self.sim.plant.v_dot, self.sim.fallen))
             elif ev.kind == "joints":
                 d = ev.data
@@ -665,8 +661,6 @@ class PlantNode(Node):
                 lat, lon = self.values.gnss(ev.t, held, ev.data.lat, ev.data.lon)
                 self._publish(self.pub_gnss, msgconv.gnss_msg(st, lat, lon,
                                                               ev.data.alt, ev.data.cov_enu))
-        for m in truths:
-            self._publish(self.pub_truth, m)
         return n_imu
 
     def _fault_log(self, name: str, t: float, w) -> None:
