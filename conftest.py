@@ -141,3 +141,24 @@ def pytest_runtest_makereport(item, call):
     outcome = yield
     rep = outcome.get_result()
     setattr(item, "rep_" + rep.when, rep)
+
+
+#: (test id, the end of its failure report) of every attempt that pytest-rerunfailures ran again
+_RERUN_FAILURES: list[tuple[str, str]] = []
+
+
+def pytest_runtest_logreport(report):
+    """Keep why a ``flaky`` test needed its rerun: ``-raR`` names it, but a passing run
+    otherwise prints nothing of the first attempt's failure (also on xdist's controller,
+    which receives the workers' reports)."""
+    if report.outcome == "rerun":
+        _RERUN_FAILURES.append((report.nodeid, report.longreprtext[-4000:]))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _RERUN_FAILURES:
+        return
+    terminalreporter.section("why each rerun was needed (the failed attempts, their ends)")
+    for nodeid, text in _RERUN_FAILURES:
+        terminalreporter.write_line(f"--- {nodeid}")
+        terminalreporter.write_line(text)
