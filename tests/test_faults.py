@@ -23,6 +23,7 @@ from bike_bringup.faults import (
     Fault,
     FaultError,
     ecu_faults,
+    ecu_summary,
     lockstep_takes,
     nan_target,
     needed_plant,
@@ -115,6 +116,17 @@ def test_unjump_puts_stepped_stamps_back_on_one_time_line():
     fixed = unjump(samples, -5.0)
     assert [round(t, 6) for t, _ in fixed] == [round(0.01 * k, 6) for k in range(9)]
     assert unjump(samples[:5], -5.0) == samples[:5]     # no step: unchanged
+
+
+def test_the_ecu_summary_is_read_past_a_log_line_written_into_it(tmp_path):
+    """The CAN server's log as a fresh-clone CI run had it: the ECU's summary line, and the
+    remote server's thread's log message written before the summary's newline."""
+    (tmp_path / "can_server.log").write_text(
+        "virtual_ecu: on virtual ...\n"
+        'virtual_ecu summary {"plant_time_s": 42.3, "fallen": false, "sim_steps": 4231}'
+        "2026-12-25 03:02:18,854 Websocket closed: Status: 1000, reason: \n")
+    assert ecu_summary(tmp_path) == {"plant_time_s": 42.3, "fallen": False, "sim_steps": 4231}
+    assert ecu_summary(tmp_path / "none") is None
 
 
 def test_cli_refuses_a_bad_fault_with_exit_2():

@@ -93,7 +93,7 @@ SIM_LOCKSTEP_MSE = 0.0014804
 def _summary(result, log: str, prefix: str) -> dict:
     text = (result.out_dir / "logs" / log).read_text()
     line = next(x for x in text.splitlines() if x.startswith(prefix + " "))
-    return json.loads(line[len(prefix) + 1:])
+    return json.JSONDecoder().raw_decode(line[len(prefix) + 1:])[0]   # as faults.ecu_summary
 
 
 def test_the_can_path_in_lockstep_rides_the_same_each_time_and_like_the_sim_path(tmp_path):

@@ -366,7 +366,8 @@ def ecu_summary(log_dir: Path) -> dict | None:
             continue
         for line in path.read_text(errors="replace").splitlines():
             if line.startswith("virtual_ecu summary "):
-                return json.loads(line.split(" ", 2)[2])
+                # the JSON object, whatever another thread wrote after it on the same line
+                return json.JSONDecoder().raw_decode(line.split(" ", 2)[2])[0]
     return None
 
 

@@ -97,7 +97,10 @@ def main(argv: list[str] | None = None) -> int:
             ecu._stop.set()
             if ecu_thread is not None:
                 ecu_thread.join(timeout=2.0)
-            print("virtual_ecu summary " + json.dumps(ecu.summary()), flush=True)
+            # one write, newline included: print writes the text and its end separately, and
+            # a server thread logging in between split the line (seen in a CI run)
+            sys.stdout.write("virtual_ecu summary " + json.dumps(ecu.summary()) + "\n")
+            sys.stdout.flush()
         sys.stdout.flush()
         os._exit(0)
 

@@ -583,7 +583,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         ecu.run(duration=args.duration)
     finally:
-        print("virtual_ecu summary " + json.dumps(ecu.summary()), flush=True)
+        # one write, newline included: print writes the text and its end separately, and
+        # a server thread logging in between split the line (seen in a CI run)
+        sys.stdout.write("virtual_ecu summary " + json.dumps(ecu.summary()) + "\n")
+        sys.stdout.flush()
         err = close_bus(bus)
         if err is not None:   # the server went first (graph teardown)
             print(f"virtual_ecu: bus shutdown: {err}", flush=True)
